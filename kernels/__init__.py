@@ -1,0 +1,1 @@
+"""Taichi kernels of taichinav (installed as taichinav.kernels)."""

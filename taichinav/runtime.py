@@ -1,0 +1,84 @@
+"""The one place where Taichi is initialised.
+
+Entry points (the CLI, benchmarks) and the pytest session fixture call :func:`init`; no module
+calls ``ti.init`` at import time. Kernels compile lazily on first use and are cached on disk by
+Taichi's offline cache, so a second process starts fast.
+"""
+
+from __future__ import annotations
+
+import os
+
+_STATE: dict = {"arch": None, "threads": None}
+
+ARCH_CHOICES = ("auto", "cpu", "cuda", "vulkan")
+
+
+class RuntimeError_(RuntimeError):
+    """Taichi could not be initialised as asked."""
+
+
+def init(arch: str = "auto", threads: int | None = None, debug: bool = False) -> str:
+    """Initialise Taichi once per process and return the arch name actually used.
+
+    Parameters
+    ----------
+    arch : {"auto", "cpu", "cuda", "vulkan"}
+        "auto" takes CUDA, then Vulkan, then the CPU, whichever starts first.
+    threads : int, optional
+        CPU worker threads (default: all cores). Results do not depend on it.
+    debug : bool
+        Taichi debug mode (bounds checks); slow.
+    """
+    import taichi as ti
+
+    if arch not in ARCH_CHOICES:
+        raise ValueError(f"unknown arch {arch!r}; choose one of {', '.join(ARCH_CHOICES)}")
+    if _STATE["arch"] is not None:
+        if arch not in ("auto", _STATE["arch"]):
+            raise RuntimeError_(
+                f"Taichi is already running on {_STATE['arch']}; cannot switch to {arch} "
+                "in the same process"
+            )
+        return _STATE["arch"]
+    kwargs = dict(default_fp=ti.f32, default_ip=ti.i32, debug=debug, log_level=ti.WARN,
+                  offline_cache=True)
+    if threads is not None:
+        kwargs["cpu_max_num_threads"] = int(threads)
+    os.environ.setdefault("TI_LOG_LEVEL", "warn")
+    candidates = {"auto": [ti.cuda, ti.vulkan, ti.cpu], "cpu": [ti.cpu], "cuda": [ti.cuda],
+                  "vulkan": [ti.vulkan]}[arch]
+    used = None
+    for cand in candidates:
+        try:
+            ti.init(arch=cand, **kwargs)
+        except Exception:  # noqa: BLE001 - a missing backend raises various errors
+            continue
+        used = ti.lang.impl.current_cfg().arch
+        if arch != "auto" and used != cand:
+            ti.reset()
+            used = None
+            continue
+        if arch == "auto" and used != cand and cand != ti.cpu:
+            # ti.init fell back to the CPU silently; try the next candidate explicitly.
+            ti.reset()
+            used = None
+            continue
+        break
+    if used is None:
+        raise RuntimeError_(f"Taichi backend {arch!r} is not available on this machine")
+    name = {ti.cuda: "cuda", ti.vulkan: "vulkan", ti.x64: "cpu", ti.arm64: "cpu"}.get(used, str(used))
+    _STATE["arch"] = name
+    _STATE["threads"] = threads
+    return name
+
+
+def current_arch() -> str | None:
+    """The arch Taichi runs on, or None before :func:`init`."""
+    return _STATE["arch"]
+
+
+def require_init() -> None:
+    """Initialise with defaults when an API user forgot to (CPU-friendly 'auto')."""
+    if _STATE["arch"] is None:
+        init()
