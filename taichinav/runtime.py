@@ -45,7 +45,6 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False) ->
                   offline_cache=True)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
-    os.environ.setdefault("TI_LOG_LEVEL", "warn")
     candidates = {"auto": [ti.cuda, ti.vulkan, ti.cpu], "cpu": [ti.cpu], "cuda": [ti.cuda],
                   "vulkan": [ti.vulkan]}[arch]
     used = None

@@ -1,0 +1,213 @@
+"""The wake on the device: velocity snapshots in Taichi fields, sampled in space and time.
+
+Sampling is bilinear (2D) or trilinear (3D) in space and linear in time; periodic in time when
+the wake is, and in z when the span is. A sample outside the grid (or outside the recorded time
+window of a non-periodic wake) is flagged, never clamped into a wrong velocity: the returned
+flag tells the caller, which decides (a swimmer leaves the field; a rollout is penalised).
+"""
+
+import taichi as ti
+
+OUT_NONE = 0
+OUT_SPACE = 1
+OUT_TIME = 2
+
+
+@ti.data_oriented
+class GridField:
+    """Velocity snapshots (nt, nx, ny[, nz]) of dim-vectors and an optional solid mask.
+
+    Geometry is compile-time (baked into the kernels that use this field): one GridField per
+    wake, its kernels compiled once.
+
+    Parameters
+    ----------
+    dim : 2 or 3
+    grid_shape : (nx, ny[, nz])
+    nt : number of snapshots
+    origin, spacing : per-axis first node and node spacing, D
+    t0, dt_snap : first snapshot time and snapshot interval, D/U
+    time_periodic, period : periodic wake and its period, D/U
+    span_periodic : z wraps with span nz * dz
+    dtype : ti.f32 or ti.f16 storage (arithmetic is always f32)
+    """
+
+    def __init__(self, dim, grid_shape, nt, origin, spacing, t0, dt_snap, time_periodic=False,
+                 period=0.0, span_periodic=False, dtype=ti.f32):
+        assert dim in (2, 3) and len(grid_shape) == dim
+        self.dim = dim
+        self.grid_shape = tuple(int(n) for n in grid_shape)
+        self.nt = int(nt)
+        self.origin = tuple(float(o) for o in origin)
+        self.spacing = tuple(float(h) for h in spacing)
+        self.inv_spacing = tuple(1.0 / h for h in self.spacing)
+        self.t0 = float(t0)
+        self.dt_snap = float(dt_snap) if nt > 1 else 1.0
+        self.time_periodic = bool(time_periodic) and nt > 1
+        self.period = float(period) if self.time_periodic else 0.0
+        # last interval (last snapshot -> first snapshot + period) may be shorter than dt_snap
+        self.wrap_gap = self.period - (self.nt - 1) * self.dt_snap if self.time_periodic else 0.0
+        self.span_periodic = bool(span_periodic) and dim == 3
+        self.span = self.grid_shape[2] * self.spacing[2] if self.span_periodic else 0.0
+        self.dtype = dtype
+        self.velocity = ti.Vector.field(dim, dtype=dtype, shape=(self.nt, *self.grid_shape))
+        self.solid = ti.field(ti.u8, shape=self.grid_shape)
+
+    def load(self, velocity, solid=None):
+        """Copy (nt, nx, ny[, nz], dim) velocity and (nx, ny[, nz]) solid arrays to the device."""
+        import numpy as np
+
+        np_dtype = np.float16 if self.dtype == ti.f16 else np.float32
+        self.velocity.from_numpy(np.ascontiguousarray(velocity, dtype=np_dtype))
+        if solid is None:
+            self.solid.fill(0)
+        else:
+            self.solid.from_numpy(np.ascontiguousarray(solid, dtype=np.uint8))
+
+    # ---- time -------------------------------------------------------------------------
+    @ti.func
+    def time_weights(self, t: ti.f32):
+        """(i0, i1, w, flag): snapshot indices bracketing t and the weight of i1."""
+        i0 = 0
+        i1 = 0
+        w = 0.0
+        flag = OUT_NONE
+        if ti.static(self.nt == 1):
+            pass
+        elif ti.static(self.time_periodic):
+            tau = t - self.t0
+            tau = tau - ti.floor(tau / self.period) * self.period
+            s = tau / self.dt_snap
+            i0 = ti.min(ti.cast(ti.floor(s), ti.i32), self.nt - 1)
+            if i0 >= self.nt - 1:
+                i0 = self.nt - 1
+                i1 = 0
+                w = (tau - (self.nt - 1) * self.dt_snap) / ti.static(max(self.wrap_gap, 1e-12))
+                w = ti.min(ti.max(w, 0.0), 1.0)
+            else:
+                i1 = i0 + 1
+                w = s - i0
+        else:
+            s = (t - self.t0) / self.dt_snap
+            if s < 0.0 or s > self.nt - 1:
+                flag = OUT_TIME
+            s = ti.min(ti.max(s, 0.0), ti.cast(self.nt - 1, ti.f32))
+            i0 = ti.min(ti.cast(ti.floor(s), ti.i32), self.nt - 2)
+            i1 = i0 + 1
+            w = s - i0
+        return i0, i1, w, flag
+
+    # ---- space ------------------------------------------------------------------------
+    @ti.func
+    def cell(self, p):
+        """(base index, fractional weights, flag) of the cell holding position p."""
+        base = ti.Vector([0] * self.dim, ti.i32)
+        frac = ti.Vector([0.0] * self.dim, ti.f32)
+        flag = OUT_NONE
+        for d in ti.static(range(self.dim)):
+            s = (p[d] - self.origin[d]) * self.inv_spacing[d]
+            n = self.grid_shape[d]
+            if ti.static(d == 2 and self.span_periodic):
+                s = s - ti.floor(s / n) * n
+                i = ti.min(ti.cast(ti.floor(s), ti.i32), n - 1)
+                base[d] = i
+                frac[d] = s - i
+            else:
+                if s < 0.0 or s > n - 1:
+                    flag = OUT_SPACE
+                s = ti.min(ti.max(s, 0.0), ti.cast(n - 1, ti.f32))
+                i = ti.min(ti.cast(ti.floor(s), ti.i32), n - 2)
+                base[d] = i
+                frac[d] = s - i
+        return base, frac, flag
+
+    @ti.func
+    def spatial(self, it: ti.i32, base, frac):
+        """Bi/trilinear interpolation of snapshot it (no bounds logic)."""
+        v = ti.Vector([0.0] * self.dim, ti.f32)
+        if ti.static(self.dim == 2):
+            i, j = base[0], base[1]
+            fx, fy = frac[0], frac[1]
+            v00 = ti.cast(self.velocity[it, i, j], ti.f32)
+            v10 = ti.cast(self.velocity[it, i + 1, j], ti.f32)
+            v01 = ti.cast(self.velocity[it, i, j + 1], ti.f32)
+            v11 = ti.cast(self.velocity[it, i + 1, j + 1], ti.f32)
+            v = (v00 * (1 - fx) + v10 * fx) * (1 - fy) + (v01 * (1 - fx) + v11 * fx) * fy
+        else:
+            i, j, k = base[0], base[1], base[2]
+            fx, fy, fz = frac[0], frac[1], frac[2]
+            k1 = k + 1
+            if ti.static(self.span_periodic):
+                if k1 >= self.grid_shape[2]:
+                    k1 = 0
+            c00 = (ti.cast(self.velocity[it, i, j, k], ti.f32) * (1 - fx)
+                   + ti.cast(self.velocity[it, i + 1, j, k], ti.f32) * fx)
+            c10 = (ti.cast(self.velocity[it, i, j + 1, k], ti.f32) * (1 - fx)
+                   + ti.cast(self.velocity[it, i + 1, j + 1, k], ti.f32) * fx)
+            c01 = (ti.cast(self.velocity[it, i, j, k1], ti.f32) * (1 - fx)
+                   + ti.cast(self.velocity[it, i + 1, j, k1], ti.f32) * fx)
+            c11 = (ti.cast(self.velocity[it, i, j + 1, k1], ti.f32) * (1 - fx)
+                   + ti.cast(self.velocity[it, i + 1, j + 1, k1], ti.f32) * fx)
+            v = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+        return v
+
+    @ti.func
+    def sample(self, p, t: ti.f32):
+        """Velocity at position p (D) and time t (D/U) and an out-of-field flag.
+
+        Returns (v, flag): v a dim-vector (U), flag 0 inside, 1 outside the grid, 2 outside
+        the recorded time window.
+        """
+        base, frac, fs = self.cell(p)
+        i0, i1, w, ft = self.time_weights(t)
+        v = self.spatial(i0, base, frac)
+        if ti.static(self.nt > 1):
+            v = v * (1.0 - w) + self.spatial(i1, base, frac) * w
+        flag = fs
+        if flag == OUT_NONE:
+            flag = ft
+        return v, flag
+
+    @ti.func
+    def in_body(self, p) -> ti.i32:
+        """1 if the node nearest p is solid (p assumed inside the grid)."""
+        idx = ti.Vector([0] * self.dim, ti.i32)
+        for d in ti.static(range(self.dim)):
+            s = (p[d] - self.origin[d]) * self.inv_spacing[d]
+            n = self.grid_shape[d]
+            i = ti.cast(ti.round(s), ti.i32)
+            if ti.static(d == 2 and self.span_periodic):
+                i = i % n
+            i = ti.min(ti.max(i, 0), n - 1)
+            idx[d] = i
+        return ti.cast(self.solid[idx], ti.i32)
+
+    @ti.func
+    def wrap(self, p):
+        """Map z into the periodic span [z0, z0 + Lz) (no-op otherwise)."""
+        if ti.static(self.span_periodic):
+            z = p[2] - self.origin[2]
+            p[2] = self.origin[2] + z - ti.floor(z / self.span) * self.span
+        return p
+
+    @ti.func
+    def separation(self, a, b):
+        """a - b with the minimum-image convention along a periodic span."""
+        e = a - b
+        if ti.static(self.span_periodic):
+            e[2] = e[2] - ti.round(e[2] / self.span) * self.span
+        return e
+
+    # ---- host probes (tests, diagnostics) ---------------------------------------------
+    @ti.kernel
+    def probe(self, pts: ti.types.ndarray(), times: ti.types.ndarray(),
+              out: ti.types.ndarray(), flags: ti.types.ndarray()):
+        """Sample at (n, dim) points and (n,) times into (n, dim) out and (n,) flags."""
+        for n in range(pts.shape[0]):
+            p = ti.Vector([0.0] * self.dim, ti.f32)
+            for d in ti.static(range(self.dim)):
+                p[d] = pts[n, d]
+            v, f = self.sample(p, times[n])
+            for d in ti.static(range(self.dim)):
+                out[n, d] = v[d]
+            flags[n] = f

@@ -1,0 +1,97 @@
+"""Hermite equilibrium and population reconstruction, per cell (``@ti.func``).
+
+Populations are built from Hermite coefficients up to the third order that the velocity set
+supports (Malaspinas 2015):
+
+    f_i = w_i [rho + c_i.j / c_s^2 + H2_i : A2 / (2 c_s^4) + sum_(a,b) H3_aab,i A3_ab / (2 c_s^6)]
+
+with H2 = c c - c_s^2 I and H3_aab = (c_a^2 - c_s^2) c_b. The equilibrium has A2 = rho u u and
+A3_ab = rho u_a^2 u_b. All lattice constants fold at compile time.
+"""
+
+
+import taichi as ti
+
+from .lattice import CS2, Lattice
+
+
+def make_reconstruct(lat: Lattice):
+    """Return ``reconstruct(rho, j, A2, A3) -> f``.
+
+    rho : scalar, j : (d,) momentum, A2 : (d, d) symmetric, A3 : (len(lat.third_order),)
+    returns (q,) populations, lattice units.
+    """
+    c, w, d, q = lat.c, lat.w, lat.d, lat.q
+    pairs = lat.third_order
+    npairs = len(pairs)
+
+    @ti.func
+    def reconstruct(rho, j, A2, A3):
+        f = ti.Vector.zero(ti.f32, q)
+        for i in ti.static(range(q)):
+            s1 = 0.0
+            s2 = 0.0
+            s3 = 0.0
+            for a in ti.static(range(d)):
+                if ti.static(c[i][a] != 0):
+                    s1 += ti.static(float(c[i][a])) * j[a]
+                s2 += ti.static(c[i][a] * c[i][a] - CS2) * A2[a, a]
+                for b in ti.static(range(a + 1, d)):
+                    if ti.static(c[i][a] * c[i][b] != 0):
+                        s2 += ti.static(2.0 * c[i][a] * c[i][b]) * A2[a, b]
+            for k in ti.static(range(npairs)):
+                a, b = ti.static(pairs[k])
+                if ti.static(c[i][b] != 0):
+                    s3 += ti.static((c[i][a] * c[i][a] - CS2) * c[i][b]) * A3[k]
+            f[i] = ti.static(w[i]) * (rho + 3.0 * s1 + 4.5 * s2 + 13.5 * s3)
+        return f
+
+    return reconstruct
+
+
+def make_equilibrium(lat: Lattice, third_order: bool = True):
+    """Return ``equilibrium(rho, u) -> f`` (q,) for density rho and velocity u (d,)."""
+    d = lat.d
+    pairs = lat.third_order
+    npairs = len(pairs)
+    reconstruct = make_reconstruct(lat)
+
+    @ti.func
+    def equilibrium(rho, u):
+        A2 = ti.Matrix.zero(ti.f32, d, d)
+        for a in ti.static(range(d)):
+            for b in ti.static(range(d)):
+                A2[a, b] = rho * u[a] * u[b]
+        A3 = ti.Vector.zero(ti.f32, npairs)
+        if ti.static(third_order):
+            for k in ti.static(range(npairs)):
+                a, b = ti.static(pairs[k])
+                A3[k] = rho * u[a] * u[a] * u[b]
+        return reconstruct(rho, rho * u, A2, A3)
+
+    return equilibrium
+
+
+def make_moments(lat: Lattice):
+    """Return ``moments(f) -> (rho, u, Pi)``: density, velocity (d,), sum_i f_i c_i c_i (d, d)."""
+    c, d, q = lat.c, lat.d, lat.q
+
+    @ti.func
+    def moments(f):
+        rho = 0.0
+        j = ti.Vector.zero(ti.f32, d)
+        P = ti.Matrix.zero(ti.f32, d, d)
+        for i in ti.static(range(q)):
+            rho += f[i]
+            for a in ti.static(range(d)):
+                if ti.static(c[i][a] != 0):
+                    j[a] += ti.static(float(c[i][a])) * f[i]
+                    for b in ti.static(range(a, d)):
+                        if ti.static(c[i][a] * c[i][b] != 0):
+                            P[a, b] += ti.static(float(c[i][a] * c[i][b])) * f[i]
+        for a in ti.static(range(d)):
+            for b in ti.static(range(a + 1, d)):
+                P[b, a] = P[a, b]
+        return rho, j / rho, P
+
+    return moments

@@ -1,0 +1,339 @@
+"""The lattice-Boltzmann stepper: fused pull-streaming + collision on one cell per thread.
+
+:class:`SolverConfig` fixes everything that shapes the compiled code (lattice, collision,
+boundary kinds, grid size); :class:`LBMSolver` builds the fields and kernels once for it.
+Buffers always hold post-collision populations; one step gathers them from the neighbours
+(applying the boundary rules where a link leaves the fluid), collides and writes the other
+buffer. Lattice units throughout (cell 1, step 1, rho0 = 1).
+
+Boundaries
+----------
+x : ``"inflow"`` (column 0 is an equilibrium velocity inlet at the density of its neighbour;
+    the last column extrapolates the incoming populations, zero gradient, behind a sponge of
+    rising viscosity) or ``"periodic"``.
+y : ``"slip"`` (specular reflection, half-way), ``"noslip"`` (half-way bounce-back) or
+    ``"periodic"``.
+z : periodic (3D).
+Cylinder (optional): axis along z, Bouzidi interpolated bounce-back, force by momentum exchange.
+"""
+
+
+from dataclasses import dataclass
+
+import numpy as np
+import taichi as ti
+
+from .boundary import bouzidi, circle_link_fraction
+from .collision import Collision, make_collision
+from .equilibrium import make_equilibrium, make_moments
+from .lattice import get_lattice
+
+FLUID, SOLID, EDGE, INLET = 0, 1, 2, 3
+X_KINDS = ("inflow", "periodic")
+Y_KINDS = ("slip", "noslip", "periodic")
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Compile-time configuration (lattice units unless said otherwise).
+
+    shape : (nx, ny) or (nx, ny, nz) cells.
+    lattice : "D2Q9" or "D3Q19".
+    collision : "rr" or "bgk".
+    x_boundary, y_boundary : see module docstring.
+    cylinder : (cx, cy, radius) in lattice coordinates (node i sits at i), or None.
+    sponge_start : first column of the outlet sponge (inflow only); -1 for none.
+    body_force : constant force density (d,) driving the flow (e.g. a Poiseuille channel).
+    force_batch : most steps one :meth:`LBMSolver.advance` call may run.
+    """
+
+    shape: tuple
+    lattice: str = "D2Q9"
+    collision: str = "rr"
+    x_boundary: str = "inflow"
+    y_boundary: str = "slip"
+    cylinder: "tuple | None" = None
+    sponge_start: int = -1
+    body_force: "tuple | None" = None
+    force_batch: int = 64
+
+    def __post_init__(self):
+        lat = get_lattice(self.lattice)
+        if len(self.shape) != lat.d:
+            raise ValueError(f"shape {self.shape} does not match lattice {lat.name}")
+        if self.x_boundary not in X_KINDS:
+            raise ValueError(f"unknown x boundary {self.x_boundary!r}; choose one of {X_KINDS}")
+        if self.y_boundary not in Y_KINDS:
+            raise ValueError(f"unknown y boundary {self.y_boundary!r}; choose one of {Y_KINDS}")
+        Collision.parse(self.collision)
+
+
+@ti.data_oriented
+class LBMSolver:
+    """Fields and compiled kernels for one :class:`SolverConfig`.
+
+    Runtime parameters (no recompilation): ``tau`` (bulk relaxation time), ``tau_sponge``
+    (at the outlet end of the sponge), ``u_inlet`` (lattice inlet velocity along +x).
+    """
+
+    def __init__(self, cfg: SolverConfig):
+        self.cfg = cfg
+        lat = self.lat = get_lattice(cfg.lattice)
+        self.d, self.q = lat.d, lat.q
+        self._c, self._opp, self._mir = lat.c, lat.opp, lat.mirror(1)
+        self._has_cyl = cfg.cylinder is not None
+        self._has_force = cfg.body_force is not None
+        self._sponge = cfg.x_boundary == "inflow" and cfg.sponge_start >= 0
+        self._xper = cfg.x_boundary == "periodic"
+        self._yper = cfg.y_boundary == "periodic"
+        self._inflow = cfg.x_boundary == "inflow"
+        self._slip = cfg.y_boundary == "slip"
+        self.shape = tuple(int(s) for s in cfg.shape)
+        self.f = [ti.Vector.field(self.q, ti.f32) for _ in range(2)]
+        # array of structures, cells in row-major order
+        for fb in self.f:
+            ti.root.dense(ti.ijk if self.d == 3 else ti.ij, self.shape).place(fb)
+        self.flag = ti.field(ti.u8, shape=self.shape)
+        self.vel = ti.Vector.field(self.d, ti.f32, shape=self.shape)
+        self.force_hist = ti.Vector.field(self.d, ti.f32, shape=max(int(cfg.force_batch), 1))
+        self.stats = ti.field(ti.f32, shape=3)  # n_bad, max |u|, total mass
+        self.params = ti.field(ti.f32, shape=3)  # omega, omega_sponge, u_inlet
+        self.cur = 0
+        self.steps_done = 0
+        self._collide = make_collision(lat, cfg.collision)
+        self._equilibrium = make_equilibrium(lat)
+        self._moments = make_moments(lat)
+        self.set_params(tau=0.6, u_inlet=0.0)
+        self._build_flags()
+
+    # ----------------------------------------------------------------- host API
+    def set_params(self, tau: float, u_inlet: float, tau_sponge: float | None = None) -> None:
+        if not tau > 0.5:
+            raise ValueError(f"relaxation time tau must exceed 0.5, got {tau}")
+        ts = max(tau, 1.0) if tau_sponge is None else tau_sponge
+        self.tau, self.u_inlet, self.tau_sponge = float(tau), float(u_inlet), float(ts)
+        self.params.from_numpy(np.array([1.0 / tau, 1.0 / ts, u_inlet], dtype=np.float32))
+
+    def _build_flags(self) -> None:
+        cfg = self.cfg
+        nx, ny = self.shape[0], self.shape[1]
+        ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+        solid = np.zeros((nx, ny), dtype=bool)
+        if cfg.cylinder is not None:
+            cx, cy, r = cfg.cylinder
+            solid = (ii - cx) ** 2 + (jj - cy) ** 2 < r * r
+        flag = np.full((nx, ny), FLUID, dtype=np.uint8)
+        # any fluid cell with a solid neighbour (2D footprint; the cylinder is z-invariant)
+        near = np.zeros_like(solid)
+        for c in self.lat.c:
+            near |= np.roll(np.roll(solid, -c[0], 0), -c[1], 1)
+        flag[near & ~solid] = EDGE
+        if cfg.x_boundary != "periodic":
+            flag[-1, :] = EDGE
+        if cfg.y_boundary != "periodic":
+            flag[:, 0] = EDGE
+            flag[:, -1] = EDGE
+        if cfg.x_boundary == "inflow":
+            flag[0, :] = INLET
+        flag[solid] = SOLID
+        self.solid2d = solid.astype(np.uint8)
+        if self.d == 3:
+            flag = np.repeat(flag[:, :, None], self.shape[2], axis=2)
+        self.flag.from_numpy(flag)
+
+    def solid_mask(self) -> np.ndarray:
+        """(nx, ny[, nz]) uint8, 1 inside the body."""
+        if self.d == 3:
+            return np.repeat(self.solid2d[:, :, None], self.shape[2], axis=2)
+        return self.solid2d.copy()
+
+    def initialize(self, velocity: np.ndarray, density: np.ndarray | None = None) -> None:
+        """Set equilibrium populations from (nx, ny[, nz], d) velocity (lattice units)."""
+        v = np.ascontiguousarray(velocity, dtype=np.float32)
+        if v.shape != (*self.shape, self.d):
+            raise ValueError(f"velocity has shape {v.shape}, expected {(*self.shape, self.d)}")
+        self.vel.from_numpy(v)
+        rho = np.ones(self.shape, dtype=np.float32) if density is None else density
+        self._rho_tmp = ti.field(ti.f32, shape=self.shape)
+        self._rho_tmp.from_numpy(np.ascontiguousarray(rho, dtype=np.float32))
+        self._init_eq(self.f[0], self._rho_tmp)
+        self._init_eq(self.f[1], self._rho_tmp)
+        self.cur = 0
+        self.steps_done = 0
+
+    def advance(self, nsteps: int) -> np.ndarray:
+        """Run nsteps (<= force_batch); return the force on the body per step, (nsteps, d)."""
+        if nsteps > self.force_hist.shape[0]:
+            raise ValueError(f"advance({nsteps}) exceeds force_batch={self.force_hist.shape[0]}")
+        self.force_hist.fill(0.0)
+        for s in range(nsteps):
+            self._step(self.f[self.cur], self.f[1 - self.cur], s)
+            self.cur = 1 - self.cur
+        self.steps_done += nsteps
+        return self.force_hist.to_numpy()[:nsteps].astype(np.float64)
+
+    def velocity(self) -> np.ndarray:
+        """(nx, ny[, nz], d) float32 velocity, zero inside the body, lattice units."""
+        self._macro(self.f[self.cur])
+        return self.vel.to_numpy()
+
+    def populations(self) -> np.ndarray:
+        """(nx, ny[, nz], q) float32 post-collision populations (for checkpoints)."""
+        return self.f[self.cur].to_numpy()
+
+    def load_populations(self, f: np.ndarray, steps_done: int = 0) -> None:
+        f = np.ascontiguousarray(f, dtype=np.float32)
+        if f.shape != (*self.shape, self.q):
+            raise ValueError(f"populations have shape {f.shape}, expected {(*self.shape, self.q)}")
+        self.f[0].from_numpy(f)
+        self.f[1].from_numpy(f)
+        self.cur = 0
+        self.steps_done = int(steps_done)
+
+    def health(self) -> tuple[int, float, float]:
+        """(number of non-finite or negative-density cells, max |u|, total mass)."""
+        self._health(self.f[self.cur])
+        s = self.stats.to_numpy()
+        return int(s[0]), float(s[1]), float(s[2])
+
+    # ------------------------------------------------------------------ kernels
+    @ti.func
+    def _wrap(self, s):
+        """Periodic wrap of a neighbour index on the periodic axes."""
+        if ti.static(self.d == 3):
+            if s[2] < 0:
+                s[2] += self.shape[2]
+            elif s[2] >= self.shape[2]:
+                s[2] -= self.shape[2]
+        if ti.static(self._xper):
+            if s[0] < 0:
+                s[0] += self.shape[0]
+            elif s[0] >= self.shape[0]:
+                s[0] -= self.shape[0]
+        if ti.static(self._yper):
+            if s[1] < 0:
+                s[1] += self.shape[1]
+            elif s[1] >= self.shape[1]:
+                s[1] -= self.shape[1]
+        return s
+
+    @ti.func
+    def _gather_edge(self, src: ti.template(), I, slot):
+        """Incoming populations at a boundary-adjacent fluid cell; adds the body force."""
+        c, opp, mir = ti.static(self._c, self._opp, self._mir)
+        nx, ny = ti.static(self.shape[0], self.shape[1])
+        f = ti.Vector.zero(ti.f32, self.q)
+        force = ti.Vector.zero(ti.f32, self.d)
+        for q in ti.static(range(self.q)):
+            cq = ti.Vector(ti.static(list(c[q])), dt=ti.i32)
+            s = self._wrap(I - cq)
+            if ti.static(self._inflow):
+                s[0] = ti.min(ti.max(s[0], 0), nx - 1)  # outlet: zero-gradient extrapolation
+            val = 0.0
+            if s[1] < 0 or s[1] > ny - 1:
+                if ti.static(self._slip):
+                    s[1] = I[1]
+                    val = src[s][mir[q]]
+                else:
+                    val = src[I][opp[q]]
+            elif self.flag[s] == SOLID:
+                if ti.static(self._has_cyl and (c[q][0] != 0 or c[q][1] != 0)):
+                    cx, cy, r = ti.static(self.cfg.cylinder)
+                    frac = circle_link_fraction(ti.cast(I[0], ti.f32) - cx,
+                                                ti.cast(I[1], ti.f32) - cy,
+                                                ti.static(float(-c[q][0])),
+                                                ti.static(float(-c[q][1])), r)
+                    nb = self._wrap(I + cq)
+                    has_next = 0
+                    f_next = 0.0
+                    if self.flag[nb] != SOLID:
+                        has_next = 1
+                        f_next = src[nb][opp[q]]
+                    f_out = src[I][opp[q]]
+                    val = bouzidi(frac, f_out, f_next, src[I][q], has_next)
+                    for a in ti.static(range(self.d)):
+                        if ti.static(c[q][a] != 0):
+                            force[a] += ti.static(float(-c[q][a])) * (f_out + val)
+            else:
+                val = src[s][q]
+            f[q] = val
+        if ti.static(self._has_cyl):
+            self.force_hist[slot] += force
+        return f
+
+    @ti.func
+    def _omega(self, I):
+        om = self.params[0]
+        if ti.static(self._sponge):
+            i0 = ti.static(self.cfg.sponge_start)
+            span = ti.static(float(max(self.shape[0] - 1 - self.cfg.sponge_start, 1)))
+            if I[0] > i0:
+                s = ti.min((I[0] - i0) / span, 1.0)
+                tau = 1.0 / self.params[0]
+                tau_s = 1.0 / self.params[1]
+                om = 1.0 / (tau + (tau_s - tau) * s * s)
+        return om
+
+    @ti.kernel
+    def _step(self, src: ti.template(), dst: ti.template(), slot: ti.i32):
+        c = ti.static(self._c)
+        for I in ti.grouped(self.flag):
+            fl = self.flag[I]
+            if fl == SOLID:
+                dst[I] = src[I]
+            elif fl == INLET:
+                ex = ti.Vector.unit(self.d, 0, dt=ti.i32)
+                rho_n = src[I + ex].sum()
+                u = ti.Vector.zero(ti.f32, self.d)
+                u[0] = self.params[2]
+                dst[I] = self._equilibrium(rho_n, u)
+            else:
+                f = ti.Vector.zero(ti.f32, self.q)
+                if fl == FLUID:
+                    for q in ti.static(range(self.q)):
+                        cq = ti.Vector(ti.static(list(c[q])), dt=ti.i32)
+                        f[q] = src[self._wrap(I - cq)][q]
+                else:
+                    f = self._gather_edge(src, I, slot)
+                fpost, rho, u = self._collide(f, self._omega(I))
+                if ti.static(self._has_force):
+                    g = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
+                    fpost += self._equilibrium(rho, u + g / rho) - self._equilibrium(rho, u)
+                dst[I] = fpost
+
+    @ti.kernel
+    def _init_eq(self, dst: ti.template(), rho: ti.template()):
+        for I in ti.grouped(self.flag):
+            dst[I] = self._equilibrium(rho[I], self.vel[I])
+
+    @ti.kernel
+    def _macro(self, src: ti.template()):
+        for I in ti.grouped(self.flag):
+            u = ti.Vector.zero(ti.f32, self.d)
+            if self.flag[I] != SOLID:
+                rho, uu, P = self._moments(src[I])
+                u = uu
+                if ti.static(self._has_force):
+                    g = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
+                    u += 0.5 * g / rho
+            self.vel[I] = u
+
+    @ti.kernel
+    def _health(self, src: ti.template()):
+        self.stats[0] = 0.0
+        self.stats[1] = 0.0
+        self.stats[2] = 0.0
+        for I in ti.grouped(self.flag):
+            if self.flag[I] != SOLID:
+                rho = src[I].sum()
+                bad = not (rho > 0.0 and rho < 1e6)  # catches NaN too
+                umax = 0.0
+                if not bad:
+                    rho2, u, P = self._moments(src[I])
+                    umax = u.norm()
+                    bad = not (umax < 1e3)
+                if bad:
+                    self.stats[0] += 1.0
+                else:
+                    ti.atomic_max(self.stats[1], umax)
+                    self.stats[2] += rho

@@ -1,0 +1,96 @@
+"""MPPI (model-predictive path integral) shooting for the whole swarm, as Taichi functions.
+
+Per swimmer i and sample k, a perturbed copy of the nominal control sequence is rolled out
+through the same wake and integrator as the plant, and scored with the paper's cost
+
+    S_k = sum_h (e_h^T Q e_h + u_h^T R u_h) dt,    e_h = x_h - x_target,   |u_i| <= eta_i.
+
+The nominal sequence lives in an *unclipped* space v; the rollouts apply u = clip(v, -eta, eta).
+Averaging unclipped samples lets the nominal sit at or beyond a bound, so the applied control
+reaches the bound exactly (the optimum here is often bang-bang); averaging clipped samples
+would pull it inward. The nominal is held within one noise standard deviation of the bounds
+to stop wind-up. Sample 0 is the nominal itself, so the current plan is always scored.
+"""
+
+import taichi as ti
+
+from . import integrate, rng
+
+
+@ti.func
+def perturbed(sw: ti.template(), i: ti.i32, k: ti.i32, h: ti.i32, kk: ti.u32):
+    """Unclipped control v of sample k at horizon step h (sample 0: the nominal)."""
+    v = sw.nominal[i, h]
+    if k > 0:
+        n01 = rng.normal2(kk, 2 * h)
+        noise = ti.Vector([0.0] * sw.dim, ti.f32)
+        noise[0] = n01[0]
+        noise[1] = n01[1]
+        if ti.static(sw.dim == 3):
+            n2 = rng.normal2(kk, 2 * h + 1)
+            noise[2] = n2[0]
+        v = v + sw.noise_std[None] * noise
+    return v
+
+
+@ti.func
+def clip(v, bound):
+    return ti.min(ti.max(v, -bound), bound)
+
+
+@ti.func
+def rollout_cost(sw: ti.template(), i: ti.i32, k: ti.i32, step: ti.i32, seed: ti.u32) -> ti.f32:
+    """Cost S_k of sample k for swimmer i at control step `step`."""
+    p = sw.position[i]
+    goal = sw.target[i]
+    t = sw.release_time[i] + step * sw.dt
+    kk = rng.key(seed, sw.scenario_id[i], step, k)
+    q = sw.q_diag[None]
+    r = sw.r_diag[None]
+    eta = sw.bounds[None]
+    s = 0.0
+    for h in range(sw.horizon):
+        u = clip(perturbed(sw, i, k, h, kk), eta)
+        p, flag = integrate.step(sw.field, p, t, u, sw.dt, sw.rollout_method)
+        t += sw.dt
+        if flag != 0 or sw.field.in_body(p) != 0:
+            # leaving the field or hitting the body ends the plan: charge every remaining step
+            s += sw.penalty[None] * (sw.horizon - h)
+            break
+        e = sw.field.separation(p, goal)
+        s += ((q * e * e).sum() + (r * u * u).sum()) * sw.dt
+    return s
+
+
+@ti.func
+def update_nominal(sw: ti.template(), i: ti.i32, step: ti.i32, seed: ti.u32):
+    """Softmin-weighted mean of the samples -> new nominal sequence of swimmer i."""
+    smin = sw.costs[i, 0]
+    ssum = 0.0
+    for k in range(sw.samples):
+        c = sw.costs[i, k]
+        smin = ti.min(smin, c)
+        ssum += c
+    # temperature is relative to the spread of this swimmer's costs, so one setting works
+    # whether the swimmer is 5 D or 0.5 D from its target
+    lam = sw.temperature[None] * (ssum / sw.samples - smin) + 1e-20
+    for h in range(sw.horizon):
+        sw.accum[i, h] = ti.Vector([0.0] * sw.dim, ti.f32)
+    wsum = 0.0
+    for k in range(sw.samples):
+        w = ti.exp(-(sw.costs[i, k] - smin) / lam)
+        if w > 1e-12:
+            wsum += w
+            kk = rng.key(seed, sw.scenario_id[i], step, k)
+            for h in range(sw.horizon):
+                sw.accum[i, h] += w * perturbed(sw, i, k, h, kk)
+    limit = sw.bounds[None] + sw.noise_std[None]
+    for h in range(sw.horizon):
+        sw.nominal[i, h] = clip(sw.accum[i, h] / wsum, limit)
+
+
+@ti.func
+def shift_nominal(sw: ti.template(), i: ti.i32):
+    """Warm start: drop the applied control, repeat the last one."""
+    for h in range(sw.horizon - 1):
+        sw.nominal[i, h] = sw.nominal[i, h + 1]

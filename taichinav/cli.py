@@ -1,0 +1,187 @@
+"""Command-line interface: `taichinav run|summary|wake ...`.
+
+Bad input (config, wake file, results file, flags) prints one sentence and exits with 2,
+without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import __version__
+
+
+def _cmd_run(args) -> int:
+    from . import analysis, config
+    from .navigate import run_experiment
+    from .results import read_results
+
+    cfg = config.load(args.config) if args.config else config.ExperimentConfig(
+        name="default", run=config.RunConfig(output="results/default.h5")).validate()
+    if args.seed is not None:
+        cfg = cfg.replace(run={"seed": args.seed})
+    out = Path(args.out or cfg.run.output)
+    logger = None
+    if args.rerun is not None:
+        from .rerun_log import LiveLogger
+
+        logger = LiveLogger(cfg, target=args.rerun)
+    path = run_experiment(cfg, out, resume=args.resume, progress=not args.quiet,
+                          arch=args.arch, logger=logger)
+    if logger is not None:
+        logger.close()
+    print(analysis.format_summary(read_results(path), title=f"{cfg.name}: {path}"))
+    return 0
+
+
+def _cmd_summary(args) -> int:
+    from . import analysis
+    from .results import read_results
+
+    res = read_results(args.results)
+    print(analysis.format_summary(res, title=str(args.results)))
+    return 0
+
+
+def _cmd_wake_info(args) -> int:
+    from .wakefile import read_wake
+
+    w = read_wake(args.file, load_velocity=False)
+    print(f"{args.file}: {w.dim}D wake, Re = {w.reynolds:g}")
+    for lab, a in zip("xyz", w.axes):
+        print(f"  {lab}: {len(a)} nodes in [{a[0]:.4g}, {a[-1]:.4g}], spacing {a[1] - a[0]:.4g} D")
+    print(f"  t: {len(w.t)} snapshots in [{w.t[0]:.4g}, {w.t[-1]:.4g}], interval {w.dt:.4g} D/U")
+    print(f"  velocity: {w.velocity.dtype}, shape {tuple(w.velocity.shape)}")
+    print(f"  time periodic: {w.time_periodic}" + (f" (period {w.period:.5g} D/U)"
+                                                    if w.time_periodic else ""))
+    if w.dim == 3:
+        print(f"  span periodic: {w.span_periodic}")
+    print(f"  solid mask: {'yes, %d solid nodes' % int(w.solid.sum()) if w.solid is not None else 'no'}")
+    print(f"  source: {w.source}")
+    try:
+        from .wakediag import wake_diagnostics
+    except ImportError:
+        return 0
+    full = read_wake(args.file, load_velocity=w.dim == 2 or args.full)
+    diag = wake_diagnostics(full)
+    for k, v in diag.items():
+        print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
+    return 0
+
+
+def _cmd_wake_analytic(args) -> int:
+    from . import analytic
+    from .wakefile import write_wake
+
+    wake = analytic.build(args.name)
+    write_wake(args.out, wake)
+    print(f"wrote {args.out}: {wake.source}")
+    return 0
+
+
+def _cmd_wake_import(args) -> int:
+    from .wakeimport import ImportMapping, import_wake
+
+    m = ImportMapping(x=args.x, y=args.y, z=args.z, t=args.t, u=args.u, v=args.v, w=args.w,
+                      velocity=args.velocity, solid=args.solid, layout=args.layout or "",
+                      length_scale=args.length_scale, velocity_scale=args.velocity_scale)
+    if args.velocity:
+        m.u = m.v = None
+    p = import_wake(args.source, args.out, m, reynolds=args.re,
+                    time_periodic=args.period is not None, period=args.period,
+                    span_periodic=args.span_periodic, dtype=args.dtype)
+    print(f"wrote {p}")
+    return 0
+
+
+def _cmd_wake_generate(args) -> int:
+    from . import wakegen
+
+    return wakegen.run_generate(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="taichinav", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"taichinav {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="navigate the scenarios of an experiment config")
+    r.add_argument("config", nargs="?", help="experiment TOML (default: the built-in wake "
+                   "crossing in the default 2D wake)")
+    r.add_argument("--out", help="results file (default: the config's run.output)")
+    r.add_argument("--resume", action="store_true", help="finish an interrupted results file")
+    r.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"])
+    r.add_argument("--seed", type=int, help="override run.seed")
+    r.add_argument("--rerun", nargs="?", const="spawn", default=None, metavar="FILE.rrd",
+                   help="log to Rerun while running: a .rrd file, or spawn a viewer")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+
+    s = sub.add_parser("summary", help="success fraction and N_T statistics of a results file")
+    s.add_argument("results")
+    s.set_defaults(func=_cmd_summary)
+
+    w = sub.add_parser("wake", help="wake files: info, generate, import, analytic")
+    wsub = w.add_subparsers(dest="wake_command", required=True)
+    wi = wsub.add_parser("info", help="describe and validate a wake file")
+    wi.add_argument("file")
+    wi.add_argument("--full", action="store_true", help="load 3D velocity for diagnostics")
+    wi.set_defaults(func=_cmd_wake_info)
+    wa = wsub.add_parser("analytic", help="write an analytic wake file")
+    wa.add_argument("name", choices=["uniform", "rotation", "double_gyre", "abc", "karman",
+                                     "karman3d"])
+    wa.add_argument("--out", required=True)
+    wa.set_defaults(func=_cmd_wake_analytic)
+    wm = wsub.add_parser("import", help="turn a user's DNS (HDF5 or .npz) into a wake file")
+    wm.add_argument("source")
+    wm.add_argument("--out", required=True)
+    wm.add_argument("--re", type=float, required=True, help="Reynolds number")
+    for name in ("x", "y", "t"):
+        wm.add_argument(f"--{name}", default=name, help=f"array holding {name} (default {name})")
+    wm.add_argument("--z", default=None, help="array holding z (3D)")
+    wm.add_argument("--u", default="u")
+    wm.add_argument("--v", default="v")
+    wm.add_argument("--w", default=None, help="array holding w (3D)")
+    wm.add_argument("--velocity", default=None, help="one array (..., dim) instead of u, v, w")
+    wm.add_argument("--solid", default=None, help="array holding the solid mask")
+    wm.add_argument("--layout", default=None, help="axis order of the arrays, e.g. txy, tzyx")
+    wm.add_argument("--period", type=float, default=None, help="mark time periodic")
+    wm.add_argument("--span-periodic", action="store_true")
+    wm.add_argument("--length-scale", type=float, default=1.0, help="input length unit in D")
+    wm.add_argument("--velocity-scale", type=float, default=1.0, help="input speed unit in U")
+    wm.add_argument("--dtype", default="float32", choices=["float32", "float16"])
+    wm.set_defaults(func=_cmd_wake_import)
+    try:
+        from . import wakegen
+    except ImportError:
+        wakegen = None
+    if wakegen is not None:
+        wg = wsub.add_parser("generate", help="make a cylinder wake with the LBM solver")
+        wakegen.add_generate_arguments(wg)
+        wg.set_defaults(func=_cmd_wake_generate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .config import ConfigError
+    from .navigate import RunError
+    from .results import ResultsFormatError
+    from .wakefile import WakeFormatError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, WakeFormatError, ResultsFormatError, RunError, ValueError,
+            FileNotFoundError) as e:
+        print(f"taichinav: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("taichinav: interrupted; finished batches are kept (use --resume)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

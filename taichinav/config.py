@@ -1,0 +1,285 @@
+"""Experiment configuration: frozen dataclasses read from TOML, with one-sentence errors.
+
+Sections: [wake], [swimmer], [controller], [scenarios], [run]. Every key has a default taken
+from the paper (Q = I, R = diag(0.1, 10, 0.1), eta = (0.9, 0.2, 0.5), H = 10, dt = 0.05,
+success radius D/3). Unknown sections or keys are refused, so a typo never falls through.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+
+class ConfigError(ValueError):
+    """An experiment config is malformed (one sentence naming the key and the problem)."""
+
+
+@dataclass(frozen=True)
+class WakeConfig:
+    """Where the wake comes from.
+
+    source: "default" (the cached default LBM wake of `dim`, generated on first use),
+    "analytic" (an analytic wake named by `analytic`, written to a wake file first), or
+    "file" (the wake file at `path`).
+    """
+
+    source: str = "default"
+    dim: int = 2
+    reynolds: float = 300.0
+    path: str = ""
+    analytic: str = "karman"
+    dtype: str = "float32"  # device storage: float32 or float16
+
+    def validate(self):
+        _choice("wake.source", self.source, ("default", "analytic", "file"))
+        _choice("wake.dim", self.dim, (2, 3))
+        _choice("wake.dtype", self.dtype, ("float32", "float16"))
+        if self.source == "file" and not self.path:
+            raise ConfigError("wake.path must name a wake file when wake.source = 'file'")
+
+
+@dataclass(frozen=True)
+class SwimmerConfig:
+    dt: float = 0.05
+    integrator: str = "rk4"
+    max_time: float = 40.0  # D/U; a swimmer still active then has timed out
+    success_radius: float = 1.0 / 3.0  # D
+    save_every: int = 10  # trajectory decimation, in plant steps
+
+    def validate(self):
+        _positive("swimmer.dt", self.dt)
+        _positive("swimmer.max_time", self.max_time)
+        _positive("swimmer.success_radius", self.success_radius)
+        _choice("swimmer.integrator", self.integrator, ("euler", "rk2", "rk4"))
+        if int(self.save_every) < 1:
+            raise ConfigError("swimmer.save_every must be a positive integer")
+
+    @property
+    def max_steps(self) -> int:
+        return int(round(self.max_time / self.dt))
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """MPC settings. Q, R, bounds are per axis (x, y, z); 2D uses the first two."""
+
+    kind: str = "mppi"  # mppi | gradient | none (passive drifters)
+    horizon: int = 10  # steps of dt: T_H = horizon * dt
+    samples: int = 256  # MPPI K
+    temperature: float = 0.05  # relative to each swimmer's cost spread (mean - min)
+    noise_scale: float = 0.5  # sampling std as a fraction of the bound, per axis
+    q: tuple = (1.0, 1.0, 1.0)
+    r: tuple = (0.1, 10.0, 0.1)
+    bounds: tuple = (0.9, 0.2, 0.5)
+    rollout_integrator: str = "rk4"
+    penalty: float = 1000.0  # cost per remaining horizon step of a rollout that leaves/hits
+    iterations: int = 30  # gradient MPC: projected-gradient iterations per control step
+    learning_rate: float = 0.0  # gradient MPC: 0 = automatic step from the bounds
+
+    def validate(self):
+        _choice("controller.kind", self.kind, ("mppi", "gradient", "none"))
+        _choice("controller.rollout_integrator", self.rollout_integrator,
+                ("euler", "rk2", "rk4"))
+        if int(self.horizon) < 1:
+            raise ConfigError("controller.horizon must be at least 1 step")
+        if int(self.samples) < 2:
+            raise ConfigError("controller.samples must be at least 2")
+        _positive("controller.temperature", self.temperature)
+        _positive("controller.noise_scale", self.noise_scale)
+        for name in ("q", "r", "bounds"):
+            v = getattr(self, name)
+            if len(v) != 3:
+                raise ConfigError(f"controller.{name} needs 3 values (x, y, z), got {len(v)}")
+            if any(float(a) < 0 for a in v):
+                raise ConfigError(f"controller.{name} must be non-negative, got {list(v)}")
+        if any(float(a) <= 0 for a in self.bounds):
+            raise ConfigError(f"controller.bounds must be positive, got {list(self.bounds)}")
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Start/target pairs.
+
+    kind "wake_crossing": `count` pairs, start y in start_y, target y in target_y, both x in
+    x_range, start and target on one z plane drawn from z_range (3D); each pair released at
+    `phases` shedding phases spread over one period (group = phase index).
+    kind "list": explicit `starts` and `targets` (lists of points), released at each phase.
+    """
+
+    kind: str = "wake_crossing"
+    count: int = 60
+    phases: int = 5
+    seed: int = 1
+    x_range: tuple = (1.5, 8.0)
+    start_y: tuple = (-3.0, -0.5)
+    target_y: tuple = (0.3, 2.5)
+    z_range: tuple = (0.0, 2.0)
+    release_offset: float = 0.0  # D/U after the wake's first snapshot
+    starts: tuple = ()
+    targets: tuple = ()
+
+    def validate(self):
+        _choice("scenarios.kind", self.kind, ("wake_crossing", "list"))
+        if int(self.phases) < 1:
+            raise ConfigError("scenarios.phases must be at least 1")
+        if self.kind == "wake_crossing" and int(self.count) < 1:
+            raise ConfigError("scenarios.count must be at least 1")
+        for name in ("x_range", "start_y", "target_y", "z_range"):
+            v = getattr(self, name)
+            if len(v) != 2 or float(v[0]) > float(v[1]):
+                raise ConfigError(f"scenarios.{name} must be [low, high], got {list(v)}")
+        if self.kind == "list":
+            if not self.starts or len(self.starts) != len(self.targets):
+                raise ConfigError("scenarios.starts and scenarios.targets must be non-empty "
+                                  "lists of the same length")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    seed: int = 0
+    batch_size: int = 4096
+    output: str = "results/run.h5"
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    name: str = "experiment"
+    wake: WakeConfig = field(default_factory=WakeConfig)
+    swimmer: SwimmerConfig = field(default_factory=SwimmerConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    scenarios: ScenarioConfig = field(default_factory=ScenarioConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def validate(self) -> "ExperimentConfig":
+        for sec in (self.wake, self.swimmer, self.controller, self.scenarios):
+            sec.validate()
+        if int(self.run.batch_size) < 1:
+            raise ConfigError("run.batch_size must be at least 1")
+        return self
+
+    def replace(self, **sections) -> "ExperimentConfig":
+        """Copy with some keys changed: replace(controller={"horizon": 20})."""
+        kw = {}
+        for sec, changes in sections.items():
+            if not isinstance(changes, dict):
+                kw[sec] = changes
+                continue
+            kw[sec] = dataclasses.replace(getattr(self, sec), **_coerce_section(
+                sec, type(getattr(self, sec)), changes))
+        return dataclasses.replace(self, **kw).validate()
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def to_toml(self) -> str:
+        return dump_toml(self.to_dict())
+
+
+_SECTIONS = {"wake": WakeConfig, "swimmer": SwimmerConfig, "controller": ControllerConfig,
+             "scenarios": ScenarioConfig, "run": RunConfig}
+
+
+def _choice(key, value, options):
+    if value not in options:
+        raise ConfigError(f"{key} = {value!r} is not one of {', '.join(map(repr, options))}")
+
+
+def _positive(key, value):
+    if not float(value) > 0:
+        raise ConfigError(f"{key} must be positive, got {value!r}")
+
+
+def _coerce_section(sec: str, cls, raw: dict) -> dict:
+    names = {f.name: f for f in fields(cls)}
+    out = {}
+    for k, v in raw.items():
+        if k not in names:
+            raise ConfigError(f"unknown key '{sec}.{k}' (known: {', '.join(names)})")
+        default = names[k].default
+        if isinstance(default, tuple):
+            if not isinstance(v, (list, tuple)):
+                raise ConfigError(f"{sec}.{k} must be a list, got {v!r}")
+            v = tuple(tuple(x) if isinstance(x, list) else x for x in v)
+        elif isinstance(default, bool):
+            if not isinstance(v, bool):
+                raise ConfigError(f"{sec}.{k} must be true or false, got {v!r}")
+        elif isinstance(default, int):
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ConfigError(f"{sec}.{k} must be an integer, got {v!r}")
+        elif isinstance(default, float):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(f"{sec}.{k} must be a number, got {v!r}")
+            v = float(v)
+        elif isinstance(default, str):
+            if not isinstance(v, str):
+                raise ConfigError(f"{sec}.{k} must be a string, got {v!r}")
+        out[k] = v
+    return out
+
+
+def from_dict(raw: dict, base: ExperimentConfig | None = None) -> ExperimentConfig:
+    """Build (and validate) a config from a nested dict such as parsed TOML."""
+    base = base or ExperimentConfig()
+    kw = {}
+    for key, value in raw.items():
+        if key == "name":
+            kw["name"] = str(value)
+            continue
+        if key not in _SECTIONS:
+            raise ConfigError(f"unknown section [{key}] (known: name, {', '.join(_SECTIONS)})")
+        if not isinstance(value, dict):
+            raise ConfigError(f"[{key}] must be a table")
+        kw[key] = dataclasses.replace(getattr(base, key),
+                                      **_coerce_section(key, _SECTIONS[key], value))
+    return dataclasses.replace(base, **kw).validate()
+
+
+def load(path: str | Path) -> ExperimentConfig:
+    """Read an experiment TOML file."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: no such config file")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+    try:
+        cfg = from_dict(raw)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+    if "name" not in raw:
+        cfg = dataclasses.replace(cfg, name=path.stem)
+    return cfg
+
+
+def loads(text: str) -> ExperimentConfig:
+    return from_dict(tomllib.loads(text))
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v) if not (isinstance(v, float) and v != v) else "nan"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def dump_toml(d: dict) -> str:
+    """Write a two-level dict (name + sections) as TOML text."""
+    lines = []
+    for k, v in d.items():
+        if not isinstance(v, dict):
+            lines.append(f"{k} = {_toml_value(v)}")
+    for k, v in d.items():
+        if isinstance(v, dict):
+            lines.append(f"\n[{k}]")
+            for kk, vv in v.items():
+                lines.append(f"{kk} = {_toml_value(vv)}")
+    return "\n".join(lines) + "\n"

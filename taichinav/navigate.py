@@ -1,0 +1,241 @@
+"""The run loop: wake -> field on device -> swarm + controller -> results file.
+
+The run loop alone owns time, batches, output cadence and statuses. Random numbers are keyed
+by (seed, scenario row, step, sample), so results do not depend on the batch size, the thread
+count, or whether the run was resumed.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, scenarios as scen
+from .config import ExperimentConfig
+from .field import time_window, to_device
+from .results import Results, read_results, write_results
+from .wakefile import Wake, file_sha256, read_wake, write_wake
+
+DATA_DIR_ENV = "TAICHINAV_DATA"
+
+
+class RunError(RuntimeError):
+    """A run cannot proceed (one sentence: what and why)."""
+
+
+def data_dir() -> Path:
+    import os
+
+    return Path(os.environ.get(DATA_DIR_ENV, "data"))
+
+
+def code_version() -> str:
+    """taichinav version plus the git commit of the source tree, when there is one."""
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here,
+                             capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, capture_output=True, text=True, timeout=5)
+        if rev.returncode == 0:
+            return f"{__version__}+g{rev.stdout.strip()}" + ("-dirty" if dirty.stdout else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return __version__
+
+
+def resolve_wake(cfg: ExperimentConfig, progress: bool = True) -> Path:
+    """The wake file a config names, generating or writing it (cached) when needed."""
+    w = cfg.wake
+    if w.source == "file":
+        p = Path(w.path)
+        if not p.exists():
+            raise RunError(f"wake file {p} does not exist")
+        return p
+    if w.source == "analytic":
+        from . import analytic
+
+        name = w.analytic if w.dim == 2 or w.analytic.endswith("3d") else w.analytic
+        p = data_dir() / "wakes" / f"analytic_{name}.h5"
+        if not p.exists():
+            wake = analytic.build(name)
+            write_wake(p, wake)
+        return p
+    # the project's own default wake
+    from . import defaults
+
+    return defaults.default_wake(w.dim, w.reynolds, progress=progress)
+
+
+def _n_saved(cfg: ExperimentConfig) -> int:
+    return cfg.swimmer.max_steps // cfg.swimmer.save_every + 2
+
+
+def new_results(cfg: ExperimentConfig, sc: scen.Scenarios, wake_path: Path, wake: Wake,
+                arch: str) -> Results:
+    ns = _n_saved(cfg)
+    attrs = {
+        "config": cfg.to_toml(),
+        "config_name": cfg.name,
+        "wake_path": str(wake_path),
+        "wake_sha256": file_sha256(wake_path),
+        "wake_source": wake.source,
+        "wake_dim": wake.dim,
+        "taichinav_version": code_version(),
+        "seed": int(cfg.run.seed),
+        "arch": arch,
+        "dt": cfg.swimmer.dt,
+        "success_radius": cfg.swimmer.success_radius,
+        "horizon": cfg.controller.horizon,
+        "controller": cfg.controller.kind,
+    }
+    return Results(start=sc.start, target=sc.target, release_time=sc.release_time,
+                   group=sc.group, pair=sc.pair,
+                   time=np.arange(ns) * cfg.swimmer.save_every * cfg.swimmer.dt, attrs=attrs)
+
+
+class Navigator:
+    """Kernels for one (wake, config) pair, compiled once and reused over batches."""
+
+    def __init__(self, cfg: ExperimentConfig, wake: Wake, batch_size: int | None = None):
+        from . import runtime
+        from .kernels import swarm as ksw
+
+        runtime.require_init()
+        self.cfg = cfg
+        self.wake = wake
+        self.dim = wake.dim
+        c = cfg.controller
+        kind = {"mppi": ksw.CONTROLLER_MPPI, "none": ksw.CONTROLLER_NONE}[c.kind]
+        self.batch = int(batch_size or cfg.run.batch_size)
+        self.field = to_device(wake, cfg.wake.dtype)
+        self.swarm = ksw.Swarm(self.field, self.batch, horizon=c.horizon, samples=c.samples,
+                               dt=cfg.swimmer.dt, integrator=cfg.swimmer.integrator,
+                               rollout_integrator=c.rollout_integrator, controller=kind,
+                               save_every=cfg.swimmer.save_every, n_saved=_n_saved(cfg))
+        d = self.dim
+        bounds = np.asarray(c.bounds[:d], np.float64)
+        self.swarm.set_params(c.q[:d], c.r[:d], bounds, c.noise_scale * bounds, c.temperature,
+                              cfg.swimmer.success_radius, c.penalty)
+
+    def run_batch(self, rows: np.ndarray, sc: scen.Scenarios | Results, progress=None,
+                  on_step=None) -> dict:
+        """Navigate scenario rows (at most batch_size) to the end; return their outcomes."""
+        sw = self.swarm
+        m = len(rows)
+        assert m <= self.batch
+        start = np.zeros((self.batch, self.dim), np.float32)
+        target = np.zeros((self.batch, self.dim), np.float32)
+        release = np.zeros(self.batch, np.float32)
+        ids = np.zeros(self.batch, np.int32)
+        start[:m] = sc.start[rows]
+        target[:m] = sc.target[rows]
+        release[:m] = sc.release_time[rows]
+        ids[:m] = rows
+        sw.reset(start, target, release, ids, m)
+        sw.check_start()
+        max_steps = self.cfg.swimmer.max_steps
+        seed = int(self.cfg.run.seed) & 0xFFFFFFFF
+        check_every = 10
+        for step in range(max_steps):
+            sw.control_step(step, max_steps, seed)
+            if on_step is not None:
+                on_step(step + 1)
+            if progress is not None:
+                progress.update(1)
+            if (step + 1) % check_every == 0 or step + 1 == max_steps:
+                active = sw.count_active()
+                if progress is not None:
+                    progress.set_postfix(active=active, refresh=False)
+                if active == 0:
+                    if progress is not None:
+                        progress.update(max_steps - step - 1)
+                    break
+        sw.timeout_rest()
+        out = {
+            "status": sw.status.to_numpy()[:m].astype(np.uint8),
+            "nav_time": sw.nav_time.to_numpy()[:m].astype(np.float64),
+            "energy": sw.energy.to_numpy()[:m].astype(np.float64),
+            "path_length": sw.path_length.to_numpy()[:m].astype(np.float64),
+            "final_position": sw.position.to_numpy()[:m],
+            "trajectory": sw.trajectory.to_numpy()[:m],
+            "control": sw.control.to_numpy()[:m],
+        }
+        return out
+
+
+def check_time_window(wake: Wake, sc: scen.Scenarios, max_time: float, name: str) -> None:
+    lo, hi = time_window(wake)
+    first = float(np.min(sc.release_time))
+    last = float(np.max(sc.release_time)) + max_time
+    if first < lo - 1e-9 or last > hi + 1e-6:
+        raise RunError(f"wake {name} records t in [{lo:.3f}, {hi:.3f}] D/U but the scenarios "
+                       f"need [{first:.3f}, {last:.3f}] (release times + swimmer.max_time); "
+                       "shorten swimmer.max_time or use a longer wake")
+
+
+def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
+                   resume: bool = False, progress: bool = True, arch: str | None = None,
+                   logger=None) -> Path:
+    """Run a whole experiment into a results file; return its path.
+
+    With resume=True an existing results file of the same config is completed (only rows
+    still at status 0 are computed); without it an existing file is refused.
+    """
+    from tqdm import tqdm
+
+    from . import runtime
+
+    out = Path(output or cfg.run.output)
+    if out.exists() and not resume:
+        raise RunError(f"{out} already exists; pass --resume to finish it or choose --out")
+    arch_used = runtime.init(arch or "auto")
+    wake_path = resolve_wake(cfg, progress=progress)
+    wake = read_wake(wake_path)
+    if cfg.wake.source != "file" and wake.dim != cfg.wake.dim:
+        raise RunError(f"wake {wake_path} is {wake.dim}D but the config asks for "
+                       f"{cfg.wake.dim}D")
+    sc = scen.build(cfg.scenarios, wake)
+    check_time_window(wake, sc, cfg.swimmer.max_time, str(wake_path))
+    if resume and out.exists():
+        res = read_results(out)
+        if res.attrs.get("config") != cfg.to_toml():
+            raise RunError(f"{out} was made by a different config; resume it with the same "
+                           "config or choose --out")
+        if res.attrs.get("wake_sha256") != file_sha256(wake_path):
+            raise RunError(f"{out} was made with a different wake than {wake_path}; cannot "
+                           "resume")
+    else:
+        res = new_results(cfg, sc, wake_path, wake, arch_used)
+        write_results(out, res)
+    todo = res.pending()
+    if len(todo) == 0:
+        return out
+    nav = Navigator(cfg, wake, batch_size=min(int(cfg.run.batch_size), len(todo)))
+    n_batches = (len(todo) + nav.batch - 1) // nav.batch
+    t_start = time.perf_counter()
+    steps_total = 0
+    for b in range(n_batches):
+        rows = todo[b * nav.batch:(b + 1) * nav.batch]
+        desc = f"{cfg.name} batch {b + 1}/{n_batches} ({len(rows)} swimmers)"
+        bar = tqdm(total=cfg.swimmer.max_steps, desc=desc, unit="step", disable=not progress,
+                   file=sys.stderr, dynamic_ncols=True, leave=True)
+        hook = logger.step_hook(nav, rows) if logger is not None else None
+        outcome = nav.run_batch(rows, res, progress=bar, on_step=hook)
+        bar.close()
+        for k, v in outcome.items():
+            getattr(res, k)[rows] = v
+        steps_total += int(np.sum(np.where(np.isfinite(outcome["nav_time"]),
+                                           outcome["nav_time"] / cfg.swimmer.dt,
+                                           cfg.swimmer.max_steps)))
+        res.attrs["wall_seconds"] = float(res.attrs.get("wall_seconds", 0.0)
+                                          + time.perf_counter() - t_start)
+        t_start = time.perf_counter()
+        write_results(out, res)
+        if logger is not None:
+            logger.batch_done(res, rows)
+    return out

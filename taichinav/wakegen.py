@@ -1,0 +1,633 @@
+"""Wake generation: a cylinder wake from the lattice-Boltzmann solver, written as a wake file.
+
+The run loop alone owns time, output cadence, checkpoints and health checks; the kernels
+(``taichinav.kernels.lbm``) only step, sample and reduce.
+
+Units: lengths in D, velocities in U, time in D/U. The lattice has ``resolution`` cells per D
+and an inlet speed ``u_lattice = out_interval * resolution / steps_per_output`` chosen so that
+an output interval is a whole number of steps and Ma = u_lattice / c_s <= ``mach``.
+
+Typical use::
+
+    path = ensure_default_wake(dim=2, re=300.0)   # generates once (~minutes), then cached
+
+    python -m taichinav.wakegen --dim 3 --re 300 --resume     # or: taichinav wake generate
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .wakefile import Wake, WakeWriter
+
+CS = 1.0 / math.sqrt(3.0)
+CHECKPOINT_VERSION = 1
+
+
+class InstabilityError(RuntimeError):
+    """The solver produced non-finite values or runaway velocities."""
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Everything that defines a generated wake (host units: D, U, D/U).
+
+    Attributes
+    ----------
+    dim : 2 or 3
+    reynolds : U D / nu
+    resolution : lattice cells per D
+    mach : upper bound of the lattice Mach number u_lattice / c_s
+    x_min, x_max : streamwise extent of the lattice, D (cylinder centre at 0)
+    y_half : lattice spans y in [-y_half, y_half], D (blockage 1 / (2 y_half))
+    span : spanwise period, D (3D)
+    sponge : width of the outlet sponge, D
+    tau_sponge : relaxation time reached at the outlet
+    spinup : simulated time before recording starts, D/U
+    record : recorded window, D/U (snapshots at spinup + k out_interval, k = 0..n)
+    out_interval : time between snapshots, D/U
+    out_spacing : output grid spacing, D
+    region : (x0, x1, y0, y1) output region, D; the whole span in 3D
+    collision : "rr" (recursive regularized) or "bgk"
+    perturbation : amplitude of the initial perturbation, U
+    seed : seed of the 3D spanwise perturbation
+    dtype : "float32" or "float16" for the output velocity
+    """
+
+    dim: int
+    reynolds: float = 300.0
+    resolution: int = 20
+    mach: float = 0.15
+    x_min: float = -10.0
+    x_max: float = 20.0
+    y_half: float = 12.0
+    span: float = 4.0
+    sponge: float = 4.0
+    tau_sponge: float = 0.8
+    spinup: float = 40.0
+    record: float = 60.0
+    out_interval: float = 0.05
+    out_spacing: float = 0.05
+    region: tuple = (-2.0, 12.0, -4.0, 4.0)
+    collision: str = "rr"
+    perturbation: float = 0.3
+    seed: int = 0
+    dtype: str = "float32"
+
+    # ---------------------------------------------------------------- derived
+    @property
+    def steps_per_output(self) -> int:
+        u_max = self.mach * CS
+        return max(1, math.ceil(self.out_interval * self.resolution / u_max - 1e-9))
+
+    @property
+    def u_lattice(self) -> float:
+        return self.out_interval * self.resolution / self.steps_per_output
+
+    @property
+    def nu_lattice(self) -> float:
+        return self.u_lattice * self.resolution / self.reynolds
+
+    @property
+    def tau(self) -> float:
+        return 0.5 + 3.0 * self.nu_lattice
+
+    @property
+    def shape(self) -> tuple:
+        n = self.resolution
+        nx = int(round((self.x_max - self.x_min) * n)) + 1
+        ny = int(round(2 * self.y_half * n)) + 1
+        if self.dim == 2:
+            return (nx, ny)
+        return (nx, ny, int(round(self.span * n)))
+
+    @property
+    def cells(self) -> int:
+        return int(np.prod(self.shape))
+
+    @property
+    def dt(self) -> float:
+        """Time step, D/U."""
+        return self.u_lattice / self.resolution
+
+    @property
+    def n_spinup(self) -> int:
+        """Output intervals before the first snapshot."""
+        return int(round(self.spinup / self.out_interval))
+
+    @property
+    def n_record(self) -> int:
+        """Snapshots in the file."""
+        return int(round(self.record / self.out_interval)) + 1
+
+    def output_axes(self) -> list[np.ndarray]:
+        x0, x1, y0, y1 = self.region
+        h = self.out_spacing
+        ax = [x0 + h * np.arange(int(round((x1 - x0) / h)) + 1),
+              y0 + h * np.arange(int(round((y1 - y0) / h)) + 1)]
+        if self.dim == 3:
+            ax.append(h * np.arange(int(round(self.span / h))))
+        return ax
+
+    def validate(self) -> None:
+        if self.dim not in (2, 3):
+            raise ValueError(f"--dim must be 2 or 3, got {self.dim}")
+        if not self.reynolds > 0:
+            raise ValueError(f"--re must be positive, got {self.reynolds}")
+        if self.resolution < 4:
+            raise ValueError(f"--resolution must be at least 4 cells per D, got {self.resolution}")
+        if not 0 < self.mach <= 0.4:
+            raise ValueError(f"--mach must lie in (0, 0.4], got {self.mach}")
+        if self.tau <= 0.5005:
+            raise ValueError(f"relaxation time {self.tau:.5f} is too close to 0.5 for Re="
+                             f"{self.reynolds:g} at {self.resolution} cells per D; raise "
+                             "--resolution or --mach")
+        if self.spinup < 0 or self.record <= 0:
+            raise ValueError("--spinup must be >= 0 and --record > 0")
+        x0, x1, y0, y1 = self.region
+        if not (self.x_min < x0 < x1 < self.x_max - self.sponge and -self.y_half < y0 < y1
+                < self.y_half):
+            raise ValueError(f"output region {self.region} must lie inside the lattice "
+                             f"x in ({self.x_min}, {self.x_max - self.sponge}) (before the "
+                             f"sponge), y in ({-self.y_half}, {self.y_half})")
+        if self.dim == 3 and abs(self.span / self.out_spacing - round(self.span /
+                                                                     self.out_spacing)) > 1e-6:
+            raise ValueError(f"span {self.span} is not a multiple of the output spacing "
+                             f"{self.out_spacing}")
+        if self.dtype not in ("float32", "float16"):
+            raise ValueError(f"--dtype must be float32 or float16, got {self.dtype}")
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> "GenerateConfig":
+        d = json.loads(text)
+        d["region"] = tuple(d["region"])
+        return cls(**d)
+
+
+def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
+    """Default configuration for a dimension (see README for the measured accuracy).
+
+    2D: 20 cells per D, lattice x in [-10, 20], y in [-12, 12] (blockage 4.2%), 40 D/U of
+    spin-up, 60 D/U recorded, output 0.05 D every 0.05 D/U, float32.
+    3D: 12 cells per D, x in [-6, 17], y in [-10, 10] (blockage 5%), span 4 D, 70 D/U of
+    spin-up, 60 D/U recorded, output 0.1 D every 0.05 D/U, float16 (about 3 GB).
+    """
+    if dim == 2:
+        base = dict(dim=2, reynolds=float(re))
+    elif dim == 3:
+        base = dict(dim=3, reynolds=float(re), resolution=12, x_min=-6.0, x_max=17.0,
+                    y_half=10.0, sponge=3.0, spinup=70.0, out_spacing=0.1, dtype="float16")
+    else:
+        raise ValueError(f"--dim must be 2 or 3, got {dim}")
+    base.update({k: v for k, v in overrides.items() if v is not None})
+    return GenerateConfig(**base)
+
+
+# ------------------------------------------------------------------- cache paths
+def data_root() -> Path:
+    """Folder for generated data: $TAICHINAV_DATA, else <repo>/data (ignored by git)."""
+    env = os.environ.get("TAICHINAV_DATA")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parent.parent / "data"
+
+
+def default_wake_path(dim: int, re: float) -> Path:
+    """Cache path of the default wake, e.g. data/wakes/cylinder2d_re300.h5."""
+    return data_root() / "wakes" / f"cylinder{int(dim)}d_re{float(re):g}.h5"
+
+
+def ensure_default_wake(dim: int = 2, re: float = 300.0, progress: bool = True) -> Path:
+    """Return the default wake's path, generating it first if it is not cached."""
+    path = default_wake_path(dim, re)
+    if path.exists():
+        return path
+    from . import runtime
+
+    if runtime.current_arch() is None:
+        runtime.init()
+    generate(default_config(dim, re), path, resume=True, progress=progress)
+    return path
+
+
+# ---------------------------------------------------------------------- helpers
+def running_strouhal(time_: np.ndarray, cl: np.ndarray, window: float = 30.0) -> float:
+    """St from upward zero crossings of Cl - mean over the last ``window`` D/U (nan if < 2)."""
+    if len(time_) < 8:
+        return float("nan")
+    sel = time_ >= time_[-1] - window
+    t, c = time_[sel], cl[sel] - cl[sel].mean()
+    up = np.nonzero((c[:-1] < 0) & (c[1:] >= 0))[0]
+    if len(up) < 3 or np.ptp(c) < 1e-3:
+        return float("nan")
+    tc = t[up] - c[up] * (t[up + 1] - t[up]) / (c[up + 1] - c[up])
+    return float((len(tc) - 1) / (tc[-1] - tc[0]))
+
+
+def _initial_velocity(cfg: GenerateConfig) -> np.ndarray:
+    """(nx, ny[, nz], d) lattice velocity: uniform flow, an asymmetric kick behind the body and,
+    in 3D, smooth spanwise modes of random phase (wavelengths span/k, k = 1..8)."""
+    n = cfg.resolution
+    shape = cfg.shape
+    x = cfg.x_min + np.arange(shape[0]) / n
+    y = -cfg.y_half + np.arange(shape[1]) / n
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    u = np.zeros((*shape, cfg.dim), dtype=np.float32)
+    kick = cfg.perturbation * np.exp(-((X - 1.5) ** 2 + Y ** 2) / 1.0)
+    solid = X ** 2 + Y ** 2 < 0.25
+    if cfg.dim == 2:
+        u[..., 0] = 1.0
+        u[..., 1] = kick
+        u[solid] = 0.0
+    else:
+        rng = np.random.default_rng(cfg.seed)
+        z = np.arange(shape[2]) / n
+        env = np.exp(-((X - 3.0) ** 2 / 8.0 + Y ** 2 / 1.0))[..., None]
+        u[..., 0] = 1.0
+        u[..., 1] = kick[..., None]
+        for comp in range(3):
+            mod = np.zeros_like(z)
+            for k in range(1, 9):
+                mod += np.cos(2 * np.pi * k * z / cfg.span + rng.uniform(0, 2 * np.pi))
+            u[..., comp] += (0.05 * mod / 3.0)[None, None, :] * env
+        u[solid] = 0.0
+    return u * cfg.u_lattice
+
+
+def _source_text(cfg: GenerateConfig, arch: str) -> str:
+    lat = "D2Q9" if cfg.dim == 2 else "D3Q19"
+    return (f"taichinav {__version__} lattice-Boltzmann {lat}, collision {cfg.collision}, "
+            f"{cfg.resolution} cells/D, u_lattice {cfg.u_lattice:.5f} (Ma "
+            f"{cfg.u_lattice / CS:.3f}), tau {cfg.tau:.5f}, Bouzidi cylinder, equilibrium "
+            f"inlet, extrapolated outlet with {cfg.sponge:g} D sponge, slip lateral walls at "
+            f"y=+-{cfg.y_half:g}, lattice x in [{cfg.x_min:g}, {cfg.x_max:g}], spin-up "
+            f"{cfg.spinup:g} D/U, arch {arch}")
+
+
+def _atomic_savez(path: Path, **arrays) -> None:
+    tmp = path.with_name(path.name + ".tmp.npz")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def work_dir(out: Path) -> Path:
+    """Where a run keeps its checkpoint and the partial record: ``<out>.work/``."""
+    return out.with_name(out.name + ".work")
+
+
+# ------------------------------------------------------------------------ run
+class _Run:
+    """One generation run; holds the solver, the partial record and the force history."""
+
+    def __init__(self, cfg: GenerateConfig, out: Path, checkpoint_every: float, progress: bool):
+        import h5py
+
+        from . import runtime
+        from .kernels.lbm.sample import GridSampler
+        from .kernels.lbm.solver import LBMSolver, SolverConfig
+
+        runtime.require_init()
+        self.arch = runtime.current_arch()
+        self.cfg, self.out, self.progress = cfg, out, progress
+        self.checkpoint_every = checkpoint_every
+        self.wdir = work_dir(out)
+        self.wdir.mkdir(parents=True, exist_ok=True)
+        self.ckpt = self.wdir / "checkpoint.npz"
+        n = cfg.resolution
+        shape = cfg.shape
+        cx, cy = -cfg.x_min * n, cfg.y_half * n
+        sponge_start = int(round((cfg.x_max - cfg.sponge - cfg.x_min) * n))
+        scfg = SolverConfig(shape=shape, lattice="D2Q9" if cfg.dim == 2 else "D3Q19",
+                            collision=cfg.collision, x_boundary="inflow", y_boundary="slip",
+                            cylinder=(cx, cy, 0.5 * n), sponge_start=sponge_start,
+                            force_batch=cfg.steps_per_output)
+        self.solver = LBMSolver(scfg)
+        self.solver.set_params(tau=cfg.tau, u_inlet=cfg.u_lattice,
+                               tau_sponge=max(cfg.tau_sponge, cfg.tau))
+        axes = cfg.output_axes()
+        self.axes = axes
+        origin = [(axes[0][0] - cfg.x_min) * n, (axes[1][0] + cfg.y_half) * n]
+        spacing = [cfg.out_spacing * n] * 2
+        if cfg.dim == 3:
+            origin.append(0.0)
+            spacing.append(cfg.out_spacing * n)
+        self.sampler = GridSampler(self.solver.vel, [len(a) for a in axes], origin, spacing,
+                                   scale=1.0 / cfg.u_lattice, periodic_z=True)
+        self.force_scale = 1.0 / (0.5 * cfg.u_lattice ** 2 * n * (shape[2] if cfg.dim == 3
+                                                                 else 1))
+        self.record_path = self.wdir / "record.h5"
+        self.k = 0  # output intervals done
+        self.diag_t: list[float] = []
+        self.diag_f: list[np.ndarray] = []
+        self.n_rec = 0
+        self._h5 = h5py
+        self.rec = None
+
+    # ------------------------------------------------------------ persistence
+    def _open_record(self, fresh: bool) -> None:
+        cfg = self.cfg
+        shape = (cfg.n_record, *(len(a) for a in self.axes), cfg.dim)
+        if fresh or not self.record_path.exists():
+            self.rec = self._h5.File(self.record_path, "w")
+            self.rec.create_dataset("velocity", shape=shape, dtype=cfg.dtype,
+                                    chunks=(1, *shape[1:]))
+        else:
+            self.rec = self._h5.File(self.record_path, "r+")
+            if tuple(self.rec["velocity"].shape) != shape:
+                raise ValueError(f"{self.record_path}: partial record has shape "
+                                 f"{self.rec['velocity'].shape}, expected {shape}")
+
+    def start_fresh(self) -> None:
+        self.solver.initialize(_initial_velocity(self.cfg))
+        self._open_record(fresh=True)
+
+    def load_checkpoint(self) -> bool:
+        if not self.ckpt.exists():
+            return False
+        with np.load(self.ckpt, allow_pickle=False) as z:
+            if int(z["version"]) != CHECKPOINT_VERSION:
+                raise ValueError(f"{self.ckpt}: checkpoint version {int(z['version'])} is not "
+                                 f"{CHECKPOINT_VERSION}; delete {self.wdir} to start over")
+            stored = GenerateConfig.from_json(str(z["config"]))
+            if stored != self.cfg:
+                raise ValueError(f"{self.ckpt}: checkpoint was made with a different "
+                                 f"configuration; delete {self.wdir} or run without --resume")
+            self.solver.load_populations(z["f"], int(z["steps"]))
+            self.k = int(z["k"])
+            self.n_rec = int(z["n_rec"])
+            self.diag_t = list(z["diag_t"])
+            self.diag_f = list(z["diag_f"])
+        self._open_record(fresh=False)
+        return True
+
+    def save_checkpoint(self) -> None:
+        self.check_health()
+        self.rec.flush()
+        _atomic_savez(self.ckpt, version=np.int64(CHECKPOINT_VERSION),
+                      config=np.array(self.cfg.to_json()), f=self.solver.populations(),
+                      steps=np.int64(self.solver.steps_done), k=np.int64(self.k),
+                      n_rec=np.int64(self.n_rec), diag_t=np.asarray(self.diag_t, np.float64),
+                      diag_f=np.asarray(self.diag_f, np.float64).reshape(-1, self.cfg.dim))
+
+    def check_health(self) -> None:
+        bad, umax, _ = self.solver.health()
+        if bad or umax > 0.5:
+            t = self.k * self.cfg.out_interval
+            what = (f"{bad} cells with non-finite or non-positive density" if bad else
+                    f"velocity {umax / self.cfg.u_lattice:.2f} U (lattice {umax:.3f})")
+            raise InstabilityError(
+                f"the lattice-Boltzmann solver became unstable at t = {t:.2f} D/U ({what}); "
+                f"the last good checkpoint is kept at {self.ckpt} (if any); rerun with a "
+                "finer --resolution or a lower --mach")
+
+    # -------------------------------------------------------------------- loop
+    def run(self) -> dict:
+        cfg = self.cfg
+        total = cfg.n_spinup + cfg.n_record - 1  # intervals until the last snapshot
+        spo = cfg.steps_per_output
+        cells = cfg.cells
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            tty = sys.stderr.isatty()
+            bar = tqdm(total=round(total * cfg.out_interval, 2), initial=round(
+                self.k * cfg.out_interval, 2), unit="D/U", mininterval=0.5 if tty else 60.0,
+                desc=f"wake {cfg.dim}D Re={cfg.reynolds:g}", dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| t={n:.2f}/{total:.0f} D/U [{elapsed}<{remaining}"
+                           "{postfix}]")
+        last_ckpt = time.monotonic()
+        tick_t, tick_k = time.monotonic(), self.k
+        mlups = float("nan")
+        health_every = max(1, int(round(1.0 / cfg.out_interval)))
+        try:
+            if self.k == 0 and cfg.n_spinup == 0 and self.n_rec == 0:
+                self._record_snapshot()
+            while self.k < total:
+                forces = self.solver.advance(spo)
+                self.k += 1
+                fmean = forces.mean(axis=0) * self.force_scale
+                if not np.all(np.isfinite(fmean)):
+                    self.check_health()
+                    raise InstabilityError(
+                        f"the force on the cylinder became non-finite at t = "
+                        f"{self.k * cfg.out_interval:.2f} D/U; the last good checkpoint is kept "
+                        f"at {self.ckpt} (if any); rerun with a finer --resolution or a lower "
+                        "--mach")
+                self.diag_t.append((self.k - 0.5) * cfg.out_interval)
+                self.diag_f.append(fmean)
+                if self.k >= cfg.n_spinup:
+                    self._record_snapshot()
+                if self.k % health_every == 0:
+                    self.check_health()
+                now = time.monotonic()
+                if bar is not None and now - tick_t > (1.0 if sys.stderr.isatty() else 30.0):
+                    mlups = (self.k - tick_k) * spo * cells / (now - tick_t) / 1e6
+                    tick_t, tick_k = now, self.k
+                    st = running_strouhal(np.asarray(self.diag_t),
+                                          np.asarray(self.diag_f)[:, 1])
+                    bar.set_postfix_str(f"MLUPS={mlups:.1f} St={st:.4f} "
+                                        f"Cd={fmean[0]:.3f} Cl={fmean[1]:+.3f}", refresh=False)
+                if bar is not None:
+                    bar.update(round(cfg.out_interval, 6))
+                if now - last_ckpt > self.checkpoint_every:
+                    self.save_checkpoint()
+                    last_ckpt = time.monotonic()
+            self.save_checkpoint()
+        finally:
+            if bar is not None:
+                bar.close()
+        return {"mlups": mlups}
+
+    def _record_snapshot(self) -> None:
+        self.solver._macro(self.solver.f[self.solver.cur])
+        snap = self.sampler.sample()
+        if not np.all(np.isfinite(snap)):
+            self.check_health()
+            raise InstabilityError(f"non-finite velocity in snapshot {self.n_rec}; the last "
+                                   f"good checkpoint is kept at {self.ckpt}")
+        self.rec["velocity"][self.n_rec] = snap.astype(self.cfg.dtype)
+        self.n_rec += 1
+
+    # ------------------------------------------------------------------ output
+    def solid_on_output(self) -> np.ndarray:
+        X, Y = np.meshgrid(self.axes[0], self.axes[1], indexing="ij")
+        s = (X ** 2 + Y ** 2 < 0.25).astype(np.uint8)
+        if self.cfg.dim == 3:
+            s = np.repeat(s[:, :, None], len(self.axes[2]), axis=2)
+        return s
+
+    def write_output(self) -> dict:
+        from .wakediag import force_diagnostics
+
+        cfg = self.cfg
+        t = cfg.spinup + cfg.out_interval * np.arange(cfg.n_record)
+        diag_t = np.asarray(self.diag_t)
+        f = np.asarray(self.diag_f).reshape(-1, cfg.dim)
+        diagnostics = {"time": diag_t, "cd": f[:, 0], "cl": f[:, 1]}
+        if cfg.dim == 3:
+            diagnostics["cl_z"] = f[:, 2]
+        stats = force_diagnostics(diag_t, f[:, 0], f[:, 1], t_start=cfg.spinup)
+        attrs = {f"measured_{k}": float(v) for k, v in stats.items()}
+        attrs.update(resolution=cfg.resolution, tau=cfg.tau, u_lattice=cfg.u_lattice,
+                     generate_config=cfg.to_json())
+        header = Wake(x=self.axes[0], y=self.axes[1], z=self.axes[2] if cfg.dim == 3 else None,
+                      t=t, velocity=np.zeros((0,), np.float32), reynolds=cfg.reynolds,
+                      time_periodic=False, span_periodic=cfg.dim == 3,
+                      source=_source_text(cfg, self.arch), solid=self.solid_on_output(),
+                      diagnostics=diagnostics, attrs=attrs)
+        ds = self.rec["velocity"]
+        with WakeWriter(self.out, header, cfg.n_record, dtype=np.dtype(cfg.dtype)) as w:
+            for i in range(cfg.n_record):
+                w.append(np.asarray(ds[i]))
+        self.rec.close()
+        self.rec = None
+        return stats
+
+    def close(self) -> None:
+        if self.rec is not None:
+            self.rec.close()
+            self.rec = None
+
+
+def generate(cfg: GenerateConfig, out: str | os.PathLike, resume: bool = False,
+             progress: bool = True, checkpoint_every: float = 180.0,
+             keep_work: bool = False) -> dict:
+    """Run the solver for ``cfg`` and write the wake file ``out`` atomically.
+
+    Parameters
+    ----------
+    resume : continue from ``<out>.work/checkpoint.npz`` when it exists (same config).
+    checkpoint_every : wall-clock seconds between checkpoints.
+    keep_work : keep the checkpoint and partial record after success.
+
+    Returns
+    -------
+    dict with the measured force statistics (st, cd_mean, cl_amplitude, cl_rms, ...), the
+    wall time in seconds and the output path.
+    """
+    cfg.validate()
+    out = Path(out)
+    t0 = time.monotonic()
+    run = _Run(cfg, out, checkpoint_every, progress)
+    try:
+        resumed = resume and run.load_checkpoint()
+        if not resumed:
+            run.start_fresh()
+        elif progress:
+            print(f"resuming from {run.ckpt} at t = {run.k * cfg.out_interval:.2f} D/U",
+                  file=sys.stderr)
+        info = run.run()
+        stats = run.write_output()
+    finally:
+        run.close()
+    if not keep_work:
+        shutil.rmtree(run.wdir, ignore_errors=True)
+    stats.update(info, wall_seconds=time.monotonic() - t0, path=str(out))
+    return stats
+
+
+# ------------------------------------------------------------------------- CLI
+def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags of ``taichinav wake generate``."""
+    p = parser
+    p.add_argument("--dim", type=int, choices=(2, 3), required=True, help="2 or 3")
+    p.add_argument("--re", type=float, default=300.0, help="Reynolds number (default 300)")
+    p.add_argument("--resolution", type=int, default=None, metavar="CELLS_PER_D",
+                   help="lattice cells per diameter (default 20 in 2D, 12 in 3D)")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="output wake file (default: the cache, data/wakes/cylinder<dim>d_re<re>.h5)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from the checkpoint in <out>.work/ if there is one")
+    p.add_argument("--arch", default="auto", choices=("auto", "cpu", "cuda", "vulkan"))
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+    p.add_argument("--mach", type=float, default=None, help="max lattice Mach number (0.15)")
+    p.add_argument("--spinup", type=float, default=None, help="spin-up time, D/U")
+    p.add_argument("--record", type=float, default=None, help="recorded window, D/U (60)")
+    p.add_argument("--out-interval", type=float, default=None, help="snapshot interval, D/U")
+    p.add_argument("--out-spacing", type=float, default=None,
+                   help="output grid spacing, D (0.05 in 2D, 0.1 in 3D)")
+    p.add_argument("--region", type=float, nargs=4, default=None,
+                   metavar=("X0", "X1", "Y0", "Y1"), help="output region, D")
+    p.add_argument("--domain", type=float, nargs=3, default=None,
+                   metavar=("XMIN", "XMAX", "YHALF"), help="lattice extent, D")
+    p.add_argument("--span", type=float, default=None, help="3D spanwise period, D (4)")
+    p.add_argument("--collision", default=None, choices=("rr", "bgk"))
+    p.add_argument("--dtype", default=None, choices=("float32", "float16"))
+    p.add_argument("--seed", type=int, default=None, help="seed of the 3D perturbation")
+    p.add_argument("--checkpoint-every", type=float, default=180.0,
+                   help="seconds between checkpoints (180)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def config_from_args(args) -> GenerateConfig:
+    over = dict(resolution=args.resolution, mach=args.mach, spinup=args.spinup,
+                record=args.record, out_interval=args.out_interval,
+                out_spacing=args.out_spacing, span=args.span, collision=args.collision,
+                dtype=args.dtype, seed=args.seed)
+    if args.region is not None:
+        over["region"] = tuple(args.region)
+    if args.domain is not None:
+        over["x_min"], over["x_max"], over["y_half"] = args.domain
+    cfg = default_config(args.dim, args.re, **over)
+    cfg.validate()
+    return cfg
+
+
+def run_generate(args) -> int:
+    """Entry point of ``taichinav wake generate``; returns the exit code."""
+    from . import runtime
+
+    cfg = config_from_args(args)
+    out = Path(args.out) if args.out is not None else default_wake_path(cfg.dim, cfg.reynolds)
+    if args.resume and out.exists() and not work_dir(out).exists():
+        print(f"{out} is already complete; nothing to resume")
+        return 0
+    arch = runtime.init(arch=args.arch, threads=args.threads)
+    print(f"generating {out}: {cfg.dim}D Re={cfg.reynolds:g}, {cfg.resolution} cells/D, "
+          f"lattice {'x'.join(map(str, cfg.shape))} = {cfg.cells / 1e6:.2f} M cells, tau "
+          f"{cfg.tau:.4f}, u_lattice {cfg.u_lattice:.4f}, {cfg.steps_per_output} steps per "
+          f"snapshot, {cfg.n_record} snapshots, arch {arch}", file=sys.stderr)
+    try:
+        stats = generate(cfg, out, resume=args.resume, progress=not args.no_progress,
+                         checkpoint_every=args.checkpoint_every)
+    except InstabilityError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(json.dumps({k: (round(v, 5) if isinstance(v, float) else v)
+                      for k, v in stats.items()}))
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m taichinav.wakegen",
+                                     description="Generate a cylinder wake file (LBM).")
+    add_generate_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run_generate(args)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
