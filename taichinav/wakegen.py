@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .wakediag import force_diagnostics
 from .wakefile import Wake, WakeWriter
 
 CS = 1.0 / math.sqrt(3.0)
@@ -55,6 +56,9 @@ class GenerateConfig:
     span : spanwise period, D (3D)
     sponge : width of the outlet sponge, D
     tau_sponge : relaxation time reached at the outlet
+    absorb : peak rate of relaxation to the free stream in the absorbing layers, per step
+    inlet_layer, lateral_layer : widths of the absorbing layers after the inlet and along the
+        lateral walls, D
     spinup : simulated time before recording starts, D/U
     record : recorded window, D/U (snapshots at spinup + k out_interval, k = 0..n)
     out_interval : time between snapshots, D/U
@@ -76,6 +80,9 @@ class GenerateConfig:
     span: float = 4.0
     sponge: float = 4.0
     tau_sponge: float = 0.8
+    absorb: float = 0.1
+    inlet_layer: float = 2.0
+    lateral_layer: float = 2.0
     spinup: float = 40.0
     record: float = 60.0
     out_interval: float = 0.05
@@ -274,8 +281,9 @@ def _source_text(cfg: GenerateConfig, arch: str) -> str:
     return (f"taichinav {__version__} lattice-Boltzmann {lat}, collision {cfg.collision}, "
             f"{cfg.resolution} cells/D, u_lattice {cfg.u_lattice:.5f} (Ma "
             f"{cfg.u_lattice / CS:.3f}), tau {cfg.tau:.5f}, Bouzidi cylinder, equilibrium "
-            f"inlet, extrapolated outlet with {cfg.sponge:g} D sponge, slip lateral walls at "
-            f"y=+-{cfg.y_half:g}, lattice x in [{cfg.x_min:g}, {cfg.x_max:g}], spin-up "
+            f"inlet, extrapolated outlet with {cfg.sponge:g} D sponge, absorbing layers "
+            f"({cfg.inlet_layer:g} D inlet, {cfg.lateral_layer:g} D lateral, rate "
+            f"{cfg.absorb:g}), slip lateral walls at y=+-{cfg.y_half:g}, lattice x in [{cfg.x_min:g}, {cfg.x_max:g}], spin-up "
             f"{cfg.spinup:g} D/U, arch {arch}")
 
 
@@ -318,7 +326,9 @@ class _Run:
         scfg = SolverConfig(shape=shape, lattice="D2Q9" if cfg.dim == 2 else "D3Q19",
                             collision=cfg.collision, x_boundary="inflow", y_boundary="slip",
                             cylinder=(cx, cy, 0.5 * n), sponge_start=sponge_start,
-                            force_batch=cfg.steps_per_output)
+                            force_batch=cfg.steps_per_output, absorb=cfg.absorb,
+                            inlet_layer=int(round(cfg.inlet_layer * n)),
+                            lateral_layer=int(round(cfg.lateral_layer * n)))
         self.solver = LBMSolver(scfg)
         self.solver.set_params(tau=cfg.tau, u_inlet=cfg.u_lattice,
                                tau_sponge=max(cfg.tau_sponge, cfg.tau))
@@ -354,6 +364,13 @@ class _Run:
             if tuple(self.rec["velocity"].shape) != shape:
                 raise ValueError(f"{self.record_path}: partial record has shape "
                                  f"{self.rec['velocity'].shape}, expected {shape}")
+
+    def warm_up(self) -> None:
+        """Compile every kernel the run will need now, so that a long run never compiles
+        (nor re-reads kernel source) hours later."""
+        self.solver.health()
+        self.solver._macro(self.solver.f[self.solver.cur])
+        self.sampler.sample()
 
     def start_fresh(self) -> None:
         self.solver.initialize(_initial_velocity(self.cfg))
@@ -399,7 +416,7 @@ class _Run:
                 "finer --resolution or a lower --mach")
 
     # -------------------------------------------------------------------- loop
-    def run(self) -> dict:
+    def run(self, stop_at: int | None = None) -> dict:
         cfg = self.cfg
         total = cfg.n_spinup + cfg.n_record - 1  # intervals until the last snapshot
         spo = cfg.steps_per_output
@@ -421,7 +438,8 @@ class _Run:
         try:
             if self.k == 0 and cfg.n_spinup == 0 and self.n_rec == 0:
                 self._record_snapshot()
-            while self.k < total:
+            end = total if stop_at is None else min(total, int(stop_at))
+            while self.k < end:
                 forces = self.solver.advance(spo)
                 self.k += 1
                 fmean = forces.mean(axis=0) * self.force_scale
@@ -455,7 +473,7 @@ class _Run:
         finally:
             if bar is not None:
                 bar.close()
-        return {"mlups": mlups}
+        return {"mlups": mlups, "complete": self.k >= total}
 
     def _record_snapshot(self) -> None:
         self.solver._macro(self.solver.f[self.solver.cur])
@@ -476,8 +494,6 @@ class _Run:
         return s
 
     def write_output(self) -> dict:
-        from .wakediag import force_diagnostics
-
         cfg = self.cfg
         t = cfg.spinup + cfg.out_interval * np.arange(cfg.n_record)
         diag_t = np.asarray(self.diag_t)
@@ -510,7 +526,7 @@ class _Run:
 
 def generate(cfg: GenerateConfig, out: str | os.PathLike, resume: bool = False,
              progress: bool = True, checkpoint_every: float = 180.0,
-             keep_work: bool = False) -> dict:
+             keep_work: bool = False, stop_at: int | None = None) -> dict:
     """Run the solver for ``cfg`` and write the wake file ``out`` atomically.
 
     Parameters
@@ -518,6 +534,7 @@ def generate(cfg: GenerateConfig, out: str | os.PathLike, resume: bool = False,
     resume : continue from ``<out>.work/checkpoint.npz`` when it exists (same config).
     checkpoint_every : wall-clock seconds between checkpoints.
     keep_work : keep the checkpoint and partial record after success.
+    stop_at : stop (with a checkpoint, no output) after this many output intervals.
 
     Returns
     -------
@@ -535,7 +552,10 @@ def generate(cfg: GenerateConfig, out: str | os.PathLike, resume: bool = False,
         elif progress:
             print(f"resuming from {run.ckpt} at t = {run.k * cfg.out_interval:.2f} D/U",
                   file=sys.stderr)
-        info = run.run()
+        run.warm_up()
+        info = run.run(stop_at=stop_at)
+        if not info["complete"]:
+            return {**info, "wall_seconds": time.monotonic() - t0, "path": None}
         stats = run.write_output()
     finally:
         run.close()

@@ -5,14 +5,32 @@ supports (Malaspinas 2015):
 
     f_i = w_i [rho + c_i.j / c_s^2 + H2_i : A2 / (2 c_s^4) + sum_(a,b) H3_aab,i A3_ab / (2 c_s^6)]
 
-with H2 = c c - c_s^2 I and H3_aab = (c_a^2 - c_s^2) c_b. The equilibrium has A2 = rho u u and
+with H2 = c c - c_s^2 I and H3_aab = (c_a^2 - c_s^2) c_b (on D3Q19 the third-order term is
+projected with the inverse Gram matrix, see :func:`third_order_coefficients`). The equilibrium has A2 = rho u u and
 A3_ab = rho u_a^2 u_b. All lattice constants fold at compile time.
 """
 
 
+import numpy as np
 import taichi as ti
 
 from .lattice import CS2, Lattice
+
+
+def third_order_coefficients(lat: Lattice) -> tuple:
+    """coef[i][m] such that f3_i = w_i sum_m coef[i][m] A3_m has sum_i f3_i H3_m,i = A3_m.
+
+    The H3_aab are not mutually orthogonal on D3Q19 (H_xxy and H_zzy overlap on the axis
+    velocities), so the coefficients come from the inverse Gram matrix; on D2Q9 this gives the
+    textbook 1 / (2 c_s^6) = 13.5.
+    """
+    c = np.array(lat.c, dtype=np.float64)
+    w = np.array(lat.w, dtype=np.float64)
+    H = np.stack([(c[:, a] ** 2 - CS2) * c[:, b] for a, b in lat.third_order])  # (m, q)
+    G = (H * w) @ H.T
+    coef = np.linalg.solve(G, H).T  # (q, m); G symmetric
+    coef[np.abs(coef) < 1e-12] = 0.0
+    return tuple(tuple(float(v) for v in row) for row in coef)
 
 
 def make_reconstruct(lat: Lattice):
@@ -24,6 +42,7 @@ def make_reconstruct(lat: Lattice):
     c, w, d, q = lat.c, lat.w, lat.d, lat.q
     pairs = lat.third_order
     npairs = len(pairs)
+    coef3 = third_order_coefficients(lat)
 
     @ti.func
     def reconstruct(rho, j, A2, A3):
@@ -40,10 +59,9 @@ def make_reconstruct(lat: Lattice):
                     if ti.static(c[i][a] * c[i][b] != 0):
                         s2 += ti.static(2.0 * c[i][a] * c[i][b]) * A2[a, b]
             for k in ti.static(range(npairs)):
-                a, b = ti.static(pairs[k])
-                if ti.static(c[i][b] != 0):
-                    s3 += ti.static((c[i][a] * c[i][a] - CS2) * c[i][b]) * A3[k]
-            f[i] = ti.static(w[i]) * (rho + 3.0 * s1 + 4.5 * s2 + 13.5 * s3)
+                if ti.static(coef3[i][k] != 0.0):
+                    s3 += ti.static(coef3[i][k]) * A3[k]
+            f[i] = ti.static(w[i]) * (rho + 3.0 * s1 + 4.5 * s2 + s3)
         return f
 
     return reconstruct

@@ -42,7 +42,13 @@ class SolverConfig:
     collision : "rr" or "bgk".
     x_boundary, y_boundary : see module docstring.
     cylinder : (cx, cy, radius) in lattice coordinates (node i sits at i), or None.
-    sponge_start : first column of the outlet sponge (inflow only); -1 for none.
+    sponge_start : first column of the outlet sponge (inflow only); -1 for none. In the sponge
+        the viscosity rises to tau_sponge and the populations relax towards the free-stream
+        equilibrium at rate ``absorb`` * s^2 (s: 0 -> 1 across the layer), which absorbs
+        vortices and sound and fixes the pressure level.
+    inlet_layer, lateral_layer : widths (cells) of the same absorbing layer after the inlet and
+        along the lateral boundaries (0: none).
+    absorb : peak relaxation rate per step of the absorbing layers.
     body_force : constant force density (d,) driving the flow (e.g. a Poiseuille channel).
     force_batch : most steps one :meth:`LBMSolver.advance` call may run.
     """
@@ -56,6 +62,9 @@ class SolverConfig:
     sponge_start: int = -1
     body_force: "tuple | None" = None
     force_batch: int = 64
+    inlet_layer: int = 0
+    lateral_layer: int = 0
+    absorb: float = 0.0
 
     def __post_init__(self):
         lat = get_lattice(self.lattice)
@@ -88,6 +97,8 @@ class LBMSolver:
         self._yper = cfg.y_boundary == "periodic"
         self._inflow = cfg.x_boundary == "inflow"
         self._slip = cfg.y_boundary == "slip"
+        self._absorb = self._inflow and cfg.absorb > 0 and (
+            cfg.sponge_start >= 0 or cfg.inlet_layer > 0 or cfg.lateral_layer > 0)
         self.shape = tuple(int(s) for s in cfg.shape)
         self.f = [ti.Vector.field(self.q, ti.f32) for _ in range(2)]
         # array of structures, cells in row-major order
@@ -274,6 +285,27 @@ class LBMSolver:
                 om = 1.0 / (tau + (tau_s - tau) * s * s)
         return om
 
+    @ti.func
+    def _absorb_rate(self, I):
+        nx, ny = ti.static(self.shape[0], self.shape[1])
+        i_s, n_in, n_lat = ti.static(self.cfg.sponge_start, self.cfg.inlet_layer,
+                                     self.cfg.lateral_layer)
+        r = 0.0
+        if ti.static(i_s >= 0):
+            span = ti.static(float(max(nx - 1 - i_s, 1)))
+            r = ti.max(r, (I[0] - i_s) / span)
+        if ti.static(n_in > 0):
+            r = ti.max(r, 1.0 - I[0] / ti.static(float(n_in)))
+        if ti.static(n_lat > 0):
+            w = ti.static(float(n_lat))
+            r = ti.max(r, 1.0 - I[1] / w)
+            r = ti.max(r, 1.0 - (ny - 1 - I[1]) / w)
+        r = ti.min(r, 1.0)
+        sig = 0.0
+        if r > 0.0:
+            sig = ti.static(float(self.cfg.absorb)) * r * r
+        return sig
+
     @ti.kernel
     def _step(self, src: ti.template(), dst: ti.template(), slot: ti.i32):
         c = ti.static(self._c)
@@ -296,6 +328,12 @@ class LBMSolver:
                 else:
                     f = self._gather_edge(src, I, slot)
                 fpost, rho, u = self._collide(f, self._omega(I))
+                if ti.static(self._absorb):
+                    sig = self._absorb_rate(I)
+                    if sig > 0.0:
+                        u_ff = ti.Vector.zero(ti.f32, self.d)
+                        u_ff[0] = self.params[2]
+                        fpost += sig * (self._equilibrium(1.0, u_ff) - fpost)
                 if ti.static(self._has_force):
                     g = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
                     fpost += self._equilibrium(rho, u + g / rho) - self._equilibrium(rho, u)

@@ -1,0 +1,172 @@
+"""Wake fidelity diagnostics (numpy only, no Taichi).
+
+Units: D, U, D/U; so a frequency in U/D is the Strouhal number St = f D / U.
+
+* :func:`strouhal` - St from the peak of the lift spectrum (Hann window, zero padding,
+  parabolic peak interpolation).
+* :func:`force_diagnostics` - St, mean Cd, Cl amplitude and rms over a time window.
+* :func:`spanwise_wavelength` - dominant spanwise wavelength of streamwise vorticity in the
+  near wake (3D).
+* :func:`wake_diagnostics` - all of the above that a :class:`taichinav.wakefile.Wake` supports.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+NEAR_WAKE = (1.0, 5.0, -1.5, 1.5)  # x0, x1, y0, y1 (D) where the spanwise structure is read
+
+
+def _uniform(time: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    time = np.asarray(time, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    d = np.diff(time)
+    if d.size and np.ptp(d) > 1e-6 * max(d.mean(), 1e-12):
+        tu = np.linspace(time[0], time[-1], len(time))
+        return tu, np.interp(tu, time, values)
+    return time, values
+
+
+def strouhal(time: np.ndarray, cl: np.ndarray) -> float:
+    """Dominant frequency of cl(time) (U/D, i.e. St); nan when there is no oscillation.
+
+    time : (n,) D/U, increasing; cl : (n,).
+    """
+    t, c = _uniform(time, cl)
+    if len(t) < 16 or np.ptp(c) < 1e-6:
+        return float("nan")
+    c = c - c.mean()
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    n = len(c)
+    pad = 1 << int(np.ceil(np.log2(8 * n)))
+    spec = np.abs(np.fft.rfft(c * np.hanning(n), pad))
+    freq = np.fft.rfftfreq(pad, dt)
+    lo = max(1, int(np.searchsorted(freq, 1.5 / (t[-1] - t[0]))))  # at least 1.5 periods
+    k = lo + int(np.argmax(spec[lo:]))
+    if 0 < k < len(spec) - 1:
+        a, b, g = np.log(spec[k - 1:k + 2] + 1e-300)
+        den = a - 2 * b + g
+        shift = 0.5 * (a - g) / den if den != 0 else 0.0
+        return float(freq[k] + shift * (freq[1] - freq[0]))
+    return float(freq[k])
+
+
+def cl_amplitude(time: np.ndarray, cl: np.ndarray) -> float:
+    """Half the mean peak-to-peak of cl: (mean of maxima - mean of minima) / 2."""
+    c = np.asarray(cl, dtype=np.float64)
+    if len(c) < 3:
+        return float("nan")
+    mx = np.nonzero((c[1:-1] > c[:-2]) & (c[1:-1] >= c[2:]))[0] + 1
+    mn = np.nonzero((c[1:-1] < c[:-2]) & (c[1:-1] <= c[2:]))[0] + 1
+    if len(mx) < 2 or len(mn) < 2:
+        return float(0.5 * np.ptp(c))
+    return float(0.5 * (c[mx].mean() - c[mn].mean()))
+
+
+def force_diagnostics(time, cd, cl, t_start: float | None = None) -> dict:
+    """St, mean Cd, Cl amplitude, Cl rms and the number of periods over time >= t_start.
+
+    time, cd, cl : (n,) force-coefficient history (D/U).
+    """
+    time = np.asarray(time, dtype=np.float64)
+    sel = np.ones(len(time), bool) if t_start is None else time >= t_start - 1e-9
+    if sel.sum() < 16:
+        return {}
+    t, d, lft = time[sel], np.asarray(cd)[sel], np.asarray(cl)[sel]
+    st = strouhal(t, lft)
+    out = {"st": st, "cd_mean": float(np.mean(d)), "cd_amplitude": float(0.5 * np.ptp(d)),
+           "cl_amplitude": cl_amplitude(t, lft), "cl_rms": float(np.std(lft)),
+           "cl_mean": float(np.mean(lft)), "window": float(t[-1] - t[0])}
+    if np.isfinite(st):
+        out["periods"] = float(st * (t[-1] - t[0]))
+    return out
+
+
+def streamwise_vorticity(velocity: np.ndarray, dy: float, dz: float) -> np.ndarray:
+    """omega_x = dw/dy - dv/dz of (..., ny, nz, 3) velocity; z periodic, y one-sided at ends."""
+    v, w = velocity[..., 1].astype(np.float64), velocity[..., 2].astype(np.float64)
+    dwdy = np.gradient(w, dy, axis=-2)
+    dvdz = (np.roll(v, -1, axis=-1) - np.roll(v, 1, axis=-1)) / (2 * dz)
+    return dwdy - dvdz
+
+
+def spanwise_spectrum(omega_x: np.ndarray, dz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean power spectrum along the last axis: (wavelengths (nk,), power (nk,)), k >= 1."""
+    nz = omega_x.shape[-1]
+    p = np.abs(np.fft.rfft(omega_x, axis=-1)) ** 2
+    p = p.reshape(-1, p.shape[-1]).mean(axis=0)
+    k = np.arange(p.shape[0])
+    lam = nz * dz / np.maximum(k, 1)
+    return lam[1:], p[1:]
+
+
+def spanwise_wavelength(velocity: np.ndarray, y: np.ndarray, z: np.ndarray,
+                        span: float | None = None) -> dict:
+    """Dominant spanwise wavelength (D) of streamwise vorticity.
+
+    velocity : (nt, nx, ny, nz, 3) restricted to the near wake; y, z : node coordinates.
+    Returns {"spanwise_wavelength": D, "spanwise_peak_ratio": peak / mean power}.
+    """
+    dy = float(y[1] - y[0])
+    dz = float(z[1] - z[0])
+    om = streamwise_vorticity(velocity, dy, dz)
+    lam, p = spanwise_spectrum(om, dz)
+    if p.sum() <= 0:
+        return {}
+    i = int(np.argmax(p))
+    return {"spanwise_wavelength": float(lam[i]),
+            "spanwise_peak_ratio": float(p[i] / p.mean()),
+            "omega_x_rms": float(np.sqrt(np.mean(om ** 2)))}
+
+
+def _near_wake_slices(x, y, region=NEAR_WAKE):
+    ix = np.nonzero((x >= region[0]) & (x <= region[1]))[0]
+    iy = np.nonzero((y >= region[2]) & (y <= region[3]))[0]
+    if len(ix) == 0 or len(iy) < 3:
+        return None
+    return slice(ix[0], ix[-1] + 1), slice(iy[0], iy[-1] + 1)
+
+
+def wake_diagnostics(wake, max_snapshots: int = 40) -> dict:
+    """Fidelity figures that a wake supports.
+
+    wake : taichinav.wakefile.Wake (velocity may be the zero-size placeholder of a header read).
+    Returns a dict with, where available: st, cd_mean, cl_amplitude, cl_rms, periods (from
+    ``diagnostics/``, over t >= wake.t[0]); spanwise_wavelength (3D, from the velocity).
+    """
+    out: dict = {}
+    dg = wake.diagnostics or {}
+    if "time" in dg and "cl" in dg:
+        cd = dg.get("cd", np.zeros_like(dg["cl"]))
+        t0 = float(wake.t[0]) if len(wake.t) else None
+        if t0 is not None and np.sum(np.asarray(dg["time"]) >= t0) < 16:
+            t0 = None
+        out.update(force_diagnostics(dg["time"], cd, dg["cl"], t_start=t0))
+    if wake.z is not None and wake.velocity.size and len(wake.z) >= 4:
+        sl = _near_wake_slices(wake.x, wake.y)
+        if sl is not None:
+            idx = np.unique(np.linspace(0, len(wake.t) - 1, min(max_snapshots, len(wake.t)))
+                            .astype(int))
+            vel = np.asarray(wake.velocity[idx][:, sl[0], sl[1]])
+            out.update(spanwise_wavelength(vel, wake.y[sl[1]], wake.z, wake.span))
+    return out
+
+
+def file_diagnostics(path, max_snapshots: int = 40) -> dict:
+    """:func:`wake_diagnostics` of a wake file, reading only the near-wake snapshots it needs."""
+    import h5py
+
+    from .wakefile import read_wake
+
+    wake = read_wake(path, load_velocity=False)
+    out = wake_diagnostics(wake)
+    if wake.z is not None and len(wake.z) >= 4:
+        sl = _near_wake_slices(wake.x, wake.y)
+        if sl is not None:
+            idx = np.unique(np.linspace(0, len(wake.t) - 1, min(max_snapshots, len(wake.t)))
+                            .astype(int))
+            with h5py.File(path, "r") as f:
+                ds = f["velocity"]
+                vel = np.stack([ds[i, sl[0], sl[1]] for i in idx])
+            out.update(spanwise_wavelength(vel, wake.y[sl[1]], wake.z, wake.span))
+    return out

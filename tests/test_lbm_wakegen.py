@@ -1,0 +1,87 @@
+"""Wake generation end to end on a tiny lattice: file, resume, instability, CLI flags."""
+
+import argparse
+
+import numpy as np
+import pytest
+
+from taichinav import wakegen
+from taichinav.wakefile import read_wake
+
+
+def _tiny(**kw):
+    base = dict(reynolds=60.0, resolution=6, x_min=-3.0, x_max=14.0, y_half=5.0, sponge=1.5,
+                spinup=1.0, record=0.5, out_spacing=0.25)
+    base.update(kw)
+    return wakegen.default_config(2, **base)
+
+
+def test_generate_writes_a_valid_wake(tmp_path):
+    cfg = _tiny()
+    out = tmp_path / "w.h5"
+    stats = wakegen.generate(cfg, out, progress=False)
+    w = read_wake(out)
+    assert w.dim == 2 and w.reynolds == 60.0 and not w.time_periodic
+    assert w.velocity.shape == (cfg.n_record, 57, 33, 2)
+    assert np.allclose(w.t, 1.0 + 0.05 * np.arange(11))
+    assert w.solid is not None and w.solid.sum() > 0
+    assert np.all(w.velocity[:, w.solid.astype(bool)] == 0)
+    far = w.velocity[-1, 0, -1]
+    assert far[0] == pytest.approx(1.0, abs=0.1)
+    d = w.diagnostics
+    assert len(d["time"]) == len(d["cd"]) == len(d["cl"]) == cfg.n_spinup + cfg.n_record - 1
+    assert np.all(d["cd"][-5:] > 0.5)
+    assert "D2Q9" in w.source and "measured_cd_mean" in w.attrs
+    assert stats["path"] == str(out)
+    assert not wakegen.work_dir(out).exists()
+
+
+def test_resume_continues_bit_for_bit(tmp_path):
+    cfg = _tiny()
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    wakegen.generate(cfg, a, progress=False)
+    part = wakegen.generate(cfg, b, progress=False, stop_at=25)
+    assert part["path"] is None and not b.exists()
+    assert (wakegen.work_dir(b) / "checkpoint.npz").exists()
+    wakegen.generate(cfg, b, resume=True, progress=False)
+    wa, wb = read_wake(a), read_wake(b)
+    assert np.array_equal(wa.velocity, wb.velocity)
+    assert np.allclose(wa.diagnostics["cd"], wb.diagnostics["cd"], atol=1e-5)
+
+
+def test_instability_stops_with_a_clear_message_and_keeps_the_checkpoint(tmp_path):
+    cfg = _tiny()
+    out = tmp_path / "c.h5"
+    wakegen.generate(cfg, out, progress=False, stop_at=3)
+    ck = wakegen.work_dir(out) / "checkpoint.npz"
+    with np.load(ck) as z:
+        data = dict(z)
+    data["f"][20:30, 25:35] = np.nan
+    np.savez(ck, **data)
+    before = ck.read_bytes()
+    with pytest.raises(wakegen.InstabilityError, match="unstable|non-finite") as e:
+        wakegen.generate(cfg, out, resume=True, progress=False)
+    assert str(ck) in str(e.value)
+    assert ck.read_bytes() == before and not out.exists()
+
+
+def test_cli_arguments_and_bad_input():
+    p = argparse.ArgumentParser()
+    wakegen.add_generate_arguments(p)
+    args = p.parse_args(["--dim", "3", "--resolution", "10"])
+    cfg = wakegen.config_from_args(args)
+    assert cfg.dim == 3 and cfg.resolution == 10 and cfg.reynolds == 300.0
+    assert cfg.dtype == "float16" and cfg.out_spacing == 0.1
+    with pytest.raises(ValueError, match="resolution"):
+        wakegen.config_from_args(p.parse_args(["--dim", "2", "--resolution", "2"]))
+    with pytest.raises(ValueError, match="region"):
+        wakegen.config_from_args(p.parse_args(["--dim", "2", "--region", "-2", "40", "-4", "4"]))
+
+
+def test_default_paths(monkeypatch, tmp_path):
+    monkeypatch.setenv("TAICHINAV_DATA", str(tmp_path))
+    assert wakegen.default_wake_path(2, 300.0) == tmp_path / "wakes" / "cylinder2d_re300.h5"
+    cfg = wakegen.default_config(2, 300.0)
+    assert cfg.u_lattice / wakegen.CS <= 0.15 + 1e-12
+    assert 0.5 < cfg.tau < 0.53
+    assert 0.05 * cfg.resolution / cfg.u_lattice == cfg.steps_per_output
