@@ -52,6 +52,8 @@ class GridField:
         self.dtype = dtype
         self.velocity = ti.Vector.field(dim, dtype=dtype, shape=(self.nt, *self.grid_shape))
         self.solid = ti.field(ti.u8, shape=self.grid_shape)
+        self.body_box = ((0.0, 0.0), (0.0, 0.0))  # x-y box around the solid nodes (load())
+        self.has_body = False
 
     def load(self, velocity, solid=None):
         """Copy (nt, nx, ny[, nz], dim) velocity and (nx, ny[, nz]) solid arrays to the device."""
@@ -59,10 +61,19 @@ class GridField:
 
         np_dtype = np.float16 if self.dtype == ti.f16 else np.float32
         self.velocity.from_numpy(np.ascontiguousarray(velocity, dtype=np_dtype))
-        if solid is None:
+        if solid is None or not np.any(solid):
             self.solid.fill(0)
+            self.has_body = False
         else:
             self.solid.from_numpy(np.ascontiguousarray(solid, dtype=np.uint8))
+            idx = np.nonzero(solid)
+            box = []
+            for d in range(2):
+                lo = self.origin[d] + (idx[d].min() - 1) * self.spacing[d]
+                hi = self.origin[d] + (idx[d].max() + 1) * self.spacing[d]
+                box.append((float(lo), float(hi)))
+            self.body_box = tuple(box)
+            self.has_body = True
 
     # ---- time -------------------------------------------------------------------------
     @ti.func
@@ -171,16 +182,24 @@ class GridField:
     @ti.func
     def in_body(self, p) -> ti.i32:
         """1 if the node nearest p is solid (p assumed inside the grid)."""
-        idx = ti.Vector([0] * self.dim, ti.i32)
-        for d in ti.static(range(self.dim)):
-            s = (p[d] - self.origin[d]) * self.inv_spacing[d]
-            n = self.grid_shape[d]
-            i = ti.cast(ti.round(s), ti.i32)
-            if ti.static(d == 2 and self.span_periodic):
-                i = i % n
-            i = ti.min(ti.max(i, 0), n - 1)
-            idx[d] = i
-        return ti.cast(self.solid[idx], ti.i32)
+        hit = 0
+        if ti.static(self.has_body):
+            inside = 1
+            for d in ti.static(range(2)):  # cheap x-y box test first: most points are far
+                if p[d] < self.body_box[d][0] or p[d] > self.body_box[d][1]:
+                    inside = 0
+            if inside:
+                idx = ti.Vector([0] * self.dim, ti.i32)
+                for d in ti.static(range(self.dim)):
+                    s = (p[d] - self.origin[d]) * self.inv_spacing[d]
+                    n = self.grid_shape[d]
+                    i = ti.cast(ti.round(s), ti.i32)
+                    if ti.static(d == 2 and self.span_periodic):
+                        i = i % n
+                    i = ti.min(ti.max(i, 0), n - 1)
+                    idx[d] = i
+                hit = ti.cast(self.solid[idx], ti.i32)
+        return hit
 
     @ti.func
     def wrap(self, p):

@@ -22,13 +22,9 @@ def perturbed(sw: ti.template(), i: ti.i32, k: ti.i32, h: ti.i32, kk: ti.u32):
     """Unclipped control v of sample k at horizon step h (sample 0: the nominal)."""
     v = sw.nominal[i, h]
     if k > 0:
-        n01 = rng.normal2(kk, 2 * h)
         noise = ti.Vector([0.0] * sw.dim, ti.f32)
-        noise[0] = n01[0]
-        noise[1] = n01[1]
-        if ti.static(sw.dim == 3):
-            n2 = rng.normal2(kk, 2 * h + 1)
-            noise[2] = n2[0]
+        for d in ti.static(range(sw.dim)):
+            noise[d] = rng.normal_fast(kk, 3 * h + d)
         v = v + sw.noise_std[None] * noise
     return v
 

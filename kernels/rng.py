@@ -43,3 +43,15 @@ def normal2(k: ti.u32, counter: ti.i32) -> ti.math.vec2:
     r = ti.sqrt(-2.0 * ti.log(u1))
     a = 6.283185307179586 * u2
     return ti.math.vec2(r * ti.cos(a), r * ti.sin(a))
+
+
+@ti.func
+def normal_fast(k: ti.u32, counter: ti.i32) -> ti.f32:
+    """Approximately standard normal from one hash: the sum of its four bytes (Irwin-Hall,
+    n = 4), standardised. Bounded at +-3.46; three times cheaper than Box-Muller, which
+    matters because MPPI draws one per rollout step and component."""
+    bits = mix32(k ^ mix32(ti.cast(counter, ti.u32) + ti.u32(0x632BE5AB)))
+    s = ((bits & ti.u32(0xFF)) + ((bits >> ti.u32(8)) & ti.u32(0xFF))
+         + ((bits >> ti.u32(16)) & ti.u32(0xFF)) + (bits >> ti.u32(24)))
+    # mean 4 * 127.5, std sqrt(4 * (256^2 - 1) / 12)
+    return (ti.cast(s, ti.f32) - 510.0) * (1.0 / 147.80165)

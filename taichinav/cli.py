@@ -29,7 +29,7 @@ def _cmd_run(args) -> int:
 
         logger = LiveLogger(cfg, target=args.rerun)
     path = run_experiment(cfg, out, resume=args.resume, progress=not args.quiet,
-                          arch=args.arch, logger=logger)
+                          arch=args.arch, threads=args.threads, logger=logger)
     if logger is not None:
         logger.close()
     print(analysis.format_summary(read_results(path), title=f"{cfg.name}: {path}"))
@@ -114,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", action="store_true", help="finish an interrupted results file")
     r.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"])
     r.add_argument("--seed", type=int, help="override run.seed")
+    r.add_argument("--threads", type=int, default=None,
+                   help="CPU threads (default: all cores; results do not depend on it)")
     r.add_argument("--rerun", nargs="?", const="spawn", default=None, metavar="FILE.rrd",
                    help="log to Rerun while running: a .rrd file, or spawn a viewer")
     r.add_argument("--quiet", action="store_true", help="no progress bar")

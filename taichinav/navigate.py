@@ -180,7 +180,7 @@ def check_time_window(wake: Wake, sc: scen.Scenarios, max_time: float, name: str
 
 def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
                    resume: bool = False, progress: bool = True, arch: str | None = None,
-                   logger=None) -> Path:
+                   threads: int | None = None, logger=None) -> Path:
     """Run a whole experiment into a results file; return its path.
 
     With resume=True an existing results file of the same config is completed (only rows
@@ -193,7 +193,7 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     out = Path(output or cfg.run.output)
     if out.exists() and not resume:
         raise RunError(f"{out} already exists; pass --resume to finish it or choose --out")
-    arch_used = runtime.init(arch or "auto")
+    arch_used = runtime.init(arch or "auto", threads=threads)
     wake_path = resolve_wake(cfg, progress=progress)
     wake = read_wake(wake_path)
     if cfg.wake.source != "file" and wake.dim != cfg.wake.dim:
@@ -218,7 +218,6 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     nav = Navigator(cfg, wake, batch_size=min(int(cfg.run.batch_size), len(todo)))
     n_batches = (len(todo) + nav.batch - 1) // nav.batch
     t_start = time.perf_counter()
-    steps_total = 0
     for b in range(n_batches):
         rows = todo[b * nav.batch:(b + 1) * nav.batch]
         desc = f"{cfg.name} batch {b + 1}/{n_batches} ({len(rows)} swimmers)"
@@ -229,9 +228,6 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
         bar.close()
         for k, v in outcome.items():
             getattr(res, k)[rows] = v
-        steps_total += int(np.sum(np.where(np.isfinite(outcome["nav_time"]),
-                                           outcome["nav_time"] / cfg.swimmer.dt,
-                                           cfg.swimmer.max_steps)))
         res.attrs["wall_seconds"] = float(res.attrs.get("wall_seconds", 0.0)
                                           + time.perf_counter() - t_start)
         t_start = time.perf_counter()

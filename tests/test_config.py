@@ -1,0 +1,40 @@
+"""Experiment configs: paper defaults, round trip, one-sentence errors."""
+
+import pytest
+
+from taichinav import config
+from taichinav.config import ConfigError
+
+
+def test_paper_defaults():
+    c = config.ExperimentConfig().validate()
+    assert c.controller.q == (1.0, 1.0, 1.0)
+    assert c.controller.r == (0.1, 10.0, 0.1)
+    assert c.controller.bounds == (0.9, 0.2, 0.5)
+    assert c.controller.horizon == 10 and c.swimmer.dt == 0.05
+    assert abs(c.swimmer.success_radius - 1 / 3) < 1e-12
+
+
+def test_toml_round_trip():
+    c = config.ExperimentConfig().replace(controller={"horizon": 20}, scenarios={"count": 7})
+    assert config.loads(c.to_toml()) == c
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("[controler]\n", "unknown section [controler]"),
+    ("[controller]\nhorizon = 1.5\n", "controller.horizon must be an integer"),
+    ("[controller]\nkind = 'pid'\n", "controller.kind = 'pid'"),
+    ("[controller]\nbounds = [1, 2]\n", "needs 3 values"),
+    ("[swimmer]\ndt = -1\n", "swimmer.dt must be positive"),
+    ("[wake]\nsource = 'file'\n", "wake.path must name"),
+    ("[scenarios]\nx_range = [5, 1]\n", "scenarios.x_range"),
+])
+def test_errors_name_the_key(text, needle):
+    with pytest.raises(ConfigError, match=None) as e:
+        config.loads(text)
+    assert needle in str(e.value)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="no such config file"):
+        config.load(tmp_path / "nope.toml")

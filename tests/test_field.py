@@ -1,0 +1,108 @@
+"""The field on device: exact on multilinear fields, periodic wraps, flags outside."""
+
+import numpy as np
+import pytest
+
+from taichinav.field import to_device
+from taichinav.wakefile import Wake
+
+
+def linear_wake(dim, time_periodic=False, span_periodic=False, nt=4):
+    x = np.linspace(-1, 2, 13)
+    y = np.linspace(0, 1.5, 7)
+    z = np.arange(8) * 0.25 if dim == 3 else None
+    t = np.arange(nt) * 0.5
+    axes = [x, y] + ([z] if dim == 3 else [])
+    grids = np.meshgrid(*axes, indexing="ij")
+    vel = np.zeros((nt, *grids[0].shape, dim), np.float32)
+    for n, tt in enumerate(t):
+        vel[n, ..., 0] = 1 + 2 * grids[0] - 3 * grids[1] + 0.5 * tt
+        vel[n, ..., 1] = grids[0] * grids[1] - tt * grids[1]  # multilinear: still exact
+        if dim == 3:
+            vel[n, ..., 1] += 0.0 if span_periodic else 4 * grids[2]
+            vel[n, ..., 2] = -grids[0] + (0.0 if span_periodic else grids[2] * tt)
+    period = nt * 0.5 if time_periodic else None
+    return Wake(x=x, y=y, z=z, t=t, velocity=vel, time_periodic=time_periodic, period=period,
+                span_periodic=span_periodic)
+
+
+def probe(field, pts, times):
+    pts = np.ascontiguousarray(pts, np.float32)
+    out = np.zeros_like(pts)
+    flags = np.zeros(len(pts), np.int32)
+    field.probe(pts, np.ascontiguousarray(times, np.float32), out, flags)
+    return out, flags
+
+
+def exact(dim, p, t, span_periodic=False):
+    u = 1 + 2 * p[:, 0] - 3 * p[:, 1] + 0.5 * t
+    v = p[:, 0] * p[:, 1] - t * p[:, 1]
+    out = [u, v]
+    if dim == 3:
+        out[1] = v + (0 if span_periodic else 4 * p[:, 2])
+        out.append(-p[:, 0] + (0 if span_periodic else p[:, 2] * t))
+    return np.stack(out, 1)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_interpolation_exact_on_linear_fields(dim):
+    w = linear_wake(dim)
+    f = to_device(w)
+    rng = np.random.default_rng(1)
+    n = 500
+    pts = np.stack([rng.uniform(-1, 2, n), rng.uniform(0, 1.5, n)]
+                   + ([rng.uniform(0, 1.75, n)] if dim == 3 else []), 1)
+    t = rng.uniform(0, 1.5, n)
+    out, flags = probe(f, pts, t)
+    assert np.all(flags == 0)
+    np.testing.assert_allclose(out, exact(dim, pts, t), atol=2e-5)
+
+
+def test_outside_is_flagged_not_clamped():
+    f = to_device(linear_wake(2))
+    pts = np.array([[2.01, 0.5], [-1.2, 0.5], [0.5, 1.6], [0.5, -0.01], [0.5, 0.5], [0.5, 0.5]])
+    t = np.array([0.1, 0.1, 0.1, 0.1, 1.51, -0.01])
+    _, flags = probe(f, pts, t)
+    np.testing.assert_array_equal(flags, [1, 1, 1, 1, 2, 2])
+    _, flags = probe(f, np.array([[2.0, 1.5], [-1.0, 0.0]]), np.array([1.5, 0.0]))
+    np.testing.assert_array_equal(flags, [0, 0])  # the edges themselves are inside
+
+
+def test_periodic_time_wraps():
+    w = linear_wake(2, time_periodic=True)
+    f = to_device(w)
+    p = np.array([[0.3, 0.7]] * 4)
+    period = w.period
+    out, flags = probe(f, p, np.array([0.25, 0.25 + period, 0.25 - 3 * period, 1.75]))
+    assert np.all(flags == 0)
+    np.testing.assert_allclose(out[0], out[1], atol=1e-5)
+    np.testing.assert_allclose(out[0], out[2], atol=1e-4)
+    # in the wrap gap (t = 1.75, between the last snapshot 1.5 and t0 + period = 2.0) the field
+    # blends the last and the first snapshot halfway
+    mid = 0.5 * (exact(2, p[:1], np.array([1.5])) + exact(2, p[:1], np.array([0.0])))
+    np.testing.assert_allclose(out[3], mid[0], atol=1e-5)
+
+
+def test_periodic_span_wraps():
+    w = linear_wake(3, span_periodic=True)
+    f = to_device(w)
+    span = 8 * 0.25
+    p = np.array([[0.3, 0.7, 0.6], [0.3, 0.7, 0.6 + span], [0.3, 0.7, 0.6 - 2 * span],
+                  [0.3, 0.7, 1.9]])
+    out, flags = probe(f, p, np.zeros(4))
+    assert np.all(flags == 0)
+    np.testing.assert_allclose(out[0], out[1], atol=1e-5)
+    np.testing.assert_allclose(out[0], out[2], atol=1e-5)
+
+
+def test_float16_storage():
+    w = linear_wake(2)
+    f32 = to_device(w)
+    f16 = to_device(w, "float16")
+    assert f16.velocity.dtype != f32.velocity.dtype
+    rng = np.random.default_rng(2)
+    pts = np.stack([rng.uniform(-1, 2, 100), rng.uniform(0, 1.5, 100)], 1)
+    t = rng.uniform(0, 1.5, 100)
+    a, _ = probe(f32, pts, t)
+    b, _ = probe(f16, pts, t)
+    np.testing.assert_allclose(a, b, atol=5e-3 * np.abs(a).max())

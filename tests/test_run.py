@@ -1,0 +1,125 @@
+"""The run loop end to end through the CLI: results file, resume after SIGKILL, threads."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from taichinav import analytic
+from taichinav.results import read_results
+from taichinav.wakefile import write_wake
+
+
+@pytest.fixture(scope="module")
+def wake_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("wake") / "karman.h5"
+    write_wake(p, analytic.karman(spacing=0.1))
+    return p
+
+
+def write_config(path, wake, count, phases, max_time, batch, seed=0):
+    path.write_text(f"""
+name = "test"
+[wake]
+source = "file"
+path = "{wake}"
+[swimmer]
+max_time = {max_time}
+[scenarios]
+count = {count}
+phases = {phases}
+[run]
+seed = {seed}
+batch_size = {batch}
+""")
+    return path
+
+
+def taichinav(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "taichinav", *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def run_ok(*args):
+    p = taichinav(*args)
+    out, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err
+    return out
+
+
+ROWS = ("status", "nav_time", "energy", "path_length", "final_position", "trajectory", "control")
+
+
+def assert_same(a, b):
+    for k in ROWS:
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+
+
+def test_results_file_records_provenance(tmp_path, wake_file):
+    cfg = write_config(tmp_path / "c.toml", wake_file, count=3, phases=2, max_time=2.0, batch=8)
+    out = run_ok("run", cfg, "--out", tmp_path / "r.h5", "--quiet", "--arch", "cpu")
+    assert "6 swimmers" in out
+    r = read_results(tmp_path / "r.h5")
+    assert r.n == 6 and set(np.unique(r.group)) == {0, 1}
+    assert np.all(r.status > 0)
+    for key in ("config", "wake_path", "wake_sha256", "taichinav_version", "seed", "arch"):
+        assert key in r.attrs
+    assert "[controller]" in r.attrs["config"] and len(r.attrs["wake_sha256"]) == 64
+    # the two phases are released half a shedding period apart
+    rel = np.unique(r.release_time)
+    assert abs((rel[1] - rel[0]) - 0.5 / 0.212) < 1e-6
+    # summary reads it back
+    s = run_ok("summary", tmp_path / "r.h5")
+    assert "group" in s and "success" in s
+
+
+def test_same_seed_same_results_at_one_and_two_threads(tmp_path, wake_file):
+    cfg = write_config(tmp_path / "c.toml", wake_file, count=4, phases=1, max_time=2.5, batch=3)
+    run_ok("run", cfg, "--out", tmp_path / "t1.h5", "--quiet", "--arch", "cpu", "--threads", 1)
+    run_ok("run", cfg, "--out", tmp_path / "t2.h5", "--quiet", "--arch", "cpu", "--threads", 2)
+    assert_same(read_results(tmp_path / "t1.h5"), read_results(tmp_path / "t2.h5"))
+
+
+def test_resume_after_sigkill_matches_uninterrupted_run(tmp_path, wake_file):
+    cfg = write_config(tmp_path / "c.toml", wake_file, count=24, phases=2, max_time=20.0,
+                       batch=16)
+    ref = tmp_path / "ref.h5"
+    run_ok("run", cfg, "--out", ref, "--quiet", "--arch", "cpu")
+    out = tmp_path / "killed.h5"
+    p = taichinav("run", cfg, "--out", out, "--quiet", "--arch", "cpu",
+                  start_new_session=True)
+    deadline = time.time() + 300
+    done = 0
+    while time.time() < deadline and p.poll() is None:
+        if out.exists():
+            done = int(np.sum(read_results(out).status > 0))  # replaced atomically
+            if done > 0:
+                break
+        time.sleep(0.01)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.communicate()
+    killed = read_results(out)
+    assert 0 < done < killed.n, "the run must be killed between batches"
+    # without --resume an existing file is refused
+    q = taichinav("run", cfg, "--out", out, "--quiet", "--arch", "cpu")
+    _, err = q.communicate(timeout=120)
+    assert q.returncode == 2 and "--resume" in err
+    run_ok("run", cfg, "--out", out, "--quiet", "--arch", "cpu", "--resume")
+    assert_same(read_results(out), read_results(ref))
+
+
+def test_bad_config_exits_2_with_one_sentence(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[controller]\nhorizn = 10\n")
+    p = taichinav("run", bad)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and "Traceback" not in err
+    assert "unknown key 'controller.horizn'" in err and err.strip().count("\n") == 0
+    bad.write_text("[controller]\nbounds = [0.9, -0.2, 0.5]\n")
+    p = taichinav("run", bad)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and "controller.bounds" in err
