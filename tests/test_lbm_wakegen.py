@@ -11,7 +11,7 @@ from taichinav.wakefile import read_wake
 
 def _tiny(**kw):
     base = dict(reynolds=60.0, resolution=6, x_min=-3.0, x_max=14.0, y_half=5.0, sponge=1.5,
-                spinup=1.0, record=0.5, out_spacing=0.25)
+                spinup=1.0, record=1.0, out_spacing=0.25)
     base.update(kw)
     return wakegen.default_config(2, **base)
 
@@ -23,7 +23,7 @@ def test_generate_writes_a_valid_wake(tmp_path):
     w = read_wake(out)
     assert w.dim == 2 and w.reynolds == 60.0 and not w.time_periodic
     assert w.velocity.shape == (cfg.n_record, 57, 33, 2)
-    assert np.allclose(w.t, 1.0 + 0.05 * np.arange(11))
+    assert np.allclose(w.t, 1.0 + 0.05 * np.arange(21))
     assert w.solid is not None and w.solid.sum() > 0
     assert np.all(w.velocity[:, w.solid.astype(bool)] == 0)
     far = w.velocity[-1, 0, -1]
