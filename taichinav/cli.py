@@ -45,6 +45,22 @@ def _cmd_summary(args) -> int:
     return 0
 
 
+def _cmd_view(args) -> int:
+    from . import runtime
+    from .rerun_log import RecordingOptions, record_results
+
+    runtime.init(args.arch)
+    opt = RecordingOptions(wake=not args.no_wake, wake_every=args.wake_every,
+                           mesh_every=args.mesh_every, slice_z=args.slice_z,
+                           max_swimmers=args.max_swimmers)
+    info = record_results(args.results, rrd=args.rrd, spawn=args.spawn, wake_path=args.wake,
+                          options=opt)
+    if info["rrd"]:
+        print(f"wrote {info['rrd']}: {info['bytes'] / 1e6:.1f} MB, {info['swimmers']} swimmers, "
+              f"{info['wake_frames']} wake frames, {info['seconds']:.1f} s")
+    return 0
+
+
 def _cmd_wake_info(args) -> int:
     from .wakefile import read_wake
 
@@ -124,6 +140,21 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("summary", help="success fraction and N_T statistics of a results file")
     s.add_argument("results")
     s.set_defaults(func=_cmd_summary)
+
+    v = sub.add_parser("view", help="a Rerun recording of a results file (and its wake)")
+    v.add_argument("results")
+    v.add_argument("--rrd", help="write the recording here (default: RESULTS with .rrd)")
+    v.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
+    v.add_argument("--wake", help="the wake file, if it moved from the path in the results")
+    v.add_argument("--no-wake", action="store_true", help="swimmers and plots only")
+    v.add_argument("--wake-every", type=float, default=0.25, help="D/U between vorticity frames")
+    v.add_argument("--mesh-every", type=float, default=1.0,
+                   help="D/U between Q iso-surface frames (3D)")
+    v.add_argument("--slice-z", type=float, default=None, help="z of the vorticity slice (3D)")
+    v.add_argument("--max-swimmers", type=int, default=5000, help="draw at most this many")
+    v.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"],
+                   help="where vorticity and Q are computed")
+    v.set_defaults(func=_cmd_view)
 
     w = sub.add_parser("wake", help="wake files: info, generate, import, analytic")
     wsub = w.add_subparsers(dest="wake_command", required=True)

@@ -1,0 +1,243 @@
+"""Rerun recordings read back: verified by `rerun rrd verify`, the expected entities over the
+expected time range, and swimmer positions equal to the results file's trajectories."""
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from taichinav import analytic, config
+from taichinav.navigate import run_experiment
+from taichinav.rerun_log import (TIMELINE, LiveLogger, RecordingOptions, _end_index, q_entity,
+                                 record_results, release_groups)
+from taichinav.results import read_results
+from taichinav.wakefile import write_wake
+
+
+# ---- reading a recording back (rerun 0.41 chunk API: RrdReader -> chunks -> Arrow) ---------
+
+def read_chunks(rrd):
+    """entity path -> list of Arrow record batches (one per chunk) of the recording store."""
+    import rerun as rr
+
+    out = {}
+    for chunk in rr.chunk.RrdReader(str(rrd)).stream():
+        out.setdefault(chunk.entity_path.lstrip("/"), []).append(
+            (chunk.is_static, chunk.to_record_batch()))
+    return out
+
+
+def _list_values(col, width):
+    """A list<fixed_size_list<float>[width]> column -> list of (n_i, width) arrays."""
+    col = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
+    flat = col.flatten().flatten().to_numpy(zero_copy_only=False).reshape(-1, width)
+    off = col.offsets.to_numpy()
+    return [flat[off[i]:off[i + 1]] for i in range(len(col))]
+
+
+def timed_rows(chunks, entity, component):
+    """[(sim_time in D/U, value)] of an entity's temporal rows, sorted by time."""
+    rows = []
+    for static, rb in chunks.get(entity, []):
+        if static or component not in rb.schema.names:
+            continue
+        t = rb.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9
+        width = 3 if "3D" in component else 2
+        vals = _list_values(rb.column(component), width)
+        rows += list(zip(t, vals))
+    return sorted(rows, key=lambda r: r[0])
+
+
+def static_value(chunks, entity, component):
+    for static, rb in chunks.get(entity, []):
+        if static and component in rb.schema.names:
+            return rb.column(component)[0].as_py()
+    raise KeyError(f"{entity}:{component}")
+
+
+def rerun_verify(path):
+    exe = shutil.which("rerun")
+    cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
+    return subprocess.run([*cmd, "rrd", "verify", str(path)], capture_output=True, text=True,
+                          timeout=120)
+
+
+# ---- fixtures: a small 2D and 3D run ----------------------------------------------------------
+
+def _config(wake_path, out, phases=2, count=3, max_time=2.5):
+    return config.from_dict({
+        "name": "rerun_test",
+        "wake": {"source": "file", "path": str(wake_path)},
+        "swimmer": {"max_time": max_time, "save_every": 5},
+        "controller": {"samples": 16},
+        "scenarios": {"count": count, "phases": phases, "z_range": [0.5, 1.5]},
+        "run": {"output": str(out)},
+    })
+
+
+@pytest.fixture(scope="module")
+def run2d(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rr2d")
+    wake_path = write_wake(d / "karman.h5", analytic.karman(spacing=0.1, dt_snap=0.25))
+    cfg = _config(wake_path, d / "res.h5")
+    live = d / "live.rrd"
+    logger = LiveLogger(cfg, target=str(live))
+    out = run_experiment(cfg, d / "res.h5", progress=False, arch="cpu", logger=logger)
+    logger.close()
+    return {"dir": d, "results": out, "wake": wake_path, "live": live, "cfg": cfg}
+
+
+@pytest.fixture(scope="module")
+def run3d(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rr3d")
+    wake = analytic.karman3d(spacing=0.2, span=2.0, dt_snap=0.5,
+                             extent=((-2.0, 8.0), (-3.0, 3.0)))
+    wake_path = write_wake(d / "karman3d.h5", wake)
+    cfg = _config(wake_path, d / "res.h5", phases=2, count=2, max_time=2.0)
+    out = run_experiment(cfg, d / "res.h5", progress=False, arch="cpu")
+    return {"dir": d, "results": out, "wake": wake_path}
+
+
+def _expected_span(res):
+    done = np.flatnonzero(res.status != 0)
+    end = _end_index(res.trajectory[done])
+    return (float(res.release_time[done].min()),
+            float(np.max(res.release_time[done] + res.time[end])))
+
+
+def _check_positions(chunks, res, exact=True):
+    """Every logged swimmer point equals the results' trajectory sample at that time."""
+    releases, group_of = release_groups(res.release_time)
+    dt_save = float(res.time[1] - res.time[0])
+    checked = 0
+    for k, r in enumerate(releases):
+        entity = f"world/swimmers/phase_{k}"
+        rows = np.asarray(static_value(chunks, entity, "row"))
+        assert set(rows) == set(np.flatnonzero(group_of == k))
+        end = _end_index(res.trajectory[rows])
+        logged = timed_rows(chunks, entity, "Points3D:positions")
+        assert logged, entity
+        for t, pos in logged:
+            j = int(round((t - r) / dt_save))
+            assert abs(r + j * dt_save - t) < 1e-6
+            expect = res.trajectory[rows, np.minimum(j, end)]
+            if res.dim == 2:
+                assert np.all(pos[:, 2] == 0)
+            np.testing.assert_allclose(pos[:, :res.dim], expect, rtol=0, atol=1e-6)
+            checked += 1
+        # one row per saved sample up to the last swimmer's end
+        assert len(logged) == int(end.max()) + 1 or not exact
+    return checked
+
+
+# ---- tests -----------------------------------------------------------------------------------
+
+def test_recording_of_2d_results_verifies_and_matches(run2d):
+    res = read_results(run2d["results"])
+    rrd = run2d["dir"] / "view.rrd"
+    info = record_results(run2d["results"], rrd)
+    assert info["bytes"] == rrd.stat().st_size > 0
+    v = rerun_verify(rrd)
+    assert v.returncode == 0, v.stderr
+    chunks = read_chunks(rrd)
+    expected = {"world/starts", "world/targets", "world/targets/success_radius", "world/body",
+                "world/wake/vorticity", "slice/vorticity", "slice/starts", "slice/targets",
+                "plots/fraction_reached", "plots/mean_distance", "plots/active",
+                "plots/nav_time", "world/swimmers/phase_0", "world/swimmers/phase_1",
+                "world/trajectories/phase_0", "slice/swimmers/phase_1"}
+    assert expected <= set(chunks)
+    assert not any(e.startswith("world/wake/q_") for e in chunks)  # 2D: no iso-surfaces
+    # time range: swimmers span [first release, last end]; the wake frames cover it
+    lo, hi = _expected_span(res)
+    ts = [t for k in range(2) for t, _ in timed_rows(chunks, f"world/swimmers/phase_{k}",
+                                                      "Points3D:positions")]
+    assert min(ts) == pytest.approx(lo, abs=1e-6) and max(ts) == pytest.approx(hi, abs=1e-6)
+    frames = []
+    for static, rb in chunks["slice/vorticity"]:
+        frames += list(rb.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9)
+    assert min(frames) == pytest.approx(lo, abs=1e-6)
+    assert hi - 0.25 - 1e-6 <= max(frames) <= hi + 1e-6
+    assert _check_positions(chunks, res) > 0
+    # per-swimmer N_T and the fraction reached end at the results' success fraction
+    bar = static_value(chunks, "plots/nav_time", "BarChart:values")[0]
+    assert bar["shape"] == [res.n]
+    np.testing.assert_allclose(bar["buffer"], np.where(np.isfinite(res.nav_time), res.nav_time, 0))
+    frac = []
+    for static, rb in chunks["plots/fraction_reached"]:
+        frac += [v[0] for v in rb.column("Scalars:scalars").to_pylist()]
+    assert frac[-1] == pytest.approx(np.mean(res.status == 1))
+
+
+def test_trajectory_segments_join_up_to_the_trajectory(run2d):
+    res = read_results(run2d["results"])
+    rrd = run2d["dir"] / "view_seg.rrd"
+    record_results(run2d["results"], rrd, options=RecordingOptions(wake=False))
+    chunks = read_chunks(rrd)
+    assert "slice/vorticity" not in chunks
+    releases, group_of = release_groups(res.release_time)
+    n_seg = 0
+    for k in range(len(releases)):
+        for static, rb in chunks.get(f"world/trajectories/phase_{k}", []):
+            for strips in rb.column("LineStrips3D:strips").to_pylist():
+                for s in strips:
+                    s = np.asarray(s)[:, :2]
+                    assert s.shape == (2, 2)
+                    # each segment joins two consecutive saved samples of one swimmer
+                    hit = False
+                    for i in np.flatnonzero(group_of == k):
+                        tr = res.trajectory[i]
+                        a = np.flatnonzero(np.all(np.abs(tr[:-1] - s[0]) < 1e-6, axis=1)
+                                           & np.all(np.abs(tr[1:] - s[1]) < 1e-6, axis=1))
+                        hit |= a.size > 0
+                    assert hit
+                    n_seg += 1
+    end = _end_index(res.trajectory)
+    assert n_seg == int(np.sum(np.maximum(end, 0)))
+
+
+def test_live_recording_matches_the_results(run2d):
+    res = read_results(run2d["results"])
+    live = run2d["live"]
+    v = rerun_verify(live)
+    assert v.returncode == 0, v.stderr
+    chunks = read_chunks(live)
+    assert {"world/swimmers/phase_0", "world/trajectories/phase_0", "slice/vorticity",
+            "plots/fraction_reached", "plots/nav_time"} <= set(chunks)
+    # live logging every save_every steps sees the same samples as the results file
+    assert _check_positions(chunks, res, exact=False) > 0
+
+
+def test_recording_of_3d_results_has_q_surfaces(run3d):
+    res = read_results(run3d["results"])
+    rrd = run3d["dir"] / "view3d.rrd"
+    info = record_results(run3d["results"], rrd,
+                          options=RecordingOptions(wake_every=0.5, mesh_every=1.0, mesh_step=1))
+    assert rerun_verify(rrd).returncode == 0
+    chunks = read_chunks(rrd)
+    for level in (0.5, 0.1):
+        entity = q_entity(level)
+        meshes = timed_rows(chunks, entity, "Mesh3D:vertex_positions")
+        assert meshes, entity
+        lo, hi = _expected_span(res)
+        assert meshes[0][0] == pytest.approx(lo, abs=1e-6)
+        for t, verts in meshes:
+            assert lo - 1e-6 <= t <= hi + 1e-6
+            assert len(verts) > 0
+            assert verts[:, 0].min() >= -2 - 1e-4 and verts[:, 0].max() <= 8 + 1e-4
+            assert verts[:, 2].min() >= -1e-4 and verts[:, 2].max() <= 2.0 + 1e-4
+    assert info["wake_frames"] >= 2
+    assert _check_positions(chunks, res) > 0
+
+
+def test_view_cli(run2d, tmp_path, capsys):
+    from taichinav.cli import main
+
+    out = tmp_path / "cli.rrd"
+    assert main(["view", str(run2d["results"]), "--rrd", str(out), "--arch", "cpu"]) == 0
+    assert out.exists() and "wrote" in capsys.readouterr().out
+    assert main(["view", str(run2d["results"]), "--rrd", str(out), "--wake",
+                 str(tmp_path / "gone.h5")]) == 2
+    assert "does not exist" in capsys.readouterr().err
