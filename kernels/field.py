@@ -193,7 +193,7 @@ class GridField:
                 for d in ti.static(range(self.dim)):
                     s = (p[d] - self.origin[d]) * self.inv_spacing[d]
                     n = self.grid_shape[d]
-                    i = ti.cast(ti.round(s), ti.i32)
+                    i = ti.cast(ti.floor(s + 0.5), ti.i32)  # (round() breaks autodiff)
                     if ti.static(d == 2 and self.span_periodic):
                         i = i % n
                     i = ti.min(ti.max(i, 0), n - 1)
@@ -214,7 +214,7 @@ class GridField:
         """a - b with the minimum-image convention along a periodic span."""
         e = a - b
         if ti.static(self.span_periodic):
-            e[2] = e[2] - ti.round(e[2] / self.span) * self.span
+            e[2] = e[2] - ti.floor(e[2] / self.span + 0.5) * self.span
         return e
 
     # ---- host probes (tests, diagnostics) ---------------------------------------------

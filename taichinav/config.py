@@ -77,10 +77,11 @@ class ControllerConfig:
     rollout_integrator: str = "rk4"
     penalty: float = 1000.0  # cost per remaining horizon step of a rollout that leaves/hits
     iterations: int = 30  # gradient MPC: projected-gradient iterations per control step
-    learning_rate: float = 0.0  # gradient MPC: 0 = automatic step from the bounds
 
     def validate(self):
         _choice("controller.kind", self.kind, ("mppi", "gradient", "none"))
+        if int(self.iterations) < 1:
+            raise ConfigError("controller.iterations must be at least 1")
         _choice("controller.rollout_integrator", self.rollout_integrator,
                 ("euler", "rk2", "rk4"))
         if int(self.horizon) < 1:

@@ -1,4 +1,8 @@
-"""The built-in default wake of the main job (cached under data/wakes/)."""
+"""The built-in default wake of the main job: the project's own LBM cylinder wake.
+
+Generated on first use (about four minutes in 2D on a 2-core CPU) and cached under
+data/wakes/ (or $TAICHINAV_DATA/wakes/), so later runs start at once.
+"""
 
 from __future__ import annotations
 
@@ -6,13 +10,7 @@ from pathlib import Path
 
 
 def default_wake(dim: int = 2, reynolds: float = 300.0, progress: bool = True) -> Path:
-    """Path of the default wake of `dim`, written on first use and cached."""
-    from . import analytic
-    from .navigate import data_dir
-    from .wakefile import write_wake
+    """Path of the default wake of `dim` at `reynolds`, generated and cached on first use."""
+    from . import wakegen
 
-    name = "karman" if dim == 2 else "karman3d"
-    p = data_dir() / "wakes" / f"analytic_{name}.h5"
-    if not p.exists():
-        write_wake(p, analytic.build(name))
-    return p
+    return wakegen.ensure_default_wake(dim=dim, re=reynolds, progress=progress)

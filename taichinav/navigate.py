@@ -20,7 +20,6 @@ from .field import time_window, to_device
 from .results import Results, read_results, write_results
 from .wakefile import Wake, file_sha256, read_wake, write_wake
 
-DATA_DIR_ENV = "TAICHINAV_DATA"
 
 
 class RunError(RuntimeError):
@@ -28,9 +27,9 @@ class RunError(RuntimeError):
 
 
 def data_dir() -> Path:
-    import os
+    from .paths import data_dir as _data_dir
 
-    return Path(os.environ.get(DATA_DIR_ENV, "data"))
+    return _data_dir()
 
 
 def code_version() -> str:
@@ -110,7 +109,8 @@ class Navigator:
         self.wake = wake
         self.dim = wake.dim
         c = cfg.controller
-        kind = {"mppi": ksw.CONTROLLER_MPPI, "none": ksw.CONTROLLER_NONE}[c.kind]
+        kind = {"mppi": ksw.CONTROLLER_MPPI, "none": ksw.CONTROLLER_NONE,
+                "gradient": ksw.CONTROLLER_EXTERNAL}[c.kind]
         self.batch = int(batch_size or cfg.run.batch_size)
         self.field = to_device(wake, cfg.wake.dtype)
         self.swarm = ksw.Swarm(self.field, self.batch, horizon=c.horizon, samples=c.samples,
@@ -121,6 +121,11 @@ class Navigator:
         bounds = np.asarray(c.bounds[:d], np.float64)
         self.swarm.set_params(c.q[:d], c.r[:d], bounds, c.noise_scale * bounds, c.temperature,
                               cfg.swimmer.success_radius, c.penalty)
+        self.gradient = None
+        if c.kind == "gradient":
+            from .kernels.gradient_mpc import GradientMPC
+
+            self.gradient = GradientMPC(self.swarm, iterations=c.iterations)
 
     def run_batch(self, rows: np.ndarray, sc: scen.Scenarios | Results, progress=None,
                   on_step=None) -> dict:
@@ -138,10 +143,15 @@ class Navigator:
         ids[:m] = rows
         sw.reset(start, target, release, ids, m)
         sw.check_start()
+        if self.gradient is not None:
+            self.gradient.reset()
         max_steps = self.cfg.swimmer.max_steps
         seed = int(self.cfg.run.seed) & 0xFFFFFFFF
         check_every = 10
         for step in range(max_steps):
+            if self.gradient is not None:
+                self.gradient.optimize(step)
+                self.gradient.publish_and_shift()
             sw.control_step(step, max_steps, seed)
             if on_step is not None:
                 on_step(step + 1)
