@@ -51,7 +51,7 @@ def _cmd_view(args) -> int:
 
     runtime.init(args.arch)
     opt = RecordingOptions(wake=not args.no_wake, wake_every=args.wake_every,
-                           mesh_every=args.mesh_every, slice_z=args.slice_z,
+                           mesh_every=args.mesh_every, mesh_step=args.mesh_step, slice_z=args.slice_z,
                            max_swimmers=args.max_swimmers)
     info = record_results(args.results, rrd=args.rrd, spawn=args.spawn, wake_path=args.wake,
                           options=opt)
@@ -148,8 +148,10 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--wake", help="the wake file, if it moved from the path in the results")
     v.add_argument("--no-wake", action="store_true", help="swimmers and plots only")
     v.add_argument("--wake-every", type=float, default=0.25, help="D/U between vorticity frames")
-    v.add_argument("--mesh-every", type=float, default=1.0,
+    v.add_argument("--mesh-every", type=float, default=0.5,
                    help="D/U between Q iso-surface frames (3D)")
+    v.add_argument("--mesh-step", type=int, default=1,
+                   help="marching-cubes step in grid nodes (2: ~4x smaller meshes)")
     v.add_argument("--slice-z", type=float, default=None, help="z of the vorticity slice (3D)")
     v.add_argument("--max-swimmers", type=int, default=5000, help="draw at most this many")
     v.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"],

@@ -21,7 +21,8 @@ Timeline: ``sim_time``, the wake time in D/U (a swimmer released at wake time r 
                                           (growing line strips)
 ``world/wake/vorticity``                  omega_z on a z-slice, a coloured mesh (static
                                           geometry, colours over time)
-``world/wake/q_<level>``                  3D: Q-criterion iso-surfaces coloured by omega_z
+``world/wake/q_0_5``, ``q_0_1``           3D: Q-criterion iso-surfaces (Q = 0.5, 0.1),
+                                          meshes coloured by omega_z
 ``slice/vorticity``                       omega_z on the slice as an image (pixel coordinates)
 ``slice/swimmers/phase_<k>`` ...          the same swimmers, trajectories, starts, targets and
                                           body projected on the slice, in pixels
@@ -81,7 +82,8 @@ class RecordingOptions:
     q_levels : tuple of float, (U/D)^2
         Q iso values (the paper draws 0.5 and 0.1).
     mesh_step : int
-        Marching-cubes step in grid nodes (2 makes meshes about 4x smaller than 1).
+        Marching-cubes step in grid nodes (2 makes meshes about 4x smaller and extraction
+        much faster than 1).
     slice_z : float or None, D
         z of the vorticity slice (3D); default: the median start z of the swimmers.
     vorticity_range : float or None, U/D
@@ -95,9 +97,9 @@ class RecordingOptions:
 
     wake: bool = True
     wake_every: float = 0.25
-    mesh_every: float = 1.0
+    mesh_every: float = 0.5
     q_levels: tuple = (0.5, 0.1)
-    mesh_step: int = 2
+    mesh_step: int = 1
     slice_z: float | None = None
     vorticity_range: float | None = None
     max_swimmers: int = 5000
@@ -307,16 +309,25 @@ class _Writer:
                         rr.LineStrips2D(list(self.slice.pixels(seg)), colors=colors[moved]))
 
     # -- wake --
-    def _fields(self, index: int) -> dict:
-        if index not in self._cache:
-            if self.vortical is None:
-                from .vortical import Vortical
+    def _fields(self, index: int, full: bool) -> dict:
+        """omega_z on the slice (cached for every snapshot) and, with full=True, the whole
+        snapshot's fields (only the latest one is kept: 3D fields are large)."""
+        if index in self._cache and (not full or self._cache[index].get("full") is not None):
+            return self._cache[index]
+        if self.vortical is None:
+            from .vortical import Vortical
 
-                self.vortical = Vortical(self.wake)
-            f = self.vortical.snapshot(index)
-            oz = f["omega_z"] if self.dim == 2 else f["omega_z"][:, :, self.slice.k]
-            self._cache.clear()  # one snapshot at a time: 3D fields are large
-            self._cache[index] = {"slice": oz, "full": f}
+            self.vortical = Vortical(self.wake)
+        f = self.vortical.snapshot(index)
+        oz = f["omega_z"] if self.dim == 2 else f["omega_z"][:, :, self.slice.k]
+        if self.wake.solid is not None:
+            solid = self.wake.solid if self.dim == 2 else self.wake.solid[:, :, self.slice.k]
+            oz = np.where(solid != 0, 0.0, oz).astype(np.float32)
+        for v in self._cache.values():
+            v["full"] = None
+        if len(self._cache) >= 1024:  # long non-periodic wakes: keep the cache bounded
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[index] = {"slice": np.ascontiguousarray(oz), "full": f if full else None}
         return self._cache[index]
 
     def log_wake_until(self, t_lo: float, t_hi: float):
@@ -327,14 +338,15 @@ class _Writer:
         rec = self.rec
         opt = self.opt
         n_frames = int(np.floor((t_hi - t_lo) / opt.wake_every + 1e-9)) + 1
-        mesh_ratio = max(1, int(round(opt.mesh_every / opt.wake_every)))
+        mesh_ratio = max(1, int(np.rint(opt.mesh_every / opt.wake_every)))
         for f in range(n_frames):
             if f in self._frames_logged:
                 continue
             self._frames_logged.add(f)
             t = t_lo + f * opt.wake_every
             index = self.vortical_index(t)
-            fields = self._fields(index)
+            want_mesh = self.dim == 3 and f % mesh_ratio == 0
+            fields = self._fields(index, full=want_mesh)
             oz = fields["slice"]
             if self.vmax is None:
                 self.vmax = float(np.percentile(np.abs(oz), 99.5)) or 1.0
@@ -342,7 +354,7 @@ class _Writer:
             rec.log("slice/vorticity", rr.Image(self.slice.image(oz, self.vmax)).compress(90))
             rec.log("world/wake/vorticity",
                     rr.Mesh3D.from_fields(vertex_colors=self.slice.mesh_colors(oz, self.vmax)))
-            if self.dim == 3 and f % mesh_ratio == 0:
+            if want_mesh:
                 from .vortical import q_surfaces
 
                 surfs = q_surfaces(fields["full"], self.wake, levels=opt.q_levels,
@@ -512,7 +524,7 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
         colors = _STATUS_LUT[status]
         times = r + tt[:s_max]
         # segments: sample j-1 -> j for every swimmer with j <= end
-        sj, si = np.nonzero((np.arange(1, s_max)[:, None] <= end[None, :]))
+        sj, si = np.nonzero(np.arange(1, s_max)[:, None] <= end[None, :])
         segments = np.stack([traj[si, sj], traj[si, sj + 1]], 1)
         seg_colors = colors[sj + 1, si]
         seg_counts = np.bincount(sj, minlength=s_max - 1)
@@ -524,7 +536,7 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
     w.log_plots(res)
     if opt.wake and len(rows):
         w.log_wake_until(float(np.min(res.release_time[rows])), t_hi)
-    return {"swimmers": int(len(rows)), "groups": int(len(releases)), "points": n_points,
+    return {"swimmers": len(rows), "groups": len(releases), "points": n_points,
             "wake_frames": len(w._frames_logged)}
 
 
@@ -563,6 +575,10 @@ def record_results(results_path: str | Path, rrd: str | Path | None = None, spaw
     return info
 
 
+#: Live logging decimation: Q meshes every 1 D/U with marching-cubes step 2.
+LIVE_OPTIONS = RecordingOptions(mesh_every=1.0, mesh_step=2)
+
+
 # ---- live logging -------------------------------------------------------------------------
 
 class LiveLogger:
@@ -580,14 +596,15 @@ class LiveLogger:
     ----------
     cfg : ExperimentConfig
     target : "spawn" (open a viewer) or a path to an .rrd file
-    options : RecordingOptions
+    options : RecordingOptions (default LIVE_OPTIONS: coarser Q meshes than ``view``, so the
+        wake costs a few percent of a run; ``taichinav view`` remakes a finer recording)
     every : int, plant steps between logged swimmer positions
     """
 
     def __init__(self, cfg, target: str = "spawn", options: RecordingOptions | None = None,
                  every: int | None = None):
         self.cfg = cfg
-        self.opt = options or RecordingOptions()
+        self.opt = options or LIVE_OPTIONS
         self.every = int(every or cfg.swimmer.save_every)
         spawn = target == "spawn"
         self.path = None if spawn else Path(target)

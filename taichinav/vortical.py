@@ -96,7 +96,7 @@ class Vortical:
         tt = t - w.t[0]
         if w.time_periodic:
             tt = tt % w.period
-            i = int(round(tt / w.dt))
+            i = int(np.rint(tt / w.dt))
             return 0 if i >= len(w.t) else i
         return int(np.clip(round(tt / w.dt), 0, len(w.t) - 1))
 

@@ -11,11 +11,17 @@ import pytest
 
 from taichinav import analytic, config
 from taichinav.navigate import run_experiment
-from taichinav.rerun_log import (TIMELINE, LiveLogger, RecordingOptions, _end_index, q_entity,
-                                 record_results, release_groups)
+from taichinav.rerun_log import (
+    TIMELINE,
+    LiveLogger,
+    RecordingOptions,
+    _end_index,
+    q_entity,
+    record_results,
+    release_groups,
+)
 from taichinav.results import read_results
 from taichinav.wakefile import write_wake
-
 
 # ---- reading a recording back (rerun 0.41 chunk API: RrdReader -> chunks -> Arrow) ---------
 
@@ -61,7 +67,7 @@ def static_value(chunks, entity, component):
 def rerun_verify(path):
     exe = shutil.which("rerun")
     cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
-    return subprocess.run([*cmd, "rrd", "verify", str(path)], capture_output=True, text=True,
+    return subprocess.run([*cmd, "rrd", "verify", str(path)], capture_output=True, text=True, check=False,
                           timeout=120)
 
 
@@ -121,7 +127,7 @@ def _check_positions(chunks, res, exact=True):
         logged = timed_rows(chunks, entity, "Points3D:positions")
         assert logged, entity
         for t, pos in logged:
-            j = int(round((t - r) / dt_save))
+            j = int(np.rint((t - r) / dt_save))
             assert abs(r + j * dt_save - t) < 1e-6
             expect = res.trajectory[rows, np.minimum(j, end)]
             if res.dim == 2:
