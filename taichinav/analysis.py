@@ -62,3 +62,70 @@ def format_summary(res: Results, title: str = "") -> str:
     lines.append("N_T in D/U over reached swimmers; energy = mean integral of |u|^2 dt; "
                  "path in D")
     return "\n".join(lines)
+
+
+# ---- 2D against 3D ----------------------------------------------------------------------
+CLASSES = ("3D faster", "2D faster", "equal", "2D fails", "3D fails", "both fail")
+
+
+def classify(nt_2d: np.ndarray, nt_3d: np.ndarray) -> np.ndarray:
+    """The paper's pairwise classes of delta N_T = N_T(2D) - N_T(3D) (inf = not reached).
+
+    "3D faster" (both reach, delta > 0), "2D faster" (both reach, delta < 0), "equal",
+    "2D fails" (only 3D reaches), "3D fails" (only 2D reaches), "both fail".
+    """
+    a = np.asarray(nt_2d, np.float64)
+    b = np.asarray(nt_3d, np.float64)
+    ra, rb = np.isfinite(a), np.isfinite(b)
+    out = np.full(a.shape, "both fail", dtype=object)
+    both = ra & rb
+    d = np.zeros_like(a)
+    d[both] = a[both] - b[both]
+    out[both & (d > 1e-9)] = "3D faster"
+    out[both & (d < -1e-9)] = "2D faster"
+    out[both & (np.abs(d) <= 1e-9)] = "equal"
+    out[~ra & rb] = "2D fails"
+    out[ra & ~rb] = "3D fails"
+    return out
+
+
+def pair_rows(res_2d: Results, res_3d: Results) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices (i2, i3) of the same (pair, phase) scenario in a 2D and a 3D results file."""
+    key2 = {(int(p), int(g)): i for i, (p, g) in enumerate(zip(res_2d.pair, res_2d.group))}
+    i2, i3 = [], []
+    for j, (p, g) in enumerate(zip(res_3d.pair, res_3d.group)):
+        i = key2.get((int(p), int(g)))
+        if i is not None:
+            i2.append(i)
+            i3.append(j)
+    return np.asarray(i2, int), np.asarray(i3, int)
+
+
+def compare_2d_3d(res_2d: Results, res_3d: Results, period: float | None = None) -> dict:
+    """Counts of each class and delta-N_T statistics for matched scenarios."""
+    i2, i3 = pair_rows(res_2d, res_3d)
+    n2, n3 = res_2d.nav_time[i2], res_3d.nav_time[i3]
+    cls = classify(n2, n3)
+    both = np.isfinite(n2) & np.isfinite(n3)
+    d = n2[both] - n3[both]
+    out = {"matched": int(len(i2)), "classes": {c: int(np.sum(cls == c)) for c in CLASSES},
+           "success_2d": float(np.isfinite(n2).mean()) if len(i2) else float("nan"),
+           "success_3d": float(np.isfinite(n3).mean()) if len(i2) else float("nan")}
+    if d.size:
+        out.update(delta_nt_median=float(np.median(d)), delta_nt_mean=float(d.mean()),
+                   nav_time_median_2d=float(np.median(n2[both])),
+                   nav_time_median_3d=float(np.median(n3[both])))
+        if period:
+            out["delta_nt_median_over_period"] = float(np.median(d) / period)
+    return out
+
+
+def reach_map(res: Results, shape: tuple[int, int], group: int = 0) -> np.ndarray:
+    """N_T of a reach_grid run as an (nx, ny) map for one phase group (inf = unreachable)."""
+    rows = np.flatnonzero(res.group == group)
+    rows = rows[np.argsort(res.pair[rows])]
+    nx, ny = shape
+    if len(rows) != nx * ny:
+        raise ValueError(f"group {group} has {len(rows)} rows, expected {nx * ny} for a "
+                         f"{nx} x {ny} grid")
+    return res.nav_time[rows].reshape(nx, ny)

@@ -1,4 +1,4 @@
-"""Command-line interface: `taichinav run|summary|wake ...`.
+"""taichinav: MPC navigation of point swimmers through 2D and 3D bluff-body wakes.
 
 Bad input (config, wake file, results file, flags) prints one sentence and exits with 2,
 without a traceback.
@@ -33,6 +33,65 @@ def _cmd_run(args) -> int:
     if logger is not None:
         logger.close()
     print(analysis.format_summary(read_results(path), title=f"{cfg.name}: {path}"))
+    return 0
+
+
+def _print_study(summary: dict) -> None:
+    import json
+
+    print(f"study {summary['name']} ({summary['study']}):")
+    for k, v in summary.items():
+        if k in ("runs", "figures", "name", "study"):
+            continue
+        print(f"  {k}: {json.dumps(v, default=float)}")
+    for name, r in summary.get("runs", {}).items():
+        med = r.get("nav_time_median")
+        print(f"  run {name}: {r['reached']}/{r['n']} reached"
+              + (f", median N_T {med:.2f}" if med is not None else "")
+              + f", {r['wall_seconds']:.0f} s")
+    for f in summary.get("figures", []):
+        print(f"  figure: {f}")
+
+
+def _cmd_study(args) -> int:
+    from . import config, runtime
+    from .studies import run_study
+
+    cfg = config.load(args.config)
+    runtime.init(args.arch, threads=args.threads)
+    dims = [int(d) for d in args.dims.split(",")] if args.dims else None
+    _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
+                           arch=args.arch, dims=dims))
+    return 0
+
+
+def _cmd_reach(args) -> int:
+    from . import config
+
+    cfg = config.load(args.config)
+    if cfg.study.kind != "reach":
+        cfg = cfg.replace(study={"kind": "reach"})
+        if cfg.scenarios.kind != "reach_grid":
+            cfg = cfg.replace(scenarios={"kind": "reach_grid"})
+    from . import runtime
+    from .studies import run_study
+
+    runtime.init(args.arch, threads=args.threads)
+    dims = [int(d) for d in args.dims.split(",")] if args.dims else None
+    _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
+                           arch=args.arch, dims=dims))
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from . import runtime
+    from .studies import reproduce
+
+    runtime.init(args.arch, threads=args.threads)
+    only = args.only.split(",") if args.only else None
+    for s in reproduce(args.experiments, args.out, quick=args.quick, only=only,
+                       progress=not args.quiet, arch=args.arch):
+        _print_study(s)
     return 0
 
 
@@ -136,6 +195,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="log to Rerun while running: a .rrd file, or spawn a viewer")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=_cmd_run)
+
+    def study_flags(q):
+        q.add_argument("--out", default="results", help="results folder (default results/)")
+        q.add_argument("--quick", action="store_true",
+                       help="fewer scenarios and a coarser sweep (minutes on a CPU)")
+        q.add_argument("--dims", default=None, help="override study.dims, e.g. 2 or 2,3")
+        q.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"])
+        q.add_argument("--threads", type=int, default=None)
+        q.add_argument("--quiet", action="store_true", help="no progress bars")
+
+    st = sub.add_parser("study", help="run one study config (experiments/*.toml) + figures")
+    st.add_argument("config")
+    study_flags(st)
+    st.set_defaults(func=_cmd_study)
+    rc = sub.add_parser("reach", help="reachability maps of a config (N_T over a grid)")
+    rc.add_argument("config")
+    study_flags(rc)
+    rc.set_defaults(func=_cmd_reach)
+    rp = sub.add_parser("reproduce", help="every study of experiments/: the paper's figures "
+                        "and ours, into results/")
+    rp.add_argument("--experiments", default="experiments", help="folder of study configs")
+    rp.add_argument("--only", default=None, help="comma-separated study names")
+    study_flags(rp)
+    rp.set_defaults(func=_cmd_reproduce)
 
     s = sub.add_parser("summary", help="success fraction and N_T statistics of a results file")
     s.add_argument("results")

@@ -110,7 +110,7 @@ class ScenarioConfig:
     kind "list": explicit `starts` and `targets` (lists of points), released at each phase.
     """
 
-    kind: str = "wake_crossing"
+    kind: str = "wake_crossing"  # wake_crossing | list | reach_grid
     count: int = 60
     phases: int = 5
     seed: int = 1
@@ -118,17 +118,29 @@ class ScenarioConfig:
     start_y: tuple = (-3.0, -0.5)
     target_y: tuple = (0.3, 2.5)
     z_range: tuple = (0.0, 2.0)
-    release_offset: float = 0.0  # D/U after the wake's first snapshot
+    release_offset: float = 0.0  # D/U after shedding phase 0 (scenarios.phase_origin)
     starts: tuple = ()
     targets: tuple = ()
+    # reach_grid: every start on a grid_shape grid over grid_x x grid_y heading for `anchor`
+    # (mode "to_target"), or every target on the grid from the start `anchor` ("from_start")
+    grid_shape: tuple = (200, 100)
+    grid_x: tuple = (-1.0, 10.0)
+    grid_y: tuple = (-3.0, 3.0)
+    anchor: tuple = (3.36, 0.29, 1.0)
+    mode: str = "to_target"
 
     def validate(self):
-        _choice("scenarios.kind", self.kind, ("wake_crossing", "list"))
+        _choice("scenarios.kind", self.kind, ("wake_crossing", "list", "reach_grid"))
+        _choice("scenarios.mode", self.mode, ("to_target", "from_start"))
+        if len(self.grid_shape) != 2 or min(int(a) for a in self.grid_shape) < 1:
+            raise ConfigError("scenarios.grid_shape must be [nx, ny] with positive counts")
+        if len(self.anchor) not in (2, 3):
+            raise ConfigError("scenarios.anchor must be a 2- or 3-component point")
         if int(self.phases) < 1:
             raise ConfigError("scenarios.phases must be at least 1")
         if self.kind == "wake_crossing" and int(self.count) < 1:
             raise ConfigError("scenarios.count must be at least 1")
-        for name in ("x_range", "start_y", "target_y", "z_range"):
+        for name in ("x_range", "start_y", "target_y", "z_range", "grid_x", "grid_y"):
             v = getattr(self, name)
             if len(v) != 2 or float(v[0]) > float(v[1]):
                 raise ConfigError(f"scenarios.{name} must be [low, high], got {list(v)}")
@@ -136,6 +148,36 @@ class ScenarioConfig:
             if not self.starts or len(self.starts) != len(self.targets):
                 raise ConfigError("scenarios.starts and scenarios.targets must be non-empty "
                                   "lists of the same length")
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """What a study sweeps (experiments/*.toml); the other sections give its base run.
+
+    kind: crossing (2D against 3D: N_T distributions, delta-N_T classes), case (one
+    start/target pair in both wakes), horizon (T_H sweep), bounds (eta_1 x eta_2 sweep),
+    spanwise_bound (eta_3 on the case study), controllers (MPPI against gradient MPC),
+    reach (reachability maps), rollout (rollout-integrator check).
+    """
+
+    kind: str = "crossing"
+    dims: tuple = (2, 3)
+    horizons: tuple = (1, 2, 3, 5, 7, 10, 15, 20, 30, 40)
+    eta_x: tuple = (0.85, 0.9, 0.95)
+    eta_y: tuple = (0.1, 0.15, 0.2, 0.25, 0.3)
+    eta_z: tuple = (0.2, 0.5)
+    case_start: tuple = (4.34, -2.65, 1.0)
+    case_target: tuple = (3.36, 0.29, 1.0)
+    controllers: tuple = ("mppi", "gradient")
+    snapshots: tuple = (5.0, 10.0, 17.5, 25.0)
+
+    def validate(self):
+        _choice("study.kind", self.kind, ("crossing", "case", "horizon", "bounds",
+                                          "spanwise_bound", "controllers", "reach"))
+        for d in self.dims:
+            _choice("study.dims", d, (2, 3))
+        if any(int(h) < 1 for h in self.horizons):
+            raise ConfigError("study.horizons must be positive step counts")
 
 
 @dataclass(frozen=True)
@@ -153,9 +195,10 @@ class ExperimentConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     scenarios: ScenarioConfig = field(default_factory=ScenarioConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    study: StudyConfig = field(default_factory=StudyConfig)
 
     def validate(self) -> "ExperimentConfig":
-        for sec in (self.wake, self.swimmer, self.controller, self.scenarios):
+        for sec in (self.wake, self.swimmer, self.controller, self.scenarios, self.study):
             sec.validate()
         if int(self.run.batch_size) < 1:
             raise ConfigError("run.batch_size must be at least 1")
@@ -180,7 +223,7 @@ class ExperimentConfig:
 
 
 _SECTIONS = {"wake": WakeConfig, "swimmer": SwimmerConfig, "controller": ControllerConfig,
-             "scenarios": ScenarioConfig, "run": RunConfig}
+             "scenarios": ScenarioConfig, "run": RunConfig, "study": StudyConfig}
 
 
 def _choice(key, value, options):

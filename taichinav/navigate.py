@@ -51,14 +51,17 @@ def resolve_wake(cfg: ExperimentConfig, progress: bool = True) -> Path:
     """The wake file a config names, generating or writing it (cached) when needed."""
     w = cfg.wake
     if w.source == "file":
-        p = Path(w.path)
+        # "{dim}" in the path lets one study config name its 2D and its 3D wake
+        p = Path(w.path.format(dim=w.dim))
         if not p.exists():
             raise RunError(f"wake file {p} does not exist")
         return p
     if w.source == "analytic":
         from . import analytic
 
-        name = w.analytic if w.dim == 2 or w.analytic.endswith("3d") else w.analytic
+        name = w.analytic
+        if w.dim == 3 and name == "karman":
+            name = "karman3d"
         p = data_dir() / "wakes" / f"analytic_{name}.h5"
         if not p.exists():
             wake = analytic.build(name)
@@ -178,6 +181,17 @@ class Navigator:
         return out
 
 
+def active_steps(outcome: dict, cfg: ExperimentConfig) -> int:
+    """Plant steps the swimmers of a batch were active (for swimmer-steps/s reports)."""
+    st = outcome["status"]
+    steps = np.where(st == 1, np.round(outcome["nav_time"] / cfg.swimmer.dt), 0.0)
+    steps = np.where(st == 2, cfg.swimmer.max_steps, steps)
+    saved = np.isfinite(outcome["trajectory"][:, :, 0]).sum(axis=1)
+    other = (st >= 3)
+    steps = np.where(other, np.maximum(saved - 1, 0) * cfg.swimmer.save_every, steps)
+    return int(np.sum(steps))
+
+
 def check_time_window(wake: Wake, sc: scen.Scenarios, max_time: float, name: str) -> None:
     lo, hi = time_window(wake)
     first = float(np.min(sc.release_time))
@@ -206,7 +220,7 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     arch_used = runtime.init(arch or "auto", threads=threads)
     wake_path = resolve_wake(cfg, progress=progress)
     wake = read_wake(wake_path)
-    if cfg.wake.source != "file" and wake.dim != cfg.wake.dim:
+    if (cfg.wake.source != "file" or "{dim}" in cfg.wake.path) and wake.dim != cfg.wake.dim:
         raise RunError(f"wake {wake_path} is {wake.dim}D but the config asks for "
                        f"{cfg.wake.dim}D")
     sc = scen.build(cfg.scenarios, wake)
@@ -238,6 +252,8 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
         bar.close()
         for k, v in outcome.items():
             getattr(res, k)[rows] = v
+        res.attrs["swimmer_steps"] = int(res.attrs.get("swimmer_steps", 0)) + active_steps(
+            outcome, cfg)
         res.attrs["wall_seconds"] = float(res.attrs.get("wall_seconds", 0.0)
                                           + time.perf_counter() - t_start)
         t_start = time.perf_counter()

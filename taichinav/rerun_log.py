@@ -210,7 +210,6 @@ class _Writer:
         self.vortical = None
         self.vmax = options.vorticity_range
         self._frames_logged: set[int] = set()
-        self._meshes_logged: set[int] = set()
         self._cache: dict[int, dict] = {}
 
     # -- static scene --
@@ -229,7 +228,9 @@ class _Writer:
         if w is not None:
             span = (w.span or (w.z[-1] - w.z[0])) if w.dim == 3 else 0.05
             z0 = float(w.z[0]) if w.dim == 3 else -0.025
-            if w.bounds()[0][0] < 0 < w.bounds()[0][1] and w.bounds()[1][0] < 0 < w.bounds()[1][1]:
+            (x0, x1), (y0, y1) = w.bounds()[:2]
+            body = x0 < 0 < x1 and y0 < 0 < y1  # the cylinder sits at the origin
+            if body:
                 rec.log("world/body", rr.Cylinders3D(lengths=[span], radii=[0.5],
                                                      centers=[[0, 0, z0 + span / 2]],
                                                      colors=(150, 150, 150)), static=True)
@@ -243,8 +244,9 @@ class _Writer:
                                                 colors=(70, 130, 255)), static=True)
             rec.log("slice/targets", rr.Points2D(px(target3), radii=radius / sl.dx,
                                                  colors=(255, 215, 0, 70)), static=True)
-            rec.log("slice/body", rr.Points2D(px(np.zeros((1, 3))), radii=0.5 / sl.dx,
-                                              colors=(150, 150, 150)), static=True)
+            if body:
+                rec.log("slice/body", rr.Points2D(px(np.zeros((1, 3))), radii=0.5 / sl.dx,
+                                                  colors=(150, 150, 150)), static=True)
             if self.opt.wake:
                 verts, tri = sl.mesh()
                 rec.log("world/wake/vorticity",
@@ -288,11 +290,10 @@ class _Writer:
                                      colors=seg_colors).partition(seg_counts))
 
     # -- swimmers: one step (live) --
-    def log_step(self, k: int, t: float, positions: np.ndarray, status: np.ndarray,
+    def log_step(self, name: str, t: float, positions: np.ndarray, status: np.ndarray,
                  previous: np.ndarray | None, moved: np.ndarray | None):
         rr = _rr()
         rec = self.rec
-        name = group_name(k)
         colors = _STATUS_LUT[status]
         p3 = _pad3(positions)
         rec.set_time(TIMELINE, duration=t)
@@ -372,37 +373,47 @@ class _Writer:
         return self.vortical.snapshot_index(t)
 
     # -- plots --
-    def log_plots(self, res: Results, rows: np.ndarray | None = None):
-        """Fraction reached, mean distance and active count over sim time; per-row N_T."""
+    def log_plots(self, res: Results, max_swimmers: int | None = None):
+        """Fraction reached, mean distance and active count over sim time; per-row N_T.
+
+        Fraction reached and the active count use every computed row; the mean distance uses
+        at most max_swimmers of them (the drawn ones), which bounds its (times, rows) array.
+        """
         rr = _rr()
         rec = self.rec
-        done = np.flatnonzero(res.status != RUNNING) if rows is None else np.asarray(rows)
+        done = np.flatnonzero(res.status != RUNNING)
         if len(done) == 0:
             return
-        traj = res.trajectory[done]
-        rel = res.release_time[done].astype(np.float64)
-        end = _end_index(traj)
         tt = res.time.astype(np.float64)
+        rel = res.release_time[done].astype(np.float64)
+        end = _end_index(res.trajectory[done])
         t_end = rel + tt[np.maximum(end, 0)]
-        grid = np.unique(np.round((rel[:, None] + tt[None, :]) * 1e9).astype(np.int64)) / 1e9
+        releases, _ = release_groups(rel)
+        grid = np.unique(np.round((releases[:, None] + tt[None, :]) * 1e9).astype(np.int64))
+        grid = grid / 1e9
         grid = grid[grid <= t_end.max() + 1e-9]
+        eps = 1e-9
         reached_at = np.where(res.status[done] == REACHED, rel + res.nav_time[done], np.inf)
-        frac = np.searchsorted(np.sort(reached_at), grid + 1e-9) / res.n
-        # held sample index of each swimmer at each grid time (-1 before release)
-        j = np.floor((grid[:, None] - rel[None, :]) / (tt[1] - tt[0] if len(tt) > 1 else 1.0)
-                     + 1e-6).astype(np.int64)
+        frac = np.searchsorted(np.sort(reached_at), grid + eps) / res.n
+        active = (np.searchsorted(np.sort(rel), grid + eps)
+                  - np.searchsorted(np.sort(t_end), grid + eps))
+        # mean distance of the released swimmers (held sample at each grid time)
+        sel = selected_rows(res, max_swimmers or self.opt.max_swimmers)
+        traj = res.trajectory[sel]
+        rel_s = res.release_time[sel].astype(np.float64)
+        end_s = np.maximum(_end_index(traj), 0)
+        step = tt[1] - tt[0] if len(tt) > 1 else 1.0
+        j = np.floor((grid[:, None] - rel_s[None, :]) / step + 1e-6).astype(np.int64)
         released = j >= 0
-        jj = np.clip(j, 0, np.maximum(end, 0)[None, :])
-        pos = traj[np.arange(len(done))[None, :], jj]  # (G, n, dim)
-        sep = pos - res.target[done][None].astype(np.float32)
+        jj = np.clip(j, 0, end_s[None, :])
+        sep = traj[np.arange(len(sel))[None, :], jj] - res.target[sel][None].astype(np.float32)
         if self.wake is not None and self.wake.span is not None and res.dim == 3:
-            L = self.wake.span
-            sep[..., 2] = (sep[..., 2] + L / 2) % L - L / 2
+            span = self.wake.span
+            sep[..., 2] = (sep[..., 2] + span / 2) % span - span / 2
         dist = np.linalg.norm(sep, axis=-1)
-        with np.errstate(invalid="ignore"):
-            mean_d = np.where(released.any(1), np.sum(np.where(released, dist, 0), 1)
-                              / np.maximum(released.sum(1), 1), np.nan)
-        active = np.sum(released & (grid[:, None] < t_end[None, :] - 1e-9), 1)
+        n_rel = released.sum(1)
+        mean_d = np.where(n_rel > 0, np.sum(np.where(released, dist, 0), 1)
+                          / np.maximum(n_rel, 1), np.nan)
         idx = [rr.TimeColumn(TIMELINE, duration=grid)]
         rec.send_columns("plots/fraction_reached", indexes=idx,
                          columns=rr.Scalars.columns(scalars=frac))
@@ -414,8 +425,10 @@ class _Writer:
         rec.log("plots/nav_time", rr.BarChart(nt.astype(np.float64)), static=True)
 
 
-def build_blueprint(dim: int, n_groups: int, with_wake: bool = True):
+def build_blueprint(dim: int, groups: int | list[str], with_wake: bool = True):
     """The layout a recording opens on: 3D view (or the slice for 2D runs) and the plots.
+
+    groups: the number of release groups, or the names of the swimmer entities.
 
     Trajectory entities get a visible time range from the beginning to the cursor, so their
     segments add up to growing line strips.
@@ -425,7 +438,8 @@ def build_blueprint(dim: int, n_groups: int, with_wake: bool = True):
     history = rrb.VisibleTimeRanges(rrb.VisibleTimeRange(
         TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
         end=rrb.TimeRangeBoundary.cursor_relative()))
-    groups = [group_name(k) for k in range(n_groups)]
+    if isinstance(groups, int):
+        groups = [group_name(k) for k in range(groups)]
     view3d = rrb.Spatial3DView(origin="world", name="wake and swimmers (3D)",
                                overrides={f"world/trajectories/{g}": history for g in groups})
     view2d = rrb.Spatial2DView(origin="slice", name="vorticity slice" if with_wake else "x-y",
@@ -614,6 +628,8 @@ class LiveLogger:
         self.group_of = None
         self.res: Results | None = None
         self._plots_logged = False
+        self._batches = 0
+        self._names: list[str] = []
         self.seconds = 0.0  # wall time spent logging
 
     def _setup(self, nav):
@@ -624,8 +640,6 @@ class LiveLogger:
         self.releases, self.group_of = release_groups(sc.release_time)
         self.starts = sc.start
         self.writer = _Writer(self.rec, wake, wake.dim, self.opt)
-        self.rec.send_blueprint(build_blueprint(wake.dim, len(self.releases),
-                                                with_wake=self.opt.wake))
         self.writer.log_static(sc.start, sc.target, self.cfg.swimmer.success_radius)
 
     def step_hook(self, nav, rows):
@@ -637,9 +651,16 @@ class LiveLogger:
         sw = nav.swarm
         dt = float(self.cfg.swimmer.dt)
         groups = self.group_of[rows]
-        members = [(k, np.flatnonzero(groups == k)) for k in np.unique(groups)]
-        for k, idx in members:
-            self.rec.log(f"world/swimmers/{group_name(k)}",
+        # later batches get entities of their own (the same sim times as the first batch)
+        suffix = f"_batch{self._batches}" if self._batches else ""
+        self._batches += 1
+        members = [(group_name(k) + suffix, k, np.flatnonzero(groups == k))
+                   for k in np.unique(groups)]
+        self._names += [name for name, _, _ in members]
+        self.rec.send_blueprint(build_blueprint(nav.wake.dim, self._names,
+                                                with_wake=self.opt.wake))
+        for name, _, idx in members:
+            self.rec.log(f"world/swimmers/{name}",
                          _rr().AnyValues(row=rows[idx].astype(np.int64)), static=True)
         # the batch is not loaded on the device yet: step 0 is the scenarios' starts
         start = np.array(self.starts[rows], np.float32)
@@ -647,9 +668,9 @@ class LiveLogger:
         if w.span is not None:
             start[:, 2] = (start[:, 2] - w.z[0]) % w.span + w.z[0]
         state = {"prev": start, "prev_status": np.zeros(m, np.uint8)}
-        for k, idx in members:
-            self.writer.log_step(k, float(self.releases[k]), start[idx], state["prev_status"][idx],
-                                 None, None)
+        for name, k, idx in members:
+            self.writer.log_step(name, float(self.releases[k]), start[idx],
+                                 state["prev_status"][idx], None, None)
         self.seconds += time.perf_counter() - t0
 
         def hook(step: int):
@@ -660,8 +681,8 @@ class LiveLogger:
             status = sw.status.to_numpy()[:m].astype(np.uint8)
             # a swimmer moved if it was still navigating at the previous logged step
             moved = state["prev_status"] == RUNNING
-            for k, idx in members:
-                self.writer.log_step(k, float(self.releases[k]) + step * dt, pos[idx],
+            for name, k, idx in members:
+                self.writer.log_step(name, float(self.releases[k]) + step * dt, pos[idx],
                                      status[idx], state["prev"][idx], moved[idx])
             state["prev"], state["prev_status"] = pos, status
             self.seconds += time.perf_counter() - t1

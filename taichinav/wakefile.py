@@ -342,3 +342,25 @@ def file_sha256(path: str | os.PathLike, block: int = 1 << 22) -> str:
         while chunk := f.read(block):
             h.update(chunk)
     return h.hexdigest()
+
+
+def read_slice(path: str | os.PathLike, time: float, z: float | None = None):
+    """One snapshot's in-plane velocity without loading the whole file.
+
+    Returns (x, y, u, v, t_snap): (nx,), (ny,), (nx, ny) u and v at the snapshot nearest
+    `time` (wrapped into the period of a periodic wake), at the z-node nearest `z` in 3D.
+    """
+    head = read_wake(path, load_velocity=False)
+    t = np.asarray(head.t)
+    tt = float(time)
+    if head.time_periodic:
+        tt = t[0] + (tt - t[0]) % head.period
+    n = int(np.argmin(np.abs(t - tt)))
+    with h5py.File(path, "r") as f:
+        if head.dim == 2:
+            snap = f["velocity"][n]
+        else:
+            k = int(np.argmin(np.abs(head.z - (z if z is not None else head.z.mean()))))
+            snap = f["velocity"][n, :, :, k, :]
+    snap = np.asarray(snap, np.float32)
+    return head.x, head.y, snap[..., 0], snap[..., 1], float(t[n])

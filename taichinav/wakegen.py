@@ -191,14 +191,14 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
 
     2D: 20 cells per D, lattice x in [-10, 20], y in [-12, 12] (blockage 4.2%), 40 D/U of
     spin-up, 60 D/U recorded, output 0.05 D every 0.05 D/U, float32.
-    3D: 12 cells per D, x in [-6, 17], y in [-10, 10] (blockage 5%), span 4 D, 70 D/U of
+    3D: 12 cells per D, x in [-6, 17], y in [-10, 10] (blockage 5%), span 4 D, 60 D/U of
     spin-up, 60 D/U recorded, output 0.1 D every 0.05 D/U, float16 (about 3 GB).
     """
     if dim == 2:
         base = dict(dim=2, reynolds=float(re))
     elif dim == 3:
         base = dict(dim=3, reynolds=float(re), resolution=12, x_min=-6.0, x_max=17.0,
-                    y_half=10.0, sponge=3.0, spinup=70.0, out_spacing=0.1, dtype="float16")
+                    y_half=10.0, sponge=3.0, spinup=60.0, out_spacing=0.1, dtype="float16")
     else:
         raise ValueError(f"--dim must be 2 or 3, got {dim}")
     base.update({k: v for k, v in overrides.items() if v is not None})
@@ -433,6 +433,7 @@ class _Run:
                            "{postfix}]")
         last_ckpt = time.monotonic()
         tick_t, tick_k = time.monotonic(), self.k
+        start_t, start_k = tick_t, self.k
         mlups = float("nan")
         health_every = max(1, int(round(1.0 / cfg.out_interval)))
         try:
@@ -473,7 +474,9 @@ class _Run:
         finally:
             if bar is not None:
                 bar.close()
-        return {"mlups": mlups, "complete": self.k >= total}
+        wall = time.monotonic() - start_t
+        mean_mlups = (self.k - start_k) * spo * cells / wall / 1e6 if wall > 0 else float("nan")
+        return {"mlups": mean_mlups, "complete": self.k >= total}
 
     def _record_snapshot(self) -> None:
         self.solver._macro(self.solver.f[self.solver.cur])

@@ -1,0 +1,264 @@
+"""Figures of the studies (matplotlib; numpy only, never Taichi).
+
+Every figure is drawn from results files and wake files: lengths in D, times in D/U.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .analysis import CLASSES, classify, pair_rows  # noqa: E402
+from .results import Results  # noqa: E402
+from .wakefile import read_slice  # noqa: E402
+
+COLORS = {2: "tab:orange", 3: "tab:blue"}
+CLASS_COLORS = {"3D faster": "tab:blue", "2D fails": "black", "2D faster": "tab:red",
+                "equal": "tab:gray", "3D fails": "tab:purple", "both fail": "tab:brown"}
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def vorticity(x, y, u, v) -> np.ndarray:
+    """omega_z = dv/dx - du/dy on a uniform grid, (nx, ny), U/D."""
+    return np.gradient(v, x, axis=0) - np.gradient(u, y, axis=1)
+
+
+def draw_vorticity(ax, wake_path, time, z=None, vmax=3.0, absolute=True):
+    x, y, u, v, ts = read_slice(wake_path, time, z)
+    w = vorticity(x, y, u, v)
+    img = np.abs(w) if absolute else w
+    im = ax.pcolormesh(x, y, img.T, cmap="Greys" if absolute else "RdBu_r",
+                       vmin=0 if absolute else -vmax, vmax=vmax, shading="auto",
+                       rasterized=True)
+    ax.add_patch(plt.Circle((0, 0), 0.5, color="0.6", zorder=3))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x / D")
+    ax.set_ylabel("y / D")
+    return im, ts
+
+
+def nav_time_distribution(results: dict, path, period: float | None = None,
+                          max_time: float | None = None) -> Path:
+    """The paper's Fig. 1b: probability of N_T in 2D and 3D, with an 'unreachable' bin."""
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    finite = [r.nav_time[np.isfinite(r.nav_time)] for r in results.values()]
+    hi = max([f.max() for f in finite if f.size] + [1.0])
+    bins = np.linspace(0, hi * 1.02, 21)
+    width = bins[1] - bins[0]
+    for k, (dim, r) in enumerate(sorted(results.items())):
+        nt = r.nav_time
+        ok = np.isfinite(nt)
+        h, _ = np.histogram(nt[ok], bins=bins)
+        p = h / max(len(nt), 1)
+        ax.step(bins[:-1], p, where="post", color=COLORS.get(dim), lw=2,
+                label=f"{dim}D: {100 * ok.mean():.0f}% reached, median N_T "
+                      f"{np.median(nt[ok]) if ok.any() else np.nan:.1f}")
+        ax.bar(bins[-1] + width * (1 + 1.2 * k), 1 - ok.mean(), width=width,
+               color=COLORS.get(dim), alpha=0.8)
+    ax.axvline(bins[-1] + 0.5 * width, color="0.5", lw=0.5)
+    ax.text(bins[-1] + 1.6 * width, ax.get_ylim()[1] * 0.95, "unreachable", ha="center",
+            va="top", fontsize=8, rotation=90)
+    ax.set_xlabel("navigation time N_T (D/U)")
+    ax.set_ylabel("probability")
+    if period:
+        ax.set_title(f"wake crossing, {len(next(iter(results.values())).nav_time)} swimmers "
+                     f"per wake (T_p = {period:.2f} D/U)", fontsize=9)
+    ax.legend(fontsize=8, loc="upper right")
+    return _save(fig, path)
+
+
+def class_trajectories(res_2d: Results, res_3d: Results, wake_2d, wake_3d, path,
+                       per_class: int = 4) -> Path:
+    """The paper's Fig. 2: xy trajectories of each delta-N_T class over |omega_z|,
+    3D (top row) and 2D (bottom row)."""
+    i2, i3 = pair_rows(res_2d, res_3d)
+    cls = classify(res_2d.nav_time[i2], res_3d.nav_time[i3])
+    shown = ["3D faster", "2D fails", "2D faster"]
+    fig, axes = plt.subplots(2, 3, figsize=(13, 5.8), sharex=True, sharey=True)
+    for c, name in enumerate(shown):
+        sel = np.flatnonzero(cls == name)
+        if name == "3D faster" and sel.size:
+            d = res_2d.nav_time[i2[sel]] - res_3d.nav_time[i3[sel]]
+            sel = sel[np.argsort(-d)]
+        sel = sel[:per_class]
+        for row, (res, idx, wake, dim) in enumerate(((res_3d, i3, wake_3d, 3),
+                                                     (res_2d, i2, wake_2d, 2))):
+            ax = axes[row, c]
+            t0 = float(res.release_time[idx[sel[0]]]) if sel.size else 0.0
+            z = float(res.start[idx[sel[0]], 2]) if (sel.size and dim == 3) else None
+            im, ts = draw_vorticity(ax, wake, t0, z=z)
+            for s in sel:
+                j = idx[s]
+                tr = res.trajectory[j]
+                ok = np.isfinite(tr[:, 0])
+                ax.plot(tr[ok, 0], tr[ok, 1], color=CLASS_COLORS[name] if
+                        np.isfinite(res.nav_time[j]) else "black", lw=1.2)
+                ax.plot(*res.start[j, :2], "o", color="k", ms=4)
+                ax.plot(*res.target[j, :2], "o", mfc="none", mec="k", ms=6)
+            ax.set_title(f"{name} ({np.sum(cls == name)} of {len(cls)}) - {dim}D",
+                         fontsize=9)
+            ax.set_xlim(-2, 12)
+            ax.set_ylim(-4, 4)
+    fig.colorbar(im, ax=axes, shrink=0.8, label="|omega_z| D/U at release")
+    return _save(fig, path)
+
+
+def case_study(runs: dict, path, snapshots=(5.0, 10.0, 17.5, 25.0)) -> Path:
+    """The paper's Fig. 3: one start/target pair in each wake; full trajectory over
+    |omega_z| at release, then the swimmer at several times since release."""
+    dims = sorted(runs)
+    ncol = 1 + len(snapshots)
+    fig, axes = plt.subplots(len(dims), ncol, figsize=(3.2 * ncol, 2.8 * len(dims)),
+                             squeeze=False)
+    for r, dim in enumerate(dims):
+        res, wake = runs[dim]
+        tr = res.trajectory[0]
+        ok = np.isfinite(tr[:, 0])
+        z = float(res.start[0, 2]) if dim == 3 else None
+        for c, tsnap in enumerate((0.0, *snapshots)):
+            ax = axes[r, c]
+            draw_vorticity(ax, wake, float(res.release_time[0]) + tsnap, z=z)
+            upto = ok & (res.time <= tsnap + 1e-9) if c else ok
+            ax.plot(tr[upto, 0], tr[upto, 1], color=COLORS[dim], lw=1.5)
+            if c and upto.any():
+                last = np.flatnonzero(upto)[-1]
+                ax.plot(tr[last, 0], tr[last, 1], "o", color="k", ms=4)
+            ax.plot(*res.start[0, :2], "o", color="k", ms=5)
+            ax.plot(*res.target[0, :2], "o", mfc="none", mec="k", ms=7)
+            nt = res.nav_time[0]
+            ax.set_title(f"{dim}D, " + (f"N_T = {nt:.2f}" if c == 0 and np.isfinite(nt)
+                                        else ("not reached" if c == 0 else
+                                              f"t = {tsnap:g}")), fontsize=9)
+            ax.set_xlim(-1, 12)
+            ax.set_ylim(-4, 3)
+    return _save(fig, path)
+
+
+def sweep(xs, series: dict, path, xlabel: str, claim: float | None = None,
+          claim_label: str = "") -> Path:
+    """Success fraction and median N_T against a swept parameter, one line per series."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for name, (succ, med) in series.items():
+        a1.plot(xs, succ, "o-", label=name)
+        a2.plot(xs, med, "o-", label=name)
+    a1.set_ylabel("success fraction")
+    a1.set_ylim(-0.02, 1.02)
+    a2.set_ylabel("median N_T of reached (D/U)")
+    for a in (a1, a2):
+        a.set_xlabel(xlabel)
+        a.grid(alpha=0.3)
+        if claim is not None:
+            a.axvline(claim, color="0.4", ls="--", lw=1, label=claim_label)
+    a1.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def bounds_map(eta_x, eta_y, success: np.ndarray, median: np.ndarray, path,
+               title: str = "") -> Path:
+    """Success and median N_T over the (eta_1, eta_2) actuation-bound grid."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, data, lab, cmap in ((axes[0], success, "success fraction", "viridis"),
+                                (axes[1], median, "median N_T (D/U)", "magma")):
+        im = ax.pcolormesh(eta_y, eta_x, data, cmap=cmap, shading="nearest")
+        fig.colorbar(im, ax=ax, label=lab)
+        ax.set_xlabel("eta_2 (transverse bound, U)")
+        ax.set_ylabel("eta_1 (streamwise bound, U)")
+        for i, ex in enumerate(eta_x):
+            for j, ey in enumerate(eta_y):
+                ax.text(ey, ex, f"{data[i, j]:.2f}", ha="center", va="center", fontsize=7,
+                        color="w")
+    fig.suptitle(title, fontsize=9)
+    return _save(fig, path)
+
+
+def spanwise_bound(runs: dict, path) -> Path:
+    """The paper's appendix: x, y, z of the case study against time for each eta_3."""
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    for (label, res) in runs.items():
+        tr = res.trajectory[0]
+        ok = np.isfinite(tr[:, 0])
+        for k, ax in enumerate(axes):
+            ax.plot(res.time[ok], tr[ok, k], label=f"{label}: N_T = {res.nav_time[0]:.2f}")
+    for k, ax in enumerate(axes):
+        ax.set_xlabel("t since release (D/U)")
+        ax.set_ylabel(f"{'xyz'[k]} / D")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    return _save(fig, path)
+
+
+def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target") -> Path:
+    """N_T maps over the start (or target) grid per wake, the reachable boundary, and the
+    3D-minus-2D difference where both reach."""
+    dims = sorted(maps)
+    ncol = len(dims) + (1 if len(dims) == 2 else 0)
+    fig, axes = plt.subplots(1, ncol, figsize=(5.2 * ncol, 3.4), squeeze=False)
+    axes = axes[0]
+    vmax = max(float(np.nanmax(np.where(np.isfinite(m), m, np.nan))) if np.isfinite(m).any()
+               else 1.0 for m in maps.values())
+    for ax, dim in zip(axes, dims):
+        m = maps[dim]
+        im = ax.pcolormesh(gx, gy, np.where(np.isfinite(m), m, np.nan).T, cmap="viridis",
+                           vmin=0, vmax=vmax, shading="nearest")
+        ax.contour(gx, gy, np.isfinite(m).T.astype(float), levels=[0.5], colors="r",
+                   linewidths=1)
+        fig.colorbar(im, ax=ax, label="N_T (D/U)")
+        ax.set_title(f"{dim}D: {100 * np.isfinite(m).mean():.0f}% of "
+                     f"{'starts' if mode == 'to_target' else 'targets'} reachable "
+                     "(red: boundary)", fontsize=9)
+    if len(dims) == 2:
+        ax = axes[2]
+        d = maps[3] - maps[2]
+        both = np.isfinite(maps[2]) & np.isfinite(maps[3])
+        lim = float(np.nanmax(np.abs(np.where(both, d, np.nan)))) if both.any() else 1.0
+        im = ax.pcolormesh(gx, gy, np.where(both, d, np.nan).T, cmap="RdBu", vmin=-lim,
+                           vmax=lim, shading="nearest")
+        only3 = np.isfinite(maps[3]) & ~np.isfinite(maps[2])
+        ax.contourf(gx, gy, only3.T.astype(float), levels=[0.5, 1.5], colors="none",
+                    hatches=["///"])
+        fig.colorbar(im, ax=ax, label="N_T(3D) - N_T(2D) (D/U)")
+        ax.set_title("3D minus 2D (blue: 3D faster; hatched: only 3D reaches)", fontsize=9)
+    for ax in axes:
+        ax.add_patch(plt.Circle((0, 0), 0.5, color="0.6"))
+        ax.plot(anchor[0], anchor[1], "*", color="w", mec="k", ms=12)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x / D")
+        ax.set_ylabel("y / D")
+    return _save(fig, path)
+
+
+def controller_comparison(res_a: Results, res_b: Results, path, names=("MPPI", "gradient"),
+                          ) -> Path:
+    """N_T of the same scenarios under two controllers, and the energy they spend."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.8))
+    na, nb = res_a.nav_time, res_b.nav_time
+    big = np.nanmax(np.where(np.isfinite(np.r_[na, nb]), np.r_[na, nb], np.nan)) * 1.08
+    pa = np.where(np.isfinite(na), na, big)
+    pb = np.where(np.isfinite(nb), nb, big)
+    a1.scatter(pb, pa, s=10, alpha=0.7)
+    a1.plot([0, big], [0, big], "k--", lw=0.8)
+    a1.set_xlabel(f"N_T {names[1]} (D/U; top/right edge: not reached)")
+    a1.set_ylabel(f"N_T {names[0]} (D/U)")
+    both = np.isfinite(na) & np.isfinite(nb)
+    a2.scatter(res_b.energy[both], res_a.energy[both], s=10, alpha=0.7)
+    lim = max(res_a.energy[both].max(initial=1), res_b.energy[both].max(initial=1))
+    a2.plot([0, lim], [0, lim], "k--", lw=0.8)
+    a2.set_xlabel(f"energy {names[1]} (integral |u|^2 dt)")
+    a2.set_ylabel(f"energy {names[0]}")
+    return _save(fig, path)
+
+
+__all__ = ["CLASSES", "nav_time_distribution", "class_trajectories", "case_study", "sweep",
+           "bounds_map", "spanwise_bound", "reach_maps", "controller_comparison"]

@@ -1,0 +1,232 @@
+"""The paper's studies and ours: thin orchestration over run_experiment + plots.
+
+Each study is an experiment config with a [study] section (experiments/*.toml). Its runs go to
+results/<name>/<variant>.h5 (resumable: an interrupted study continues where it stopped), its
+figures to results/<name>/*.png and its numbers to results/<name>/summary.json.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import analysis, plots
+from .config import ExperimentConfig, load
+from .navigate import resolve_wake, run_experiment
+from .results import read_results
+from .scenarios import grid_points, shedding_period
+from .wakefile import read_wake
+
+QUICK = {
+    "scenarios": {"count": 12, "phases": 2},
+    "horizons": (1, 2, 5, 10, 20),
+    "eta_x": (0.85, 0.95),
+    "eta_y": (0.1, 0.3),
+    "grid_shape": (40, 20),
+}
+
+
+class Study:
+    def __init__(self, cfg: ExperimentConfig, out_root: Path, quick=False, progress=True,
+                 arch=None, dims=None):
+        self.cfg = cfg
+        self.quick = quick
+        self.name = cfg.name + ("-quick" if quick else "")
+        self.out = Path(out_root) / self.name
+        self.progress = progress
+        self.arch = arch
+        self.dims = tuple(dims or cfg.study.dims)
+        self.summary: dict = {"study": cfg.study.kind, "name": self.name, "quick": quick}
+        self.figures: list[Path] = []
+        if quick:
+            self.cfg = cfg.replace(scenarios=QUICK["scenarios"])
+
+    # ---- helpers ----------------------------------------------------------------------
+    def config(self, dim: int, **changes) -> ExperimentConfig:
+        c = self.cfg.replace(wake={"dim": dim})
+        return c.replace(**changes) if changes else c
+
+    def run(self, variant: str, cfg: ExperimentConfig):
+        path = self.out / f"{variant}.h5"
+        t0 = time.perf_counter()
+        run_experiment(cfg, path, resume=True, progress=self.progress, arch=self.arch)
+        res = read_results(path)
+        self.summary.setdefault("runs", {})[variant] = {
+            **analysis.group_stats(res), "swimmers": res.n,
+            "wall_seconds": float(res.attrs.get("wall_seconds", time.perf_counter() - t0)),
+            "swimmer_steps": int(res.attrs.get("swimmer_steps", 0))}
+        return res
+
+    def wake_path(self, dim: int) -> Path:
+        return resolve_wake(self.config(dim), progress=self.progress)
+
+    def period(self, dim: int) -> float:
+        return shedding_period(read_wake(self.wake_path(dim)))
+
+    def finish(self) -> dict:
+        self.summary["figures"] = [str(p) for p in self.figures]
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "summary.json").write_text(json.dumps(self.summary, indent=1,
+                                                          default=float))
+        return self.summary
+
+    # ---- the studies ------------------------------------------------------------------
+    def crossing(self):
+        """Fig. 1b and Fig. 2: the wake crossing in 2D and 3D."""
+        res = {d: self.run(f"crossing_{d}d", self.config(d)) for d in self.dims}
+        periods = {d: self.period(d) for d in self.dims}
+        self.summary["periods"] = periods
+        self.figures.append(plots.nav_time_distribution(
+            res, self.out / "fig1b_nav_time.png", period=periods[self.dims[0]]))
+        if set(self.dims) == {2, 3}:
+            self.summary["compare_2d_3d"] = analysis.compare_2d_3d(res[2], res[3],
+                                                                  period=periods[3])
+            self.figures.append(plots.class_trajectories(
+                res[2], res[3], self.wake_path(2), self.wake_path(3),
+                self.out / "fig2_classes.png"))
+
+    def _case_cfg(self, dim, **controller):
+        s = self.cfg.study
+        c = self.config(dim, scenarios={"kind": "list", "starts": [list(s.case_start)],
+                                        "targets": [list(s.case_target)], "phases": 1})
+        return c.replace(controller=controller) if controller else c
+
+    def case(self):
+        """Fig. 3: the case study x0 = (4.34, -2.65, 1), target (3.36, 0.29, 1)."""
+        runs = {}
+        for d in self.dims:
+            runs[d] = (self.run(f"case_{d}d", self._case_cfg(d)), self.wake_path(d))
+        self.figures.append(plots.case_study(runs, self.out / "fig3_case.png",
+                                             snapshots=self.cfg.study.snapshots))
+        if set(self.dims) == {2, 3}:
+            self.summary["delta_nt"] = float(runs[2][0].nav_time[0] - runs[3][0].nav_time[0])
+            self.summary["delta_nt_over_period"] = self.summary["delta_nt"] / self.period(3)
+
+    def spanwise_bound(self):
+        """Appendix: eta_3 = 0.2 against 0.5 on the case study (3D)."""
+        runs = {}
+        b = self.cfg.controller.bounds
+        for ez in self.cfg.study.eta_z:
+            runs[f"eta_3 = {ez:g}"] = self.run(
+                f"spanwise_eta3_{ez:g}", self._case_cfg(3, bounds=(b[0], b[1], ez)))
+        self.figures.append(plots.spanwise_bound(runs, self.out / "appendix_eta3.png"))
+
+    def horizon(self):
+        """Success and median N_T against T_H / T_p; the paper: success once T_H >= 0.1 T_p."""
+        hs = list(QUICK["horizons"] if self.quick else self.cfg.study.horizons)
+        series, table = {}, {}
+        for d in self.dims:
+            tp = self.period(d)
+            succ, med = [], []
+            for h in hs:
+                r = self.run(f"horizon_{d}d_H{h}", self.config(d, controller={"horizon": h}))
+                st = analysis.group_stats(r)
+                succ.append(st["success"])
+                med.append(st.get("nav_time_median", np.nan))
+            x = np.asarray(hs) * self.cfg.swimmer.dt / tp
+            series[f"{d}D"] = (succ, med)
+            table[f"{d}D"] = {"T_H/T_p": x.tolist(), "success": succ, "median_nt": med}
+        self.summary["horizon"] = table
+        xs = np.asarray(hs) * self.cfg.swimmer.dt / self.period(self.dims[0])
+        self.figures.append(plots.sweep(xs, series, self.out / "horizon.png",
+                                        "T_H / T_p", claim=0.1, claim_label="paper: 0.1 T_p"))
+
+    def bounds(self):
+        """Actuation-bound sweep eta_2 x eta_1 (eta_3 fixed)."""
+        ex = list(QUICK["eta_x"] if self.quick else self.cfg.study.eta_x)
+        ey = list(QUICK["eta_y"] if self.quick else self.cfg.study.eta_y)
+        b3 = self.cfg.controller.bounds[2]
+        for d in self.dims:
+            succ = np.zeros((len(ex), len(ey)))
+            med = np.zeros_like(succ)
+            for i, a in enumerate(ex):
+                for j, b in enumerate(ey):
+                    r = self.run(f"bounds_{d}d_{a:g}_{b:g}",
+                                 self.config(d, controller={"bounds": (a, b, b3)}))
+                    st = analysis.group_stats(r)
+                    succ[i, j] = st["success"]
+                    med[i, j] = st.get("nav_time_median", np.nan)
+            self.summary[f"bounds_{d}d"] = {"eta_x": ex, "eta_y": ey,
+                                            "success": succ.tolist(), "median_nt": med.tolist()}
+            self.figures.append(plots.bounds_map(ex, ey, succ, med,
+                                                 self.out / f"bounds_{d}d.png",
+                                                 title=f"{d}D wake crossing"))
+
+    def controllers(self):
+        """MPPI against gradient MPC on the same scenarios (2D by default)."""
+        d = self.dims[0]
+        res = {k: self.run(f"controller_{k}_{d}d", self.config(d, controller={"kind": k}))
+               for k in self.cfg.study.controllers}
+        a, b = (res[k] for k in self.cfg.study.controllers[:2])
+        ra, rb = a.status == 1, b.status == 1
+        both = ra & rb
+        self.summary["controllers"] = {
+            "reached": {k: int((r.status == 1).sum()) for k, r in res.items()},
+            "success_sets_differ": int(np.sum(ra != rb)),
+            "median_nt": {k: float(np.median(r.nav_time[r.status == 1])) for k, r in
+                          res.items() if (r.status == 1).any()},
+            "median_nt_both": {k: float(np.median(r.nav_time[both])) for k, r in res.items()}
+            if both.any() else {},
+            "median_energy_both": {k: float(np.median(r.energy[both])) for k, r in res.items()}
+            if both.any() else {},
+        }
+        m = self.summary["controllers"]["median_nt_both"]
+        if m:
+            ka, kb = self.cfg.study.controllers[:2]
+            self.summary["controllers"]["median_nt_ratio"] = m[ka] / m[kb]
+        self.figures.append(plots.controller_comparison(
+            a, b, self.out / "controllers.png", names=tuple(self.cfg.study.controllers[:2])))
+
+    def reach(self):
+        """Reachability maps: N_T from every start on a grid (or to every target)."""
+        sc = self.cfg.scenarios
+        shape = tuple(QUICK["grid_shape"] if self.quick else sc.grid_shape)
+        gx, gy = grid_points(self.cfg.replace(scenarios={"grid_shape": shape}).scenarios)
+        maps_by_phase = {}
+        for d in self.dims:
+            c = self.config(d, scenarios={"kind": "reach_grid", "grid_shape": shape,
+                                          "phases": 1 if self.quick else sc.phases})
+            r = self.run(f"reach_{d}d", c)
+            for g in np.unique(r.group):
+                maps_by_phase.setdefault(int(g), {})[d] = analysis.reach_map(r, shape, int(g))
+            run = self.summary["runs"][f"reach_{d}d"]
+            run["swimmer_steps_per_s"] = run["swimmer_steps"] / max(run["wall_seconds"], 1e-9)
+        for g, maps in maps_by_phase.items():
+            self.figures.append(plots.reach_maps(gx, gy, maps, sc.anchor,
+                                                 self.out / f"reach_phase{g}.png", sc.mode))
+            self.summary.setdefault("reachable_fraction", {})[g] = {
+                d: float(np.isfinite(m).mean()) for d, m in maps.items()}
+
+
+def run_study(cfg: ExperimentConfig, out_root="results", quick=False, progress=True,
+              arch=None, dims=None) -> dict:
+    """Run one study config; return its summary (also written to summary.json)."""
+    st = Study(cfg, Path(out_root), quick=quick, progress=progress, arch=arch, dims=dims)
+    getattr(st, cfg.study.kind)()
+    return st.finish()
+
+
+def study_configs(folder="experiments") -> list[Path]:
+    """The study configs of a folder (TOML files with a [study] section), in name order."""
+    import tomllib
+
+    out = []
+    for p in sorted(Path(folder).glob("*.toml")):
+        if "study" in tomllib.loads(p.read_text()):
+            out.append(p)
+    return out
+
+
+def reproduce(folder="experiments", out_root="results", quick=False, only=None,
+              progress=True, arch=None) -> list[dict]:
+    """Every study of `folder` (or those named in `only`)."""
+    out = []
+    for p in study_configs(folder):
+        cfg = load(p)
+        if only and cfg.name not in only and p.stem not in only:
+            continue
+        out.append(run_study(cfg, out_root, quick=quick, progress=progress, arch=arch))
+    return out

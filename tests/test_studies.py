@@ -1,0 +1,81 @@
+"""The study pipeline end to end on small analytic wakes, and the 2D/3D classification."""
+
+import json
+
+import numpy as np
+import pytest
+
+from taichinav import analysis, analytic, config
+from taichinav.studies import run_study
+from taichinav.wakefile import write_wake
+
+
+def test_classification_on_constructed_cases():
+    inf = np.inf
+    nt2 = np.array([10.0, 5.0, inf, 7.0, inf, 4.0])
+    nt3 = np.array([8.0, 6.0, 9.0, inf, inf, 4.0])
+    np.testing.assert_array_equal(
+        analysis.classify(nt2, nt3),
+        ["3D faster", "2D faster", "2D fails", "3D fails", "both fail", "equal"])
+
+
+def test_reach_map_layout():
+    cfg = config.ScenarioConfig(kind="reach_grid", grid_shape=(4, 3), grid_x=(0, 3),
+                                grid_y=(-1, 1), anchor=(5, 0), phases=1)
+    from taichinav.scenarios import reach_grid
+
+    starts, targets = reach_grid(cfg)
+    assert starts.shape == (12, 3) and np.all(targets[:, 0] == 5)
+    # row-major over x then y: node (i, j) is row i * ny + j
+    np.testing.assert_allclose(starts[1 * 3 + 2, :2], [1.0, 1.0])
+
+
+@pytest.fixture(scope="module")
+def small_wakes(tmp_path_factory):
+    d = tmp_path_factory.mktemp("wakes")
+    write_wake(d / "k2d.h5", analytic.karman(extent=((-2, 8), (-3, 3)), spacing=0.1))
+    write_wake(d / "k3d.h5", analytic.karman3d(extent=((-2, 8), (-3, 3)), spacing=0.2))
+    return d
+
+
+def study_cfg(wakes, kind, **study):
+    return config.from_dict({
+        "name": kind,
+        "wake": {"source": "file", "path": str(wakes / "k{dim}d.h5")},
+        "swimmer": {"max_time": 6.0},
+        "controller": {"samples": 32},
+        "scenarios": {"count": 3, "phases": 2, "x_range": [2.0, 5.0]},
+        "study": {"kind": kind, **study},
+    })
+
+
+def test_crossing_study_2d_3d(tmp_path, small_wakes):
+    s = run_study(study_cfg(small_wakes, "crossing"), tmp_path, progress=False)
+    cmp_ = s["compare_2d_3d"]
+    assert cmp_["matched"] == 6 and sum(cmp_["classes"].values()) == 6
+    assert set(s["runs"]) == {"crossing_2d", "crossing_3d"}
+    for f in s["figures"]:
+        assert open(f, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    saved = json.loads((tmp_path / "crossing" / "summary.json").read_text())
+    assert saved["compare_2d_3d"]["matched"] == 6
+    # the same pairs and phases in both wakes (3D keeps z, 2D drops it)
+    from taichinav.results import read_results
+
+    r2 = read_results(tmp_path / "crossing" / "crossing_2d.h5")
+    r3 = read_results(tmp_path / "crossing" / "crossing_3d.h5")
+    np.testing.assert_allclose(r2.start, r3.start[:, :2])
+    # every results file records energy and path length beside N_T
+    assert np.all(r2.energy[r2.status == 1] > 0) and np.all(r2.path_length[r2.status == 1] > 0)
+
+
+def test_reach_and_horizon_studies(tmp_path, small_wakes):
+    cfg = study_cfg(small_wakes, "reach").replace(
+        scenarios={"kind": "reach_grid", "grid_shape": [5, 3], "grid_x": [2.0, 6.0],
+                   "grid_y": [-2.0, -1.0], "anchor": [3.0, 0.5, 1.0], "phases": 1})
+    s = run_study(cfg, tmp_path, progress=False, dims=[2])
+    assert 0.0 <= s["reachable_fraction"][0][2] <= 1.0
+    assert s["runs"]["reach_2d"]["swimmers"] == 15
+    h = run_study(study_cfg(small_wakes, "horizon", horizons=[1, 10]), tmp_path,
+                  progress=False, dims=[2])
+    tab = h["horizon"]["2D"]
+    assert len(tab["success"]) == 2 and tab["T_H/T_p"][1] == pytest.approx(10 * 0.05 * 0.212)
