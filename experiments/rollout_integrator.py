@@ -28,8 +28,8 @@ def main():
     OUT.mkdir(parents=True, exist_ok=True)
     res = {}
     for name, integ, seed in VARIANTS:
-        cfg = base.replace(controller={"rollout_integrator": integ}, run={"seed": seed},
-                           name=f"rollout_{name}")
+        cfg = base.replace(controller={"rollout_integrator": integ}, run={"seed": seed})
+        cfg = cfg.replace(name=f"rollout_{name}")
         path = OUT / f"{name}.h5"
         run_experiment(cfg, path, resume=True, progress=True)
         res[name] = read_results(path)

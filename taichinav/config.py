@@ -74,7 +74,9 @@ class ControllerConfig:
     q: tuple = (1.0, 1.0, 1.0)
     r: tuple = (0.1, 10.0, 0.1)
     bounds: tuple = (0.9, 0.2, 0.5)
-    rollout_integrator: str = "rk4"
+    # the plant is RK4; rollouts by Euler change no more outcomes than a change of seed does
+    # on the wake-crossing scenarios (experiments/rollout_integrator.py) and are 2.4x faster
+    rollout_integrator: str = "euler"
     penalty: float = 1000.0  # cost per remaining horizon step of a rollout that leaves/hits
     iterations: int = 30  # gradient MPC: projected-gradient iterations per control step
 
@@ -114,9 +116,11 @@ class ScenarioConfig:
     count: int = 60
     phases: int = 5
     seed: int = 1
-    x_range: tuple = (1.5, 8.0)
-    start_y: tuple = (-3.0, -0.5)
-    target_y: tuple = (0.3, 2.5)
+    # the paper: starts y < 0 and targets y > 0 either side of the wake, x "in the wake"; its
+    # navigation subdomain is |y| <= 2 and its case study starts at y = -2.65
+    x_range: tuple = (1.0, 8.0)
+    start_y: tuple = (-2.7, -0.3)
+    target_y: tuple = (0.3, 2.0)
     z_range: tuple = (0.0, 2.0)
     release_offset: float = 0.0  # D/U after shedding phase 0 (scenarios.phase_origin)
     starts: tuple = ()
