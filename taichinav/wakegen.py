@@ -191,14 +191,14 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
 
     2D: 20 cells per D, lattice x in [-10, 20], y in [-12, 12] (blockage 4.2%), 40 D/U of
     spin-up, 60 D/U recorded, output 0.05 D every 0.05 D/U, float32.
-    3D: 12 cells per D, x in [-6, 17], y in [-10, 10] (blockage 5%), span 4 D, 60 D/U of
+    3D: 12 cells per D, x in [-6, 17], y in [-10, 10] (blockage 5%), span 4 D, 70 D/U of
     spin-up, 60 D/U recorded, output 0.1 D every 0.05 D/U, float16 (about 3 GB).
     """
     if dim == 2:
         base = dict(dim=2, reynolds=float(re))
     elif dim == 3:
         base = dict(dim=3, reynolds=float(re), resolution=12, x_min=-6.0, x_max=17.0,
-                    y_half=10.0, sponge=3.0, spinup=60.0, out_spacing=0.1, dtype="float16")
+                    y_half=10.0, sponge=3.0, spinup=70.0, out_spacing=0.1, dtype="float16")
     else:
         raise ValueError(f"--dim must be 2 or 3, got {dim}")
     base.update({k: v for k, v in overrides.items() if v is not None})
@@ -368,8 +368,11 @@ class _Run:
     def warm_up(self) -> None:
         """Compile every kernel the run will need now, so that a long run never compiles
         (nor re-reads kernel source) hours later."""
-        self.solver.health()
-        self.solver._macro(self.solver.f[self.solver.cur])
+        cur = self.solver.cur
+        for buf in (1 - cur, cur):  # both buffers: kernels are specialised per field
+            self.solver.cur = buf
+            self.solver.health()
+            self.solver._macro(self.solver.f[buf])
         self.sampler.sample()
 
     def start_fresh(self) -> None:

@@ -65,7 +65,7 @@ def make_collision(lat: Lattice, model: Collision):
     else:
         @ti.func
         def collide(f, omega):
-            rho, u, P = moments(f)
+            rho, u, _ = moments(f)
             return f + omega * (equilibrium(rho, u) - f), rho, u
 
     return collide

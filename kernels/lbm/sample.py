@@ -30,10 +30,9 @@ class GridSampler:
         for a in range(self.d):
             lo = self.origin[a]
             hi = lo + self.spacing[a] * (self.out_shape[a] - 1)
-            if a < 2 or not self.periodic_z:
-                if lo < 0 or hi > self.src_shape[a] - 1 + 1e-6:
-                    raise ValueError(f"output axis {a} spans lattice coordinates [{lo}, {hi}], "
-                                     f"outside the lattice [0, {self.src_shape[a] - 1}]")
+            if (a < 2 or not self.periodic_z) and (lo < 0 or hi > self.src_shape[a] - 1 + 1e-6):
+                raise ValueError(f"output axis {a} spans lattice coordinates [{lo}, {hi}], "
+                                 f"outside the lattice [0, {self.src_shape[a] - 1}]")
         self.out = ti.Vector.field(self.d, ti.f32, shape=self.out_shape)
 
     @ti.kernel

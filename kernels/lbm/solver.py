@@ -349,7 +349,7 @@ class LBMSolver:
         for I in ti.grouped(self.flag):
             u = ti.Vector.zero(ti.f32, self.d)
             if self.flag[I] != SOLID:
-                rho, uu, P = self._moments(src[I])
+                rho, uu, _ = self._moments(src[I])
                 u = uu
                 if ti.static(self._has_force):
                     g = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
@@ -367,7 +367,7 @@ class LBMSolver:
                 bad = not (rho > 0.0 and rho < 1e6)  # catches NaN too
                 umax = 0.0
                 if not bad:
-                    rho2, u, P = self._moments(src[I])
+                    _, u, _ = self._moments(src[I])
                     umax = u.norm()
                     bad = not (umax < 1e3)
                 if bad:
