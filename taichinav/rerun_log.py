@@ -301,6 +301,9 @@ class _Writer:
         if self.slice is not None:
             rec.log(f"slice/swimmers/{name}", rr.Points2D(self.slice.pixels(p3), colors=colors,
                                                            radii=0.07 / self.slice.dx))
+        if previous is not None and moved is not None and self.wake is not None \
+                and self.wake.span is not None:
+            moved = moved & (np.abs(p3[:, 2] - _pad3(previous)[:, 2]) < self.wake.span / 2)
         if previous is not None and moved is not None and np.any(moved):
             seg = np.stack([_pad3(previous)[moved], p3[moved]], 1)
             rec.log(f"world/trajectories/{name}", rr.LineStrips3D(list(seg),
@@ -540,6 +543,10 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
         # segments: sample j-1 -> j for every swimmer with j <= end
         sj, si = np.nonzero(np.arange(1, s_max)[:, None] <= end[None, :])
         segments = np.stack([traj[si, sj], traj[si, sj + 1]], 1)
+        if wake is not None and wake.span is not None:
+            # a swimmer that crosses the periodic span re-enters on the other side: no segment
+            ok = np.abs(segments[:, 1, 2] - segments[:, 0, 2]) < wake.span / 2
+            sj, si, segments = sj[ok], si[ok], segments[ok]
         seg_colors = colors[sj + 1, si]
         seg_counts = np.bincount(sj, minlength=s_max - 1)
         has = seg_counts > 0

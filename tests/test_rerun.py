@@ -115,14 +115,16 @@ def _expected_span(res):
 
 
 def _check_positions(chunks, res, exact=True):
-    """Every logged swimmer point equals the results' trajectory sample at that time."""
-    releases, group_of = release_groups(res.release_time)
+    """Every logged swimmer point equals the results' trajectory sample at that time; every
+    computed row is drawn exactly once."""
     dt_save = float(res.time[1] - res.time[0])
     checked = 0
-    for k, r in enumerate(releases):
-        entity = f"world/swimmers/phase_{k}"
+    seen = []
+    for entity in sorted(e for e in chunks if e.startswith("world/swimmers/")):
         rows = np.asarray(static_value(chunks, entity, "row"))
-        assert set(rows) == set(np.flatnonzero(group_of == k))
+        seen += list(rows)
+        r = float(res.release_time[rows[0]])
+        assert np.all(res.release_time[rows] == r)  # one release time per entity
         end = _end_index(res.trajectory[rows])
         logged = timed_rows(chunks, entity, "Points3D:positions")
         assert logged, entity
@@ -136,6 +138,7 @@ def _check_positions(chunks, res, exact=True):
             checked += 1
         # one row per saved sample up to the last swimmer's end
         assert len(logged) == int(end.max()) + 1 or not exact
+    assert sorted(seen) == list(np.flatnonzero(res.status != 0))
     return checked
 
 
@@ -171,10 +174,51 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
     bar = static_value(chunks, "plots/nav_time", "BarChart:values")[0]
     assert bar["shape"] == [res.n]
     np.testing.assert_allclose(bar["buffer"], np.where(np.isfinite(res.nav_time), res.nav_time, 0))
-    frac = []
-    for static, rb in chunks["plots/fraction_reached"]:
-        frac += [v[0] for v in rb.column("Scalars:scalars").to_pylist()]
-    assert frac[-1] == pytest.approx(np.mean(res.status == 1))
+    series = {}
+    for name in ("fraction_reached", "mean_distance", "active"):
+        rows = []
+        for static, rb in chunks[f"plots/{name}"]:
+            t = rb.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9
+            rows += list(zip(t, [v[0] for v in rb.column("Scalars:scalars").to_pylist()]))
+        series[name] = np.array(sorted(rows))
+    frac, dist, active = series["fraction_reached"], series["mean_distance"], series["active"]
+    assert np.all(np.diff(frac[:, 1]) >= 0)
+    assert frac[-1, 1] == pytest.approx(np.mean(res.status == 1))
+    assert frac[0, 0] == pytest.approx(lo, abs=1e-6) and frac[-1, 0] == pytest.approx(hi, abs=1e-6)
+    first = res.release_time == res.release_time.min()
+    assert active[0, 1] == first.sum()
+    assert active[-1, 1] == 0
+    expect = np.linalg.norm(res.start[first] - res.target[first], axis=1).mean()
+    assert dist[0, 1] == pytest.approx(expect, rel=1e-5)
+
+
+def test_dataframe_query_gives_the_trajectories(run2d):
+    """The same check through rerun's dataframe API (ChunkStore.reader, needs datafusion:
+    the rerun-sdk[catalog] extra)."""
+    pytest.importorskip("datafusion")
+    import rerun as rr
+
+    res = read_results(run2d["results"])
+    rrd = run2d["dir"] / "view_df.rrd"
+    record_results(run2d["results"], rrd, options=RecordingOptions(wake=False))
+    store = rr.chunk.RrdReader(str(rrd)).stream().collect()
+    releases, _ = release_groups(res.release_time)
+    dt_save = float(res.time[1] - res.time[0])
+    for k, r in enumerate(releases):
+        entity = f"/world/swimmers/phase_{k}"
+        table = store.reader(index=TIMELINE, contents=entity).to_arrow_table()
+        rows = np.asarray(table.column(f"{entity}:row")[0].as_py())
+        end = _end_index(res.trajectory[rows])
+        times = table.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9
+        n = 0
+        for t, pos in zip(times, table.column(f"{entity}:Points3D:positions").to_pylist()):
+            if pos is None:
+                continue
+            j = int(np.rint((t - r) / dt_save))
+            np.testing.assert_allclose(np.asarray(pos)[:, :2],
+                                       res.trajectory[rows, np.minimum(j, end)], atol=1e-6)
+            n += 1
+        assert n == int(end.max()) + 1
 
 
 def test_trajectory_segments_join_up_to_the_trajectory(run2d):
@@ -213,6 +257,18 @@ def test_live_recording_matches_the_results(run2d):
     assert {"world/swimmers/phase_0", "world/trajectories/phase_0", "slice/vorticity",
             "plots/fraction_reached", "plots/nav_time"} <= set(chunks)
     # live logging every save_every steps sees the same samples as the results file
+    assert _check_positions(chunks, res, exact=False) > 0
+
+
+def test_live_recording_with_several_batches(run2d, tmp_path):
+    cfg = run2d["cfg"].replace(run={"batch_size": 4})
+    live = tmp_path / "batches.rrd"
+    logger = LiveLogger(cfg, target=str(live))
+    out = run_experiment(cfg, tmp_path / "res.h5", progress=False, arch="cpu", logger=logger)
+    logger.close()
+    res = read_results(out)
+    chunks = read_chunks(live)
+    assert any(e.startswith("world/swimmers/") and e.endswith("_batch1") for e in chunks)
     assert _check_positions(chunks, res, exact=False) > 0
 
 
