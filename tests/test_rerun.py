@@ -151,6 +151,9 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
     assert info["bytes"] == rrd.stat().st_size > 0
     v = rerun_verify(rrd)
     assert v.returncode == 0, v.stderr
+    import rerun as rr
+
+    assert rr.chunk.RrdReader(str(rrd)).blueprints()  # the layout travels with the file
     chunks = read_chunks(rrd)
     expected = {"world/starts", "world/targets", "world/targets/success_radius", "world/body",
                 "world/wake/vorticity", "slice/vorticity", "slice/starts", "slice/targets",
@@ -303,3 +306,29 @@ def test_view_cli(run2d, tmp_path, capsys):
     assert main(["view", str(run2d["results"]), "--rrd", str(out), "--wake",
                  str(tmp_path / "gone.h5")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_run_cli_with_rerun_file(run2d, tmp_path):
+    from taichinav.cli import main
+
+    toml = tmp_path / "cfg.toml"
+    toml.write_text(f"""name = "cli_rerun"
+[wake]
+source = "file"
+path = "{run2d['wake']}"
+[swimmer]
+max_time = 1.0
+save_every = 5
+[controller]
+samples = 8
+[scenarios]
+count = 2
+phases = 1
+[run]
+output = "{tmp_path / 'res.h5'}"
+""")
+    rrd = tmp_path / "run.rrd"
+    assert main(["run", str(toml), "--rerun", str(rrd), "--quiet", "--arch", "cpu"]) == 0
+    assert rerun_verify(rrd).returncode == 0
+    res = read_results(tmp_path / "res.h5")
+    assert _check_positions(read_chunks(rrd), res) > 0
