@@ -286,14 +286,15 @@ def main(argv: list[str] | None = None) -> int:
     from .config import ConfigError
     from .navigate import RunError
     from .results import ResultsFormatError
+    from .runtime import BackendError
     from .wakefile import WakeFormatError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, WakeFormatError, ResultsFormatError, RunError, ValueError,
-            FileNotFoundError) as e:
+    except (ConfigError, WakeFormatError, ResultsFormatError, RunError, BackendError,
+            ValueError, FileNotFoundError) as e:
         print(f"taichinav: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -14,7 +14,7 @@ _STATE: dict = {"arch": None, "threads": None}
 ARCH_CHOICES = ("auto", "cpu", "cuda", "vulkan")
 
 
-class RuntimeError_(RuntimeError):
+class BackendError(RuntimeError):
     """Taichi could not be initialised as asked."""
 
 
@@ -36,7 +36,7 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False) ->
         raise ValueError(f"unknown arch {arch!r}; choose one of {', '.join(ARCH_CHOICES)}")
     if _STATE["arch"] is not None:
         if arch not in ("auto", _STATE["arch"]):
-            raise RuntimeError_(
+            raise BackendError(
                 f"Taichi is already running on {_STATE['arch']}; cannot switch to {arch} "
                 "in the same process"
             )
@@ -45,27 +45,27 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False) ->
                   offline_cache=True)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
-    candidates = {"auto": [ti.cuda, ti.vulkan, ti.cpu], "cpu": [ti.cpu], "cuda": [ti.cuda],
-                  "vulkan": [ti.vulkan]}[arch]
-    used = None
-    for cand in candidates:
+    if arch == "auto":
+        from taichi.lang.misc import is_arch_supported
+
+        ti.set_logging_level(ti.ERROR)  # probing prints warnings for every missing driver
         try:
-            ti.init(arch=cand, **kwargs)
-        except Exception:  # noqa: BLE001 - a missing backend raises various errors
-            continue
-        used = ti.lang.impl.current_cfg().arch
-        if arch != "auto" and used != cand:
-            ti.reset()
-            used = None
-            continue
-        if arch == "auto" and used != cand and cand != ti.cpu:
-            # ti.init fell back to the CPU silently; try the next candidate explicitly.
-            ti.reset()
-            used = None
-            continue
-        break
-    if used is None:
-        raise RuntimeError_(f"Taichi backend {arch!r} is not available on this machine")
+            wanted = next((a for a in (ti.cuda, ti.vulkan) if is_arch_supported(a)), ti.cpu)
+        finally:
+            ti.set_logging_level(ti.WARN)
+    else:
+        wanted = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan}[arch]
+    try:
+        ti.init(arch=wanted, **kwargs)
+    except Exception as e:  # noqa: BLE001 - a broken driver raises various errors
+        if arch != "auto":
+            raise BackendError(f"Taichi backend {arch!r} failed to start: {e}") from None
+        ti.reset()
+        ti.init(arch=ti.cpu, **kwargs)
+    used = ti.lang.impl.current_cfg().arch
+    if arch in ("cuda", "vulkan") and used != wanted:
+        ti.reset()
+        raise BackendError(f"Taichi backend {arch!r} is not available on this machine")
     name = {ti.cuda: "cuda", ti.vulkan: "vulkan", ti.x64: "cpu", ti.arm64: "cpu"}.get(used, str(used))
     _STATE["arch"] = name
     _STATE["threads"] = threads
