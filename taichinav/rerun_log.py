@@ -93,6 +93,9 @@ class RecordingOptions:
         Draw at most this many swimmers (evenly strided over the rows); the plots use all.
     slice_nodes : int
         At most this many nodes along each axis of the 3D-view vorticity mesh.
+    max_wake_frames, max_mesh_frames : int
+        Caps on the number of vorticity and Q-mesh frames: a long run gets a coarser cadence
+        (wake_every, mesh_every stretched by whole multiples) rather than a huge file.
     """
 
     wake: bool = True
@@ -104,6 +107,8 @@ class RecordingOptions:
     vorticity_range: float | None = None
     max_swimmers: int = 5000
     slice_nodes: int = 160
+    max_wake_frames: int = 2000
+    max_mesh_frames: int = 200
 
 
 # ---- small helpers ------------------------------------------------------------------------
@@ -160,7 +165,7 @@ class _SliceGeometry:
     def __init__(self, wake: Wake, z: float, max_nodes: int):
         self.x, self.y = wake.x, wake.y
         self.dx, self.dy = wake.spacing[0], wake.spacing[1]
-        self.z = float(z)
+        self.z = -0.02  # 2D: just below the swimmers' plane z = 0
         self.k = 0
         if wake.dim == 3:
             self.k = int(np.clip(round((z - wake.z[0]) / wake.spacing[2]), 0, len(wake.z) - 1))
@@ -341,13 +346,19 @@ class _Writer:
         rr = _rr()
         rec = self.rec
         opt = self.opt
-        n_frames = int(np.floor((t_hi - t_lo) / opt.wake_every + 1e-9)) + 1
-        mesh_ratio = max(1, int(np.rint(opt.mesh_every / opt.wake_every)))
+        every = opt.wake_every
+        n_frames = int(np.floor((t_hi - t_lo) / every + 1e-9)) + 1
+        if n_frames > opt.max_wake_frames:
+            every *= int(np.ceil(n_frames / opt.max_wake_frames))
+            n_frames = int(np.floor((t_hi - t_lo) / every + 1e-9)) + 1
+        mesh_ratio = max(1, int(np.rint(opt.mesh_every / every)))
+        if n_frames / mesh_ratio > opt.max_mesh_frames:
+            mesh_ratio *= int(np.ceil(n_frames / mesh_ratio / opt.max_mesh_frames))
         for f in range(n_frames):
             if f in self._frames_logged:
                 continue
             self._frames_logged.add(f)
-            t = t_lo + f * opt.wake_every
+            t = t_lo + f * every
             index = self.vortical_index(t)
             want_mesh = self.dim == 3 and f % mesh_ratio == 0
             fields = self._fields(index, full=want_mesh)
@@ -612,6 +623,7 @@ class LiveLogger:
     swimmer.save_every) from a device-to-host copy of the positions and statuses of the
     batch; the wake (vorticity and Q iso-surfaces, independent of the swimmers) and the plots
     are logged after the last batch, so that the run itself is not slowed down by them.
+    Batches past ``options.max_swimmers`` drawn swimmers are not drawn.
 
     Parameters
     ----------
@@ -636,6 +648,7 @@ class LiveLogger:
         self.res: Results | None = None
         self._plots_logged = False
         self._batches = 0
+        self._drawn = 0
         self._names: list[str] = []
         self.seconds = 0.0  # wall time spent logging
 
@@ -655,6 +668,9 @@ class LiveLogger:
             self._setup(nav)
         rows = np.asarray(rows)
         m = len(rows)
+        if self._drawn + m > self.opt.max_swimmers:
+            return None  # enough swimmers drawn; the plots at the end still use every row
+        self._drawn += m
         sw = nav.swarm
         dt = float(self.cfg.swimmer.dt)
         groups = self.group_of[rows]
