@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .results import HIT_BODY, LEFT_FIELD, REACHED, RUNNING, TIMED_OUT, Results
+from .results import HIT_BODY, LEFT_FIELD, REACHED, RUNNING, STATUS_NAMES, TIMED_OUT, Results
 from .wakefile import Wake
 
 TIMELINE = "sim_time"
@@ -59,8 +59,6 @@ STATUS_COLORS = {
     LEFT_FIELD: (225, 55, 55, 255),
     HIT_BODY: (165, 85, 225, 255),
 }
-_STATUS_LUT = np.array([STATUS_COLORS.get(i, (128, 128, 128, 255)) for i in range(256)],
-                       np.uint8)
 
 
 class ViewError(ValueError):
@@ -222,6 +220,11 @@ class _Writer:
         rr = _rr()
         rec = self.rec
         start3, target3 = _pad3(start), _pad3(target)
+        legend = rr.AnnotationContext([rr.AnnotationInfo(id=i, label=STATUS_NAMES[i],
+                                                         color=STATUS_COLORS[i])
+                                       for i in sorted(STATUS_COLORS)])
+        rec.log("world", legend, static=True)  # swimmer class id = status
+        rec.log("slice", legend, static=True)
         rec.log("world/starts", rr.Points3D(start3, radii=0.06, colors=(70, 130, 255)),
                 static=True)
         rec.log("world/targets", rr.Points3D(target3, radii=0.06, colors=(255, 215, 0)),
@@ -258,11 +261,14 @@ class _Writer:
                         rr.Mesh3D(vertex_positions=verts, triangle_indices=tri), static=True)
 
     # -- swimmers: bulk (file) --
-    def send_group(self, k: int, times: np.ndarray, positions: np.ndarray, colors: np.ndarray,
+    def send_group(self, k: int, times: np.ndarray, positions: np.ndarray, status: np.ndarray,
                    rows: np.ndarray, seg_times: np.ndarray, segments: np.ndarray,
-                   seg_colors: np.ndarray, seg_counts: np.ndarray):
-        """One release group: `times` (S,), positions (S, n, 3), colors (S, n, 4);
-        trajectory segments (M, 2, 3) with colours (M, 4), seg_counts (len(seg_times),)."""
+                   seg_status: np.ndarray, seg_counts: np.ndarray):
+        """One release group: `times` (S,), positions (S, n, 3), status (S, n) (class ids:
+        the annotation context names and colours them); trajectory segments (M, 2, 3) with
+        their status (M,), seg_counts (len(seg_times),) segments per time."""
+        status = status.reshape(-1).astype(np.uint16)
+        seg_status = seg_status.astype(np.uint16)
         rr = _rr()
         rec = self.rec
         name = group_name(k)
@@ -272,39 +278,39 @@ class _Writer:
                 static=True)
         rec.send_columns(f"world/swimmers/{name}", indexes=idx,
                          columns=rr.Points3D.columns(positions=positions.reshape(-1, 3),
-                                                     colors=colors.reshape(-1, 4),
+                                                     class_ids=status,
                                                      radii=np.full(s * n, 0.07, np.float32)
                                                      ).partition(np.full(s, n)))
         if self.slice is not None:
             rec.send_columns(f"slice/swimmers/{name}", indexes=idx,
                              columns=rr.Points2D.columns(
                                  positions=self.slice.pixels(positions).reshape(-1, 2),
-                                 colors=colors.reshape(-1, 4),
+                                 class_ids=status,
                                  radii=np.full(s * n, 0.07 / self.slice.dx, np.float32)
                              ).partition(np.full(s, n)))
         if len(seg_times):
             sidx = [rr.TimeColumn(TIMELINE, duration=seg_times)]
             rec.send_columns(f"world/trajectories/{name}", indexes=sidx,
                              columns=rr.LineStrips3D.columns(strips=list(segments),
-                                                             colors=seg_colors
+                                                             class_ids=seg_status
                                                              ).partition(seg_counts))
             if self.slice is not None:
                 rec.send_columns(f"slice/trajectories/{name}", indexes=sidx,
                                  columns=rr.LineStrips2D.columns(
                                      strips=list(self.slice.pixels(segments)),
-                                     colors=seg_colors).partition(seg_counts))
+                                     class_ids=seg_status).partition(seg_counts))
 
     # -- swimmers: one step (live) --
     def log_step(self, name: str, t: float, positions: np.ndarray, status: np.ndarray,
                  previous: np.ndarray | None, moved: np.ndarray | None):
         rr = _rr()
         rec = self.rec
-        colors = _STATUS_LUT[status]
+        ids = np.asarray(status).astype(np.uint16)
         p3 = _pad3(positions)
         rec.set_time(TIMELINE, duration=t)
-        rec.log(f"world/swimmers/{name}", rr.Points3D(p3, colors=colors, radii=0.07))
+        rec.log(f"world/swimmers/{name}", rr.Points3D(p3, class_ids=ids, radii=0.07))
         if self.slice is not None:
-            rec.log(f"slice/swimmers/{name}", rr.Points2D(self.slice.pixels(p3), colors=colors,
+            rec.log(f"slice/swimmers/{name}", rr.Points2D(self.slice.pixels(p3), class_ids=ids,
                                                            radii=0.07 / self.slice.dx))
         if previous is not None and moved is not None and self.wake is not None \
                 and self.wake.span is not None:
@@ -312,10 +318,10 @@ class _Writer:
         if previous is not None and moved is not None and np.any(moved):
             seg = np.stack([_pad3(previous)[moved], p3[moved]], 1)
             rec.log(f"world/trajectories/{name}", rr.LineStrips3D(list(seg),
-                                                                  colors=colors[moved]))
+                                                                  class_ids=ids[moved]))
             if self.slice is not None:
                 rec.log(f"slice/trajectories/{name}",
-                        rr.LineStrips2D(list(self.slice.pixels(seg)), colors=colors[moved]))
+                        rr.LineStrips2D(list(self.slice.pixels(seg)), class_ids=ids[moved]))
 
     # -- wake --
     def _fields(self, index: int, full: bool) -> dict:
@@ -549,7 +555,6 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
         pos = traj[np.arange(len(g))[None, :], j]  # (S, n, 3)
         status = np.where(np.arange(s_max)[:, None] < end[None, :], RUNNING,
                           res.status[g][None, :]).astype(np.uint8)
-        colors = _STATUS_LUT[status]
         times = r + tt[:s_max]
         # segments: sample j-1 -> j for every swimmer with j <= end
         sj, si = np.nonzero(np.arange(1, s_max)[:, None] <= end[None, :])
@@ -558,10 +563,10 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
             # a swimmer that crosses the periodic span re-enters on the other side: no segment
             ok = np.abs(segments[:, 1, 2] - segments[:, 0, 2]) < wake.span / 2
             sj, si, segments = sj[ok], si[ok], segments[ok]
-        seg_colors = colors[sj + 1, si]
+        seg_status = status[sj + 1, si]
         seg_counts = np.bincount(sj, minlength=s_max - 1)
         has = seg_counts > 0
-        w.send_group(k, times, pos, colors, g, times[1:][has], segments, seg_colors,
+        w.send_group(k, times, pos, status, g, times[1:][has], segments, seg_status,
                      seg_counts[has])
         n_points += pos.shape[0] * pos.shape[1]
         t_hi = max(t_hi, float(times[-1]))

@@ -37,9 +37,13 @@ def read_chunks(rrd):
 
 
 def _list_values(col, width):
-    """A list<fixed_size_list<float>[width]> column -> list of (n_i, width) arrays."""
+    """A list<fixed_size_list<float>[width]> (or list<scalar>, width 1) column -> list of
+    (n_i, width) arrays."""
     col = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
-    flat = col.flatten().flatten().to_numpy(zero_copy_only=False).reshape(-1, width)
+    flat = col.flatten()
+    if pa.types.is_fixed_size_list(flat.type):
+        flat = flat.flatten()
+    flat = flat.to_numpy(zero_copy_only=False).reshape(-1, width)
     off = col.offsets.to_numpy()
     return [flat[off[i]:off[i + 1]] for i in range(len(col))]
 
@@ -51,7 +55,7 @@ def timed_rows(chunks, entity, component):
         if static or component not in rb.schema.names:
             continue
         t = rb.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9
-        width = 3 if "3D" in component else 2
+        width = 1 if component.endswith("class_ids") else 3 if "3D" in component else 2
         vals = _list_values(rb.column(component), width)
         rows += list(zip(t, vals))
     return sorted(rows, key=lambda r: r[0])
@@ -127,8 +131,12 @@ def _check_positions(chunks, res, exact=True):
         assert np.all(res.release_time[rows] == r)  # one release time per entity
         end = _end_index(res.trajectory[rows])
         logged = timed_rows(chunks, entity, "Points3D:positions")
+        ids = dict(timed_rows(chunks, entity, "Points3D:class_ids"))
         assert logged, entity
         for t, pos in logged:
+            # class id = status: running before the last sample, the final status at it
+            j = int(np.rint((t - r) / dt_save))
+            np.testing.assert_array_equal(ids[t][:, 0], np.where(j < end, 0, res.status[rows]))
             j = int(np.rint((t - r) / dt_save))
             assert abs(r + j * dt_save - t) < 1e-6
             expect = res.trajectory[rows, np.minimum(j, end)]
@@ -332,3 +340,11 @@ output = "{tmp_path / 'res.h5'}"
     assert rerun_verify(rrd).returncode == 0
     res = read_results(tmp_path / "res.h5")
     assert _check_positions(read_chunks(rrd), res) > 0
+
+
+def test_wake_frames_are_capped(run2d, tmp_path):
+    free = record_results(run2d["results"], tmp_path / "a.rrd")
+    capped = record_results(run2d["results"], tmp_path / "b.rrd",
+                            options=RecordingOptions(max_wake_frames=5))
+    assert free["wake_frames"] > 5 >= capped["wake_frames"] >= 2
+    assert capped["bytes"] < free["bytes"]
