@@ -498,6 +498,18 @@ def _open(target: str | Path | None, spawn: bool, recording_id: str | None = Non
     return rec
 
 
+def _flush(rec, spawned: bool) -> None:
+    try:
+        rec.flush()
+    except RuntimeError as e:
+        if not spawned:
+            raise
+        raise ViewError("could not reach the spawned Rerun viewer (no display here?); write a "
+                        f"file with --rrd FILE and open it elsewhere ({e})") from None
+    finally:
+        rec.disconnect()
+
+
 def _load_wake(res: Results, results_path: str, wake_path: str | None) -> Wake:
     from .wakefile import read_wake
 
@@ -604,8 +616,7 @@ def record_results(results_path: str | Path, rrd: str | Path | None = None, spaw
     t0 = time.perf_counter()
     rec = _open(rrd, spawn)
     info = log_results(rec, res, wake, opt)
-    rec.flush()
-    rec.disconnect()
+    _flush(rec, spawn)
     info["seconds"] = time.perf_counter() - t0
     info["rrd"] = str(rrd) if rrd is not None else None
     info["bytes"] = Path(rrd).stat().st_size if rrd is not None else 0
@@ -738,7 +749,15 @@ class LiveLogger:
         self.seconds += time.perf_counter() - t0
 
     def close(self):
-        """Log what is left (plots, wake), flush and close the sink."""
+        """Log what is left (plots, wake), flush and close the sink.
+
+        A spawned viewer that cannot be reached is reported on stderr, not raised: the
+        results file is complete by now.
+        """
+        import sys
+
         self._finish()
-        self.rec.flush()
-        self.rec.disconnect()
+        try:
+            _flush(self.rec, self.path is None)
+        except ViewError as e:
+            print(f"taichinav: warning: {e}", file=sys.stderr)
