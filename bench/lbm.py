@@ -16,6 +16,7 @@ import numpy as np
 
 def bench_case(dim, collision, resolution, repeats, steps, threads, arch):
     from taichinav.kernels.lbm.solver import LBMSolver, SolverConfig
+
     from taichinav.wakegen import default_config
 
     cfg = default_config(dim, 300.0, resolution=resolution, collision=collision)

@@ -30,11 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .wakediag import force_diagnostics
+from .wakediag import NEAR_WAKE, force_diagnostics, spanwise_wavelength
 from .wakefile import Wake, WakeWriter
 
 CS = 1.0 / math.sqrt(3.0)
 CHECKPOINT_VERSION = 1
+_KERNEL_CACHE: dict = {}  # solver and sampler objects (fields + compiled kernels) by config
 
 
 class InstabilityError(RuntimeError):
@@ -114,11 +115,11 @@ class GenerateConfig:
     @property
     def shape(self) -> tuple:
         n = self.resolution
-        nx = int(round((self.x_max - self.x_min) * n)) + 1
-        ny = int(round(2 * self.y_half * n)) + 1
+        nx = round((self.x_max - self.x_min) * n) + 1
+        ny = round(2 * self.y_half * n) + 1
         if self.dim == 2:
             return (nx, ny)
-        return (nx, ny, int(round(self.span * n)))
+        return (nx, ny, round(self.span * n))
 
     @property
     def cells(self) -> int:
@@ -132,20 +133,20 @@ class GenerateConfig:
     @property
     def n_spinup(self) -> int:
         """Output intervals before the first snapshot."""
-        return int(round(self.spinup / self.out_interval))
+        return round(self.spinup / self.out_interval)
 
     @property
     def n_record(self) -> int:
         """Snapshots in the file."""
-        return int(round(self.record / self.out_interval)) + 1
+        return round(self.record / self.out_interval) + 1
 
     def output_axes(self) -> list[np.ndarray]:
         x0, x1, y0, y1 = self.region
         h = self.out_spacing
-        ax = [x0 + h * np.arange(int(round((x1 - x0) / h)) + 1),
-              y0 + h * np.arange(int(round((y1 - y0) / h)) + 1)]
+        ax = [x0 + h * np.arange(round((x1 - x0) / h) + 1),
+              y0 + h * np.arange(round((y1 - y0) / h) + 1)]
         if self.dim == 3:
-            ax.append(h * np.arange(int(round(self.span / h))))
+            ax.append(h * np.arange(round(self.span / h)))
         return ax
 
     def validate(self) -> None:
@@ -180,7 +181,7 @@ class GenerateConfig:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
 
     @classmethod
-    def from_json(cls, text: str) -> "GenerateConfig":
+    def from_json(cls, text: str) -> GenerateConfig:
         d = json.loads(text)
         d["region"] = tuple(d["region"])
         return cls(**d)
@@ -195,10 +196,10 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
     spin-up, 60 D/U recorded, output 0.1 D every 0.05 D/U, float16 (about 3 GB).
     """
     if dim == 2:
-        base = dict(dim=2, reynolds=float(re))
+        base = {"dim": 2, "reynolds": float(re)}
     elif dim == 3:
-        base = dict(dim=3, reynolds=float(re), resolution=12, x_min=-6.0, x_max=17.0,
-                    y_half=10.0, sponge=3.0, spinup=70.0, out_spacing=0.1, dtype="float16")
+        base = {"dim": 3, "reynolds": float(re), "resolution": 12, "x_min": -6.0, "x_max": 17.0,
+                    "y_half": 10.0, "sponge": 3.0, "spinup": 70.0, "out_spacing": 0.1, "dtype": "float16"}
     else:
         raise ValueError(f"--dim must be 2 or 3, got {dim}")
     base.update({k: v for k, v in overrides.items() if v is not None})
@@ -322,14 +323,17 @@ class _Run:
         n = cfg.resolution
         shape = cfg.shape
         cx, cy = -cfg.x_min * n, cfg.y_half * n
-        sponge_start = int(round((cfg.x_max - cfg.sponge - cfg.x_min) * n))
+        sponge_start = round((cfg.x_max - cfg.sponge - cfg.x_min) * n)
         scfg = SolverConfig(shape=shape, lattice="D2Q9" if cfg.dim == 2 else "D3Q19",
                             collision=cfg.collision, x_boundary="inflow", y_boundary="slip",
                             cylinder=(cx, cy, 0.5 * n), sponge_start=sponge_start,
                             force_batch=cfg.steps_per_output, absorb=cfg.absorb,
-                            inlet_layer=int(round(cfg.inlet_layer * n)),
-                            lateral_layer=int(round(cfg.lateral_layer * n)))
-        self.solver = LBMSolver(scfg)
+                            inlet_layer=round(cfg.inlet_layer * n),
+                            lateral_layer=round(cfg.lateral_layer * n))
+        key = ("solver", scfg)
+        if key not in _KERNEL_CACHE:  # compile once per configuration and process
+            _KERNEL_CACHE[key] = LBMSolver(scfg)
+        self.solver = _KERNEL_CACHE[key]
         self.solver.set_params(tau=cfg.tau, u_inlet=cfg.u_lattice,
                                tau_sponge=max(cfg.tau_sponge, cfg.tau))
         axes = cfg.output_axes()
@@ -339,8 +343,13 @@ class _Run:
         if cfg.dim == 3:
             origin.append(0.0)
             spacing.append(cfg.out_spacing * n)
-        self.sampler = GridSampler(self.solver.vel, [len(a) for a in axes], origin, spacing,
-                                   scale=1.0 / cfg.u_lattice, periodic_z=True)
+        skey = ("sampler", scfg, tuple(len(a) for a in axes), tuple(origin), tuple(spacing),
+                cfg.u_lattice)
+        if skey not in _KERNEL_CACHE:
+            _KERNEL_CACHE[skey] = GridSampler(self.solver.vel, [len(a) for a in axes], origin,
+                                              spacing, scale=1.0 / cfg.u_lattice,
+                                              periodic_z=True)
+        self.sampler = _KERNEL_CACHE[skey]
         self.force_scale = 1.0 / (0.5 * cfg.u_lattice ** 2 * n * (shape[2] if cfg.dim == 3
                                                                  else 1))
         self.record_path = self.wdir / "record.h5"
@@ -438,7 +447,7 @@ class _Run:
         tick_t, tick_k = time.monotonic(), self.k
         start_t, start_k = tick_t, self.k
         mlups = float("nan")
-        health_every = max(1, int(round(1.0 / cfg.out_interval)))
+        health_every = max(1, round(1.0 / cfg.out_interval))
         try:
             if self.k == 0 and cfg.n_spinup == 0 and self.n_rec == 0:
                 self._record_snapshot()
@@ -474,6 +483,14 @@ class _Run:
                     self.save_checkpoint()
                     last_ckpt = time.monotonic()
             self.save_checkpoint()
+        except KeyboardInterrupt:
+            if bar is not None:
+                bar.close()
+                bar = None
+            print(f"interrupted at t = {self.k * cfg.out_interval:.2f} D/U; saving a checkpoint "
+                  f"in {self.wdir} (continue with --resume)", file=sys.stderr)
+            self.save_checkpoint()
+            raise
         finally:
             if bar is not None:
                 bar.close()
@@ -508,6 +525,8 @@ class _Run:
         if cfg.dim == 3:
             diagnostics["cl_z"] = f[:, 2]
         stats = force_diagnostics(diag_t, f[:, 0], f[:, 1], t_start=cfg.spinup)
+        if cfg.dim == 3:
+            stats.update(self._spanwise_diagnostics())
         attrs = {f"measured_{k}": float(v) for k, v in stats.items()}
         attrs.update(resolution=cfg.resolution, tau=cfg.tau, u_lattice=cfg.u_lattice,
                      generate_config=cfg.to_json())
@@ -523,6 +542,17 @@ class _Run:
         self.rec.close()
         self.rec = None
         return stats
+
+    def _spanwise_diagnostics(self, n_snapshots: int = 40) -> dict:
+        x, y, z = self.axes
+        ix = np.nonzero((x >= NEAR_WAKE[0]) & (x <= NEAR_WAKE[1]))[0]
+        iy = np.nonzero((y >= NEAR_WAKE[2]) & (y <= NEAR_WAKE[3]))[0]
+        if len(ix) == 0 or len(iy) < 3:
+            return {}
+        ds = self.rec["velocity"]
+        idx = np.unique(np.linspace(0, self.cfg.n_record - 1, n_snapshots).astype(int))
+        vel = np.stack([ds[i, ix[0]:ix[-1] + 1, iy[0]:iy[-1] + 1] for i in idx])
+        return spanwise_wavelength(vel, y[iy], z)
 
     def close(self) -> None:
         if self.rec is not None:
@@ -605,10 +635,10 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args) -> GenerateConfig:
-    over = dict(resolution=args.resolution, mach=args.mach, spinup=args.spinup,
-                record=args.record, out_interval=args.out_interval,
-                out_spacing=args.out_spacing, span=args.span, collision=args.collision,
-                dtype=args.dtype, seed=args.seed)
+    over = {"resolution": args.resolution, "mach": args.mach, "spinup": args.spinup,
+                "record": args.record, "out_interval": args.out_interval,
+                "out_spacing": args.out_spacing, "span": args.span, "collision": args.collision,
+                "dtype": args.dtype, "seed": args.seed}
     if args.region is not None:
         over["region"] = tuple(args.region)
     if args.domain is not None:

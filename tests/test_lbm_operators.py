@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 import taichi as ti
-
 from taichinav.kernels.lbm.equilibrium import make_equilibrium
 from taichinav.kernels.lbm.lattice import CS2, D2Q9, D3Q19, get_lattice
 from taichinav.kernels.lbm.solver import LBMSolver, SolverConfig
@@ -161,7 +160,7 @@ def cylinder_box():
 
 
 def test_force_is_zero_on_a_body_at_rest_in_fluid_at_rest(cylinder_box):
-    s, n = cylinder_box
+    s, _n = cylinder_box
     s.set_params(tau=0.6, u_inlet=0.0)
     s.initialize(np.zeros((*s.shape, 2), np.float32))
     f = _run(s, 100, 100)

@@ -3,8 +3,13 @@
 import numpy as np
 import pytest
 
-from taichinav.wakediag import (cl_amplitude, force_diagnostics, spanwise_wavelength, strouhal,
-                                wake_diagnostics)
+from taichinav.wakediag import (
+    cl_amplitude,
+    force_diagnostics,
+    spanwise_wavelength,
+    strouhal,
+    wake_diagnostics,
+)
 from taichinav.wakefile import Wake
 
 
@@ -49,7 +54,7 @@ def _synthetic_3d(wavelength, nt=4):
 
 @pytest.mark.parametrize("lam", [0.8, 1.0, 4.0])
 def test_spanwise_wavelength_of_a_known_mode(lam):
-    x, y, z, vel = _synthetic_3d(lam)
+    _x, y, z, vel = _synthetic_3d(lam)
     d = spanwise_wavelength(vel, y, z)
     assert d["spanwise_wavelength"] == pytest.approx(lam, rel=1e-6)
 

@@ -10,8 +10,8 @@ from taichinav.wakefile import read_wake
 
 
 def _tiny(**kw):
-    base = dict(reynolds=60.0, resolution=6, x_min=-3.0, x_max=14.0, y_half=5.0, sponge=1.5,
-                spinup=1.0, record=1.0, out_spacing=0.25)
+    base = {"reynolds": 60.0, "resolution": 6, "x_min": -3.0, "x_max": 14.0, "y_half": 5.0, "sponge": 1.5,
+                "spinup": 1.0, "record": 1.0, "out_spacing": 0.25}
     base.update(kw)
     return wakegen.default_config(2, **base)
 
@@ -85,3 +85,28 @@ def test_default_paths(monkeypatch, tmp_path):
     assert cfg.u_lattice / wakegen.CS <= 0.15 + 1e-12
     assert 0.5 < cfg.tau < 0.53
     assert 0.05 * cfg.resolution / cfg.u_lattice == cfg.steps_per_output
+
+
+def test_ensure_default_wake_returns_the_cached_file_at_once(monkeypatch, tmp_path):
+    monkeypatch.setenv("TAICHINAV_DATA", str(tmp_path))
+    path = wakegen.default_wake_path(2, 300.0)
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"cached")
+    assert wakegen.ensure_default_wake(2, 300.0) == path
+    assert path.read_bytes() == b"cached"
+
+
+def test_run_generate_on_a_complete_file_with_resume_is_a_no_op(tmp_path, capsys):
+    out = tmp_path / "done.h5"
+    out.write_bytes(b"x")
+    p = argparse.ArgumentParser()
+    wakegen.add_generate_arguments(p)
+    assert wakegen.run_generate(p.parse_args(["--dim", "2", "--out", str(out), "--resume"])) == 0
+    assert "already complete" in capsys.readouterr().out
+
+
+def test_running_strouhal_from_zero_crossings():
+    t = np.arange(0, 50, 0.05)
+    assert wakegen.running_strouhal(t, 0.5 * np.sin(2 * np.pi * 0.2 * t)) == pytest.approx(
+        0.2, rel=1e-3)
+    assert np.isnan(wakegen.running_strouhal(t, np.zeros_like(t)))

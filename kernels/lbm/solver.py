@@ -165,7 +165,8 @@ class LBMSolver:
             raise ValueError(f"velocity has shape {v.shape}, expected {(*self.shape, self.d)}")
         self.vel.from_numpy(v)
         rho = np.ones(self.shape, dtype=np.float32) if density is None else density
-        self._rho_tmp = ti.field(ti.f32, shape=self.shape)
+        if getattr(self, "_rho_tmp", None) is None:
+            self._rho_tmp = ti.field(ti.f32, shape=self.shape)
         self._rho_tmp.from_numpy(np.ascontiguousarray(rho, dtype=np.float32))
         self._init_eq(self.f[0], self._rho_tmp)
         self._init_eq(self.f[1], self._rho_tmp)
