@@ -1,1 +1,14 @@
-"""Lattice-Boltzmann kernels."""
+"""Lattice-Boltzmann kernels (Taichi), one module per operator.
+
+lattice      D2Q9 / D3Q19 velocity sets as compile-time constants
+equilibrium  third-order Hermite equilibrium, moments, population reconstruction (@ti.func)
+collision    recursive-regularized (default) and BGK collision (@ti.func)
+boundary     Bouzidi interpolated bounce-back and the link/cylinder intersection (@ti.func)
+solver       SolverConfig + LBMSolver: fused pull-stream/collide step, velocity inlet,
+             extrapolated outlet with sponge and absorbing layers, slip/no-slip/periodic
+             lateral boundaries, momentum-exchange force
+sample       GridSampler: multilinear resampling onto the output grid
+vorticity    vorticity of a lattice velocity field
+
+Nothing here imports taichinav host modules; host orchestration is taichinav.wakegen.
+"""
