@@ -181,3 +181,28 @@ def test_drag_points_downstream_and_lift_is_symmetric(cylinder_box):
     assert 2.0 < cd < 10.0  # creeping flow, strongly confined: Cd of a few
     assert abs(cl) < 1e-3
     assert s.health()[0] == 0
+
+
+def test_vorticity_of_solid_body_rotation_and_shear():
+    from taichinav.kernels.lbm.vorticity import vorticity_2d, vorticity_3d
+
+    n, h, om = 16, 0.1, 0.7
+    x = (np.arange(n) - n / 2) * h
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    v2 = ti.Vector.field(2, ti.f32, shape=(n, n))
+    w2 = ti.field(ti.f32, shape=(n, n))
+    v2.from_numpy(np.stack([-om * Y, om * X], -1).astype(np.float32))
+    vorticity_2d(v2, w2, h)
+    assert np.allclose(w2.to_numpy()[1:-1, 1:-1], 2 * om, atol=1e-5)
+    nz = 8
+    z = np.arange(nz) * h
+    X3, Y3, Z3 = np.meshgrid(x, x, z, indexing="ij")
+    k = 2 * np.pi / (nz * h)
+    u = np.zeros((n, n, nz, 3), np.float32)
+    u[..., 1] = np.sin(k * Z3)  # omega_x = -dv/dz = -k cos(k z), to second order
+    v3 = ti.Vector.field(3, ti.f32, shape=(n, n, nz))
+    w3 = ti.Vector.field(3, ti.f32, shape=(n, n, nz))
+    v3.from_numpy(u)
+    vorticity_3d(v3, w3, h)
+    expect = -np.sin(k * h) / h * np.cos(k * Z3)
+    assert np.allclose(w3.to_numpy()[1:-1, 1:-1, :, 0], expect[1:-1, 1:-1], atol=1e-5)
