@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import statistics
 import sys
 import tempfile
@@ -20,6 +21,12 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def _cpu() -> float:
+    """CPU seconds used by this process so far, all threads (Taichi's and Rerun's)."""
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime
 
 
 def view_case(results: str, rrd: str | None, opts) -> dict:
@@ -39,7 +46,7 @@ def live_case(config_path: str, repeats: int, arch: str) -> dict:
     from taichinav.rerun_log import LiveLogger
 
     cfg = config.load(config_path)
-    plain, live, inside, sizes = [], [], [], []
+    plain, live, inside, sizes, cpu_plain, cpu_live = [], [], [], [], [], []
     with tempfile.TemporaryDirectory() as d:
         for r in range(repeats):
             for with_logger in (False, True):
@@ -47,18 +54,25 @@ def live_case(config_path: str, repeats: int, arch: str) -> dict:
                 rrd = Path(d) / f"live_{r}.rrd"
                 logger = LiveLogger(cfg, target=str(rrd)) if with_logger else None
                 t0 = time.perf_counter()
+                c0 = _cpu()
                 run_experiment(cfg, out, progress=False, arch=arch, logger=logger)
                 if logger is not None:
                     logger.close()
                     live.append(time.perf_counter() - t0)
+                    cpu_live.append(_cpu() - c0)
                     inside.append(logger.seconds)
                     sizes.append(rrd.stat().st_size)
                 else:
                     plain.append(time.perf_counter() - t0)
+                    cpu_plain.append(_cpu() - c0)
     base, with_log = statistics.median(plain), statistics.median(live)
     return {"what": "run --rerun", "config": config_path, "arch": arch, "repeats": repeats,
             "median_seconds_plain": round(base, 3), "median_seconds_rerun": round(with_log, 3),
             "slowdown": round(with_log / base - 1, 4),
+            "median_cpu_seconds_plain": round(statistics.median(cpu_plain), 3),
+            "median_cpu_seconds_rerun": round(statistics.median(cpu_live), 3),
+            "cpu_slowdown": round(statistics.median(cpu_live) / statistics.median(cpu_plain) - 1,
+                                  4),
             "median_seconds_in_logger": round(statistics.median(inside), 3),
             "logger_share": round(statistics.median(inside) / base, 4),
             "megabytes": round(statistics.median(sizes) / 1e6, 2)}

@@ -31,6 +31,7 @@ class VorticalKernels:
     velocity : grid_shape of dim-vectors, U (the snapshot, loaded by :meth:`load`)
     omega : grid_shape of 3-vectors, U/D (2D: only the z component is non-zero)
     q : grid_shape scalars, (U/D)^2
+    omega_z_plane : (nx, ny) scalars, U/D (:meth:`compute_plane`: omega_z on one z-plane)
     """
 
     def __init__(self, dim, grid_shape, spacing, span_periodic=False):
@@ -43,6 +44,7 @@ class VorticalKernels:
         self.velocity = ti.Vector.field(self.dim, ti.f32, shape=self.grid_shape)
         self.omega = ti.Vector.field(3, ti.f32, shape=self.grid_shape)
         self.q = ti.field(ti.f32, shape=self.grid_shape)
+        self.omega_z_plane = ti.field(ti.f32, shape=self.grid_shape[:2])
 
     def load(self, snapshot):
         """Copy one (nx, ny[, nz], dim) float32 snapshot to the device."""
@@ -97,3 +99,14 @@ class VorticalKernels:
                 for j in ti.static(range(3)):
                     qsum += a[i, j] * a[j, i]
             self.q[I] = -0.5 * qsum
+
+    @ti.kernel
+    def compute_plane(self, k: ti.i32):
+        """omega_z on the z-plane of node index k (2D: the whole grid; k is ignored)."""
+        for i, j in self.omega_z_plane:
+            if ti.static(self.dim == 3):
+                a = self.gradient(ti.Vector([i, j, k], ti.i32))
+                self.omega_z_plane[i, j] = a[1, 0] - a[0, 1]
+            else:
+                a = self.gradient(ti.Vector([i, j], ti.i32))
+                self.omega_z_plane[i, j] = a[1, 0] - a[0, 1]

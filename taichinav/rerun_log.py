@@ -14,8 +14,11 @@ Timeline: ``sim_time``, the wake time in D/U (a swimmer released at wake time r 
 ``world/starts``, ``world/targets``       every scenario's start and target (static)
 ``world/targets/success_radius``          wire spheres of the success radius (static)
 ``world/swimmers/phase_<k>``              swimmers released at the k-th release time, points
-                                          coloured by status; static ``AnyValues`` ``row`` gives
-                                          the results row of each point
+                                          whose class id is the status (the annotation context
+                                          on ``world`` and ``slice`` names and colours it);
+                                          static ``AnyValues`` ``row`` gives the results row of
+                                          each point (live logging: ``phase_<k>_batch<b>`` for
+                                          batches after the first)
 ``world/trajectories/phase_<k>``          one segment per swimmer and saved step; the
                                           blueprint shows their whole history up to the cursor
                                           (growing line strips)
@@ -33,7 +36,12 @@ Timeline: ``sim_time``, the wake time in D/U (a swimmer released at wake time r 
                                           the target was not reached), static
 ========================================  =====================================================
 
-Rows still at status 0 (not computed: an interrupted run) are left out.
+Sim time is a duration timeline, so the viewer prints D/U as seconds. Rows still at status 0
+(not computed: an interrupted run) are left out.
+
+Cost (CPU, 2 cores; `python bench/rerun_cost.py`): the paper's 3D wake crossing (300 swimmers,
+max_time 40, analytic karman3d wake 141 x 81 x 40) records to 37 MB in about 8 s with the
+defaults; live logging adds a few percent to the run (see the bench for the current numbers).
 """
 
 from __future__ import annotations
@@ -140,13 +148,18 @@ def _pad3(p: np.ndarray) -> np.ndarray:
     return np.concatenate([p, np.zeros(p.shape[:-1] + (1,), np.float32)], axis=-1)
 
 
+# ColorBrewer's 11-class RdBu, reversed (negative blue, positive red), as anchors of a LUT
+_DIVERGING = np.array([(5, 48, 97), (33, 102, 172), (67, 147, 195), (146, 197, 222),
+                       (209, 229, 240), (247, 247, 247), (253, 219, 199), (244, 165, 130),
+                       (214, 96, 77), (178, 24, 43), (103, 0, 31)], np.float64)
+_LUT = np.stack([np.interp(np.linspace(0, 10, 256), np.arange(11), _DIVERGING[:, c])
+                 for c in range(3)], 1).round().astype(np.uint8)
+
+
 def _colormap(values: np.ndarray, vmax: float) -> np.ndarray:
     """Diverging blue-white-red RGB uint8 colours for values in [-vmax, vmax]."""
-    from matplotlib import colormaps
-
-    lut = (colormaps["RdBu_r"](np.linspace(0, 1, 256))[:, :3] * 255).astype(np.uint8)
     idx = np.clip((np.asarray(values) / max(vmax, 1e-12) * 0.5 + 0.5) * 255, 0, 255)
-    return lut[idx.astype(np.int32)]
+    return _LUT[idx.astype(np.int32)]
 
 
 def _end_index(trajectory: np.ndarray) -> np.ndarray:
@@ -333,8 +346,12 @@ class _Writer:
             from .vortical import Vortical
 
             self.vortical = Vortical(self.wake)
-        f = self.vortical.snapshot(index)
-        oz = f["omega_z"] if self.dim == 2 else f["omega_z"][:, :, self.slice.k]
+        if full:
+            f = self.vortical.snapshot(index)
+            oz = f["omega_z"] if self.dim == 2 else f["omega_z"][:, :, self.slice.k]
+        else:
+            f = None
+            oz = self.vortical.omega_z_plane(index, self.slice.k)
         if self.wake.solid is not None:
             solid = self.wake.solid if self.dim == 2 else self.wake.solid[:, :, self.slice.k]
             oz = np.where(solid != 0, 0.0, oz).astype(np.float32)
@@ -518,6 +535,10 @@ def _load_wake(res: Results, results_path: str, wake_path: str | None) -> Wake:
         raise ViewError(f"{results_path} records no wake_path; pass --wake FILE")
     if wake_path and not Path(p).exists():
         raise ViewError(f"the wake file {p} does not exist")
+    if not wake_path and not Path(p).is_absolute() and not Path(p).exists():
+        beside = Path(results_path).parent / p  # a relative path, from another directory
+        if beside.exists():
+            p = str(beside)
     if not Path(p).exists():
         raise ViewError(f"the wake file {p} recorded in {results_path} does not exist (moved or "
                         "deleted?); pass --wake FILE, or --no-wake")

@@ -88,6 +88,17 @@ class Vortical:
         omega = k.omega.to_numpy()
         return {"omega": omega, "omega_z": omega[..., 2].copy(), "q": k.q.to_numpy()}
 
+    def omega_z_plane(self, index: int, k: int = 0) -> np.ndarray:
+        """omega_z of snapshot `index` on the z-plane of node k (2D: the whole grid).
+
+        Returns (nx, ny) float32, U/D. Much cheaper than :meth:`snapshot` in 3D: only the
+        plane is differentiated and copied back.
+        """
+        kern = self.kernels
+        kern.load(np.asarray(self.wake.velocity[index]))
+        kern.compute_plane(int(k))
+        return kern.omega_z_plane.to_numpy()
+
     def snapshot_index(self, t: float) -> int:
         """Index of the snapshot nearest to wake time t, D/U (wrapped for periodic wakes)."""
         w = self.wake

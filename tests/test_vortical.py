@@ -109,3 +109,14 @@ def test_q_surfaces_of_a_3d_vortex_tube_close_across_the_span():
     zs = s.vertices[:, 2]
     assert zs.min() == pytest.approx(0.0, abs=1e-5)
     assert zs.max() == pytest.approx(len(z) * h, abs=1e-5)
+
+
+def test_plane_vorticity_equals_the_full_field():
+    wake = analytic.abc(n=16)
+    v = Vortical(wake)
+    full = v.snapshot(0)["omega_z"]
+    for k in (0, 5, 15):
+        np.testing.assert_allclose(v.omega_z_plane(0, k), full[:, :, k], rtol=0, atol=1e-6)
+    wake2, _, _ = _taylor_green_2d(17)
+    v2 = Vortical(wake2)
+    np.testing.assert_allclose(v2.omega_z_plane(0), v2.snapshot(0)["omega_z"], atol=1e-6)
