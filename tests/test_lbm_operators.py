@@ -196,7 +196,7 @@ def test_vorticity_of_solid_body_rotation_and_shear():
     assert np.allclose(w2.to_numpy()[1:-1, 1:-1], 2 * om, atol=1e-5)
     nz = 8
     z = np.arange(nz) * h
-    X3, Y3, Z3 = np.meshgrid(x, x, z, indexing="ij")
+    _X3, _Y3, Z3 = np.meshgrid(x, x, z, indexing="ij")
     k = 2 * np.pi / (nz * h)
     u = np.zeros((n, n, nz, 3), np.float32)
     u[..., 1] = np.sin(k * Z3)  # omega_x = -dv/dz = -k cos(k z), to second order
