@@ -46,7 +46,7 @@ def live_case(config_path: str, repeats: int, arch: str) -> dict:
     from taichinav.rerun_log import LiveLogger
 
     cfg = config.load(config_path)
-    plain, live, inside, sizes, cpu_plain, cpu_live = [], [], [], [], [], []
+    plain, live, inside, after, sizes, cpu_plain, cpu_live = [], [], [], [], [], [], []
     with tempfile.TemporaryDirectory() as d:
         for r in range(repeats):
             for with_logger in (False, True):
@@ -61,6 +61,7 @@ def live_case(config_path: str, repeats: int, arch: str) -> dict:
                     live.append(time.perf_counter() - t0)
                     cpu_live.append(_cpu() - c0)
                     inside.append(logger.seconds)
+                    after.append(logger.seconds_after)
                     sizes.append(rrd.stat().st_size)
                 else:
                     plain.append(time.perf_counter() - t0)
@@ -74,6 +75,7 @@ def live_case(config_path: str, repeats: int, arch: str) -> dict:
             "cpu_slowdown": round(statistics.median(cpu_live) / statistics.median(cpu_plain) - 1,
                                   4),
             "median_seconds_in_logger": round(statistics.median(inside), 3),
+            "median_seconds_in_logger_after_run": round(statistics.median(after), 3),
             "logger_share": round(statistics.median(inside) / base, 4),
             "megabytes": round(statistics.median(sizes) / 1e6, 2)}
 

@@ -304,13 +304,13 @@ class _Writer:
         if len(seg_times):
             sidx = [rr.TimeColumn(TIMELINE, duration=seg_times)]
             rec.send_columns(f"world/trajectories/{name}", indexes=sidx,
-                             columns=rr.LineStrips3D.columns(strips=list(segments),
+                             columns=rr.LineStrips3D.columns(strips=segments,
                                                              class_ids=seg_status
                                                              ).partition(seg_counts))
             if self.slice is not None:
                 rec.send_columns(f"slice/trajectories/{name}", indexes=sidx,
                                  columns=rr.LineStrips2D.columns(
-                                     strips=list(self.slice.pixels(segments)),
+                                     strips=self.slice.pixels(segments),
                                      class_ids=seg_status).partition(seg_counts))
 
     # -- swimmers: one step (live) --
@@ -330,11 +330,11 @@ class _Writer:
             moved = moved & (np.abs(p3[:, 2] - _pad3(previous)[:, 2]) < self.wake.span / 2)
         if previous is not None and moved is not None and np.any(moved):
             seg = np.stack([_pad3(previous)[moved], p3[moved]], 1)
-            rec.log(f"world/trajectories/{name}", rr.LineStrips3D(list(seg),
+            rec.log(f"world/trajectories/{name}", rr.LineStrips3D(seg,
                                                                   class_ids=ids[moved]))
             if self.slice is not None:
                 rec.log(f"slice/trajectories/{name}",
-                        rr.LineStrips2D(list(self.slice.pixels(seg)), class_ids=ids[moved]))
+                        rr.LineStrips2D(self.slice.pixels(seg), class_ids=ids[moved]))
 
     # -- wake --
     def _fields(self, index: int, full: bool) -> dict:
@@ -687,7 +687,8 @@ class LiveLogger:
         self._batches = 0
         self._drawn = 0
         self._names: list[str] = []
-        self.seconds = 0.0  # wall time spent logging
+        self.seconds = 0.0  # wall time spent logging, in all
+        self.seconds_after = 0.0  # of which after the last batch (plots, wake)
 
     def _setup(self, nav):
         from . import scenarios as scen
@@ -767,7 +768,8 @@ class LiveLogger:
                 end = _end_index(res.trajectory[done])
                 t_hi = float(np.max(res.release_time[done] + res.time[np.maximum(end, 0)]))
                 self.writer.log_wake_until(float(np.min(res.release_time[done])), t_hi)
-        self.seconds += time.perf_counter() - t0
+        self.seconds_after = time.perf_counter() - t0
+        self.seconds += self.seconds_after
 
     def close(self):
         """Log what is left (plots, wake), flush and close the sink.

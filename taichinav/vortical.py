@@ -57,7 +57,9 @@ class Vortical:
         from .kernels.vortical import VorticalKernels
 
         runtime.require_init()
-        if wake.velocity.shape[0] == 0 or wake.velocity.ndim != wake.dim + 2:
+        v = wake.velocity
+        placeholder = v.size > 1 and all(st == 0 for st in v.strides)  # load_velocity=False
+        if v.shape[0] == 0 or v.ndim != wake.dim + 2 or placeholder:
             raise ValueError("Vortical needs a wake with its velocity loaded")
         self.wake = wake
         self.dim = wake.dim

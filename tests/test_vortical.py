@@ -120,3 +120,11 @@ def test_plane_vorticity_equals_the_full_field():
     wake2, _, _ = _taylor_green_2d(17)
     v2 = Vortical(wake2)
     np.testing.assert_allclose(v2.omega_z_plane(0), v2.snapshot(0)["omega_z"], atol=1e-6)
+
+
+def test_a_header_only_wake_is_refused(tmp_path):
+    from taichinav.wakefile import read_wake, write_wake
+
+    p = write_wake(tmp_path / "w.h5", analytic.rotation(spacing=0.5))
+    with pytest.raises(ValueError, match="velocity loaded"):
+        Vortical(read_wake(p, load_velocity=False))
