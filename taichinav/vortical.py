@@ -166,6 +166,10 @@ def q_surfaces(fields: dict, wake: Wake, levels=(0.5, 0.1), step: int = 1) -> di
     ----------
     fields : the dict of :meth:`Vortical.snapshot` ("q", "omega_z")
     levels : Q values, (U/D)^2; the paper draws Q = 0.5 and Q = 0.1
+    step : marching-cubes step in grid nodes
+
+    Q is set below every level at the wake's solid nodes, so no surface is drawn inside the
+    body.
 
     Returns
     -------
@@ -174,6 +178,10 @@ def q_surfaces(fields: dict, wake: Wake, levels=(0.5, 0.1), step: int = 1) -> di
     if wake.dim != 3:
         raise ValueError("Q iso-surfaces need a 3D wake")
     origin = [a[0] for a in wake.axes]
-    return {float(lv): isosurface(fields["q"], lv, origin, wake.spacing, step=step,
+    q = fields["q"]
+    if wake.solid is not None and np.any(wake.solid):
+        # no structures inside the body (differences across its edge are not flow)
+        q = np.where(wake.solid != 0, min(float(q.min()), -1.0), q)
+    return {float(lv): isosurface(q, lv, origin, wake.spacing, step=step,
                                   color_field=fields["omega_z"], wrap_z=wake.span_periodic)
             for lv in levels}
