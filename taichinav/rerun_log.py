@@ -16,9 +16,10 @@ Timeline: ``sim_time``, the wake time in D/U (a swimmer released at wake time r 
 ``world/swimmers/phase_<k>``              swimmers released at the k-th release time, points
                                           whose class id is the status (the annotation context
                                           on ``world`` and ``slice`` names and colours it);
-                                          static ``AnyValues`` ``row`` gives the results row of
-                                          each point (live logging: ``phase_<k>_batch<b>`` for
-                                          batches after the first)
+                                          static ``AnyValues``: ``row`` (the results row of
+                                          each point; ``view`` adds ``nav_time``, ``energy``,
+                                          ``final_status``). Live logging names batches after
+                                          the first ``phase_<k>_batch<b>``
 ``world/trajectories/phase_<k>``          one segment per swimmer and saved step; the
                                           blueprint shows their whole history up to the cursor
                                           (growing line strips)
@@ -276,10 +277,11 @@ class _Writer:
     # -- swimmers: bulk (file) --
     def send_group(self, k: int, times: np.ndarray, positions: np.ndarray, status: np.ndarray,
                    rows: np.ndarray, seg_times: np.ndarray, segments: np.ndarray,
-                   seg_status: np.ndarray, seg_counts: np.ndarray):
+                   seg_status: np.ndarray, seg_counts: np.ndarray, extra: dict | None = None):
         """One release group: `times` (S,), positions (S, n, 3), status (S, n) (class ids:
         the annotation context names and colours them); trajectory segments (M, 2, 3) with
-        their status (M,), seg_counts (len(seg_times),) segments per time."""
+        their status (M,), seg_counts (len(seg_times),) segments per time; `extra`: more
+        per-swimmer static values (name -> (n,) array) next to ``row``."""
         status = status.reshape(-1).astype(np.uint16)
         seg_status = seg_status.astype(np.uint16)
         rr = _rr()
@@ -287,8 +289,8 @@ class _Writer:
         name = group_name(k)
         s, n = positions.shape[:2]
         idx = [rr.TimeColumn(TIMELINE, duration=times)]
-        rec.log(f"world/swimmers/{name}", rr.AnyValues(row=np.asarray(rows, np.int64)),
-                static=True)
+        rec.log(f"world/swimmers/{name}",
+                rr.AnyValues(row=np.asarray(rows, np.int64), **(extra or {})), static=True)
         rec.send_columns(f"world/swimmers/{name}", indexes=idx,
                          columns=rr.Points3D.columns(positions=positions.reshape(-1, 3),
                                                      class_ids=status,
@@ -600,7 +602,9 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
         seg_counts = np.bincount(sj, minlength=s_max - 1)
         has = seg_counts > 0
         w.send_group(k, times, pos, status, g, times[1:][has], segments, seg_status,
-                     seg_counts[has])
+                     seg_counts[has], extra={"nav_time": res.nav_time[g].astype(np.float64),
+                                             "energy": res.energy[g].astype(np.float64),
+                                             "final_status": res.status[g].astype(np.int64)})
         n_points += pos.shape[0] * pos.shape[1]
         t_hi = max(t_hi, float(times[-1]))
     w.log_plots(res)

@@ -181,6 +181,9 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
     assert min(frames) == pytest.approx(lo, abs=1e-6)
     assert hi - 0.25 - 1e-6 <= max(frames) <= hi + 1e-6
     assert _check_positions(chunks, res) > 0
+    nav = static_value(chunks, "world/swimmers/phase_0", "nav_time")
+    rows0 = static_value(chunks, "world/swimmers/phase_0", "row")
+    np.testing.assert_array_equal(nav, res.nav_time[rows0])
     # per-swimmer N_T and the fraction reached end at the results' success fraction
     bar = static_value(chunks, "plots/nav_time", "BarChart:values")[0]
     assert bar["shape"] == [res.n]
