@@ -41,8 +41,11 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False) ->
                 "in the same process"
             )
         return _STATE["arch"]
+    # ad_stack_size: Taichi's adaptive autodiff-stack size undercounts the gradient-MPC
+    # rollout when a branch (leaving the field, hitting the body) is taken, and the overflow is
+    # unchecked (SIGBUS); 1024 entries cover horizons far beyond the 40 steps we sweep
     kwargs = dict(default_fp=ti.f32, default_ip=ti.i32, debug=debug, log_level=ti.WARN,
-                  offline_cache=True)
+                  offline_cache=True, ad_stack_size=1024)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
     if arch == "auto":

@@ -104,3 +104,26 @@ def test_gradient_controller_reaches_in_bang_bang_time():
     ideal = (5 - 1 / 3) / 0.9
     assert np.all(out["status"] == ksw.REACHED)
     assert np.all(out["nav_time"] <= ideal + 2 * 0.05 + 1e-6), out["nav_time"]
+
+
+def test_gradient_rollouts_into_the_body_do_not_crash():
+    """Rollouts that hit the body take a branch that once overflowed Taichi's AD stack."""
+    from taichinav.navigate import Navigator
+    from taichinav.wakefile import Wake
+
+    from .helpers import scenarios
+
+    x = np.linspace(-2, 4, 61)
+    y = np.linspace(-2, 2, 41)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    vel = np.zeros((2, 61, 41, 2), np.float32)
+    vel[..., 0] = -0.8  # flow towards the body from behind
+    solid = (X**2 + Y**2 < 0.25).astype(np.uint8)
+    vel[:, solid.astype(bool)] = 0
+    wake = Wake(x=x, y=y, t=np.array([0.0, 10.0]), velocity=vel, solid=solid)
+    cfg = paper_config(controller={"kind": "gradient", "iterations": 5},
+                       swimmer={"max_time": 2.0})
+    nav = Navigator(cfg, wake, batch_size=16)
+    starts = np.tile([[1.2, -0.4]], (16, 1)) + np.linspace(0, 0.3, 16)[:, None]
+    out = nav.run_batch(np.arange(16), scenarios(starts, np.tile([[3.0, 1.3]], (16, 1))))
+    assert np.all(out["status"] > 0)
