@@ -544,6 +544,14 @@ def _load_wake(res: Results, results_path: str, wake_path: str | None) -> Wake:
     if not Path(p).exists():
         raise ViewError(f"the wake file {p} recorded in {results_path} does not exist (moved or "
                         "deleted?); pass --wake FILE, or --no-wake")
+    if wake_path and res.attrs.get("wake_sha256"):
+        import sys
+
+        from .wakefile import file_sha256
+
+        if file_sha256(p) != res.attrs["wake_sha256"]:
+            print(f"taichinav: warning: {p} is not the wake {results_path} was run with "
+                  "(SHA-256 differs); drawing it anyway", file=sys.stderr)
     wake = read_wake(p)
     if wake.dim != res.dim:
         raise ViewError(f"the wake {p} is {wake.dim}D but {results_path} is {res.dim}D")

@@ -317,6 +317,17 @@ def test_view_cli(run2d, tmp_path, capsys):
     assert main(["view", str(run2d["results"]), "--rrd", str(out), "--wake",
                  str(tmp_path / "gone.h5")]) == 2
     assert "does not exist" in capsys.readouterr().err
+    # a moved wake: --wake finds it; a different wake file is drawn with a warning
+    moved = tmp_path / "moved.h5"
+    shutil.copy(run2d["wake"], moved)
+    assert main(["view", str(run2d["results"]), "--rrd", str(out), "--wake", str(moved)]) == 0
+    assert "warning" not in capsys.readouterr().err
+    other = write_wake(tmp_path / "other.h5", analytic.karman(spacing=0.2, dt_snap=0.5))
+    assert main(["view", str(run2d["results"]), "--rrd", str(out), "--wake", str(other)]) == 0
+    assert "SHA-256 differs" in capsys.readouterr().err
+    # swimmers and plots only
+    assert main(["view", str(run2d["results"]), "--rrd", str(out), "--no-wake"]) == 0
+    assert "slice/vorticity" not in read_chunks(out)
 
 
 def test_run_cli_with_rerun_file(run2d, tmp_path):
