@@ -40,9 +40,10 @@ Timeline: ``sim_time``, the wake time in D/U (a swimmer released at wake time r 
 Sim time is a duration timeline, so the viewer prints D/U as seconds. Rows still at status 0
 (not computed: an interrupted run) are left out.
 
-Cost (CPU, 2 cores; `python bench/rerun_cost.py`): the paper's 3D wake crossing (300 swimmers,
-max_time 40, analytic karman3d wake 141 x 81 x 40) records to 37 MB in about 8 s with the
-defaults; live logging adds a few percent to the run (see the bench for the current numbers).
+Cost (2-core CPU, `python bench/rerun_cost.py`): the paper's 3D wake crossing (300 swimmers,
+max_time 40 D/U, analytic karman3d wake 141 x 81 x 40 nodes) records to 36 MB in about 7 s
+with the defaults (2D: 2.7 MB, 1.3 s). Live logging spends about 2.2 s of a 40 s run (5.6 %),
+0.4 s of it during the run and the rest (wake, plots) after the last batch.
 """
 
 from __future__ import annotations
