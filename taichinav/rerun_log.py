@@ -553,10 +553,46 @@ def _load_wake(res: Results, results_path: str, wake_path: str | None) -> Wake:
         if file_sha256(p) != res.attrs["wake_sha256"]:
             print(f"taichinav: warning: {p} is not the wake {results_path} was run with "
                   "(SHA-256 differs); drawing it anyway", file=sys.stderr)
-    wake = read_wake(p)
+    wake = read_wake(p, load_velocity=False)  # header only: snapshots are read when drawn
     if wake.dim != res.dim:
         raise ViewError(f"the wake {p} is {wake.dim}D but {results_path} is {res.dim}D")
+    wake.velocity = LazySnapshots(p, wake.velocity.shape, wake.velocity.dtype)
     return wake
+
+
+class LazySnapshots:
+    """A wake file's velocity dataset read one snapshot at a time (multi-GB wakes are never
+    loaded whole): ``snapshots[i]`` is the (nx, ny[, nz], dim) array of snapshot i."""
+
+    def __init__(self, path, shape, dtype):
+        self.path = str(path)
+        self.shape = tuple(shape)
+        self.dtype = np.dtype(dtype)
+        self.ndim = len(self.shape)
+        self._file = None
+
+    def __getitem__(self, index):
+        import h5py
+
+        if not isinstance(index, (int, np.integer)):
+            raise TypeError("LazySnapshots reads one snapshot at a time: snapshots[i]")
+        if self._file is None:
+            self._file = h5py.File(self.path, "r")
+        out = np.asarray(self._file["velocity"][int(index)], dtype=np.float32)
+        if not np.all(np.isfinite(out)):
+            from .wakefile import WakeFormatError
+
+            raise WakeFormatError(f"{self.path}: dataset 'velocity' contains NaN or Inf "
+                                  f"(snapshot {index})")
+        return out
+
+    def __len__(self):
+        return self.shape[0]
+
+    def close(self):
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
 
 def selected_rows(res: Results, max_swimmers: int) -> np.ndarray:
@@ -649,7 +685,11 @@ def record_results(results_path: str | Path, rrd: str | Path | None = None, spaw
         rrd = Path(results_path).with_suffix(".rrd")
     t0 = time.perf_counter()
     rec = _open(rrd, spawn)
-    info = log_results(rec, res, wake, opt)
+    try:
+        info = log_results(rec, res, wake, opt)
+    finally:
+        if wake is not None and isinstance(wake.velocity, LazySnapshots):
+            wake.velocity.close()
     _flush(rec, spawn)
     info["seconds"] = time.perf_counter() - t0
     info["rrd"] = str(rrd) if rrd is not None else None

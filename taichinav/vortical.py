@@ -49,7 +49,8 @@ class Vortical:
     Parameters
     ----------
     wake : Wake
-        Its velocity must be loaded (``read_wake(..., load_velocity=True)``).
+        Its velocity must be loaded (``read_wake(..., load_velocity=True)``), or be any
+        object whose ``[i]`` gives snapshot i (e.g. :class:`taichinav.rerun_log.LazySnapshots`).
     """
 
     def __init__(self, wake: Wake):
@@ -58,7 +59,8 @@ class Vortical:
 
         runtime.require_init()
         v = wake.velocity
-        placeholder = v.size > 1 and all(st == 0 for st in v.strides)  # load_velocity=False
+        strides = getattr(v, "strides", None)  # read_wake(load_velocity=False) placeholder
+        placeholder = strides is not None and v.size > 1 and all(st == 0 for st in strides)
         if v.shape[0] == 0 or v.ndim != wake.dim + 2 or placeholder:
             raise ValueError("Vortical needs a wake with its velocity loaded")
         self.wake = wake
