@@ -22,9 +22,14 @@ def perturbed(sw: ti.template(), i: ti.i32, k: ti.i32, h: ti.i32, kk: ti.u32):
     """Unclipped control v of sample k at horizon step h (sample 0: the nominal)."""
     v = sw.nominal[i, h]
     if k > 0:
+        # correlated in h: a part held over the whole horizon plus white noise, so samples
+        # explore consistent plans (the optimum over a short horizon is nearly constant)
+        rho = sw.noise_correlation[None]
+        white = ti.sqrt(1.0 - rho * rho)
         noise = ti.Vector([0.0] * sw.dim, ti.f32)
         for d in ti.static(range(sw.dim)):
-            noise[d] = rng.normal_fast(kk, 3 * h + d)
+            noise[d] = (rho * rng.normal_fast(kk, 3 * sw.horizon + d)
+                        + white * rng.normal_fast(kk, 3 * h + d))
         v = v + sw.noise_std[None] * noise
     return v
 

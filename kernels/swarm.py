@@ -75,11 +75,13 @@ class Swarm:
         self.bounds = ti.Vector.field(d, ti.f32, shape=())
         self.noise_std = ti.Vector.field(d, ti.f32, shape=())
         self.temperature = ti.field(ti.f32, shape=())
+        self.noise_correlation = ti.field(ti.f32, shape=())
         self.radius = ti.field(ti.f32, shape=())
         self.penalty = ti.field(ti.f32, shape=())
 
     # ---- setup --------------------------------------------------------------------------
-    def set_params(self, q_diag, r_diag, bounds, noise_std, temperature, radius, penalty):
+    def set_params(self, q_diag, r_diag, bounds, noise_std, temperature, radius, penalty,
+                   noise_correlation=0.0):
         self.q_diag[None] = list(q_diag)
         self.r_diag[None] = list(r_diag)
         self.bounds[None] = list(bounds)
@@ -87,6 +89,7 @@ class Swarm:
         self.temperature[None] = float(temperature)
         self.radius[None] = float(radius)
         self.penalty[None] = float(penalty)
+        self.noise_correlation[None] = float(noise_correlation)
 
     @ti.kernel
     def reset(self, start: ti.types.ndarray(), target: ti.types.ndarray(),

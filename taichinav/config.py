@@ -69,8 +69,10 @@ class ControllerConfig:
     kind: str = "mppi"  # mppi | gradient | none (passive drifters)
     horizon: int = 10  # steps of dt: T_H = horizon * dt
     samples: int = 256  # MPPI K
-    temperature: float = 0.05  # relative to each swimmer's cost spread (mean - min)
+    # MPPI defaults tuned against gradient MPC on the 2D wake crossing (README, "Controllers")
+    temperature: float = 0.1  # relative to each swimmer's cost spread (mean - min)
     noise_scale: float = 0.5  # sampling std as a fraction of the bound, per axis
+    noise_correlation: float = 0.8  # share of the noise held over the horizon (0 = white)
     q: tuple = (1.0, 1.0, 1.0)
     r: tuple = (0.1, 10.0, 0.1)
     bounds: tuple = (0.9, 0.2, 0.5)
@@ -92,6 +94,8 @@ class ControllerConfig:
             raise ConfigError("controller.samples must be at least 2")
         _positive("controller.temperature", self.temperature)
         _positive("controller.noise_scale", self.noise_scale)
+        if not 0.0 <= float(self.noise_correlation) < 1.0:
+            raise ConfigError("controller.noise_correlation must be in [0, 1)")
         for name in ("q", "r", "bounds"):
             v = getattr(self, name)
             if len(v) != 3:

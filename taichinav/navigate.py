@@ -123,7 +123,7 @@ class Navigator:
         d = self.dim
         bounds = np.asarray(c.bounds[:d], np.float64)
         self.swarm.set_params(c.q[:d], c.r[:d], bounds, c.noise_scale * bounds, c.temperature,
-                              cfg.swimmer.success_radius, c.penalty)
+                              cfg.swimmer.success_radius, c.penalty, c.noise_correlation)
         self.gradient = None
         if c.kind == "gradient":
             from .kernels.gradient_mpc import GradientMPC

@@ -504,6 +504,7 @@ def build_blueprint(dim: int, groups: int | list[str], with_wake: bool = True):
 def _open(target: str | Path | None, spawn: bool, recording_id: str | None = None):
     rr = _rr()
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
+    rr.set_log_time_enabled(False, recording=rec)  # sim_time is the one timeline
     if target is not None:
         Path(target).parent.mkdir(parents=True, exist_ok=True)
     if spawn and target is not None:

@@ -48,10 +48,12 @@ def test_reach_time_against_a_uniform_headwind():
 
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(bx=st.floats(0.05, 1.5), by=st.floats(0.05, 1.5),
-       tx=st.floats(-6, 6), ty=st.floats(-6, 6), seed=st.integers(0, 2**31 - 1))
-def test_controls_never_exceed_bounds(still_nav, bx, by, tx, ty, seed):
+       tx=st.floats(-6, 6), ty=st.floats(-6, 6), seed=st.integers(0, 2**31 - 1),
+       rho=st.floats(0.0, 0.95), scale=st.floats(0.1, 2.0))
+def test_controls_never_exceed_bounds(still_nav, bx, by, tx, ty, seed, rho, scale):
     sw = still_nav.swarm
-    sw.set_params((1, 1), (0.1, 10), (bx, by), (0.5 * bx, 0.5 * by), 0.05, RADIUS, 1000.0)
+    sw.set_params((1, 1), (0.1, 10), (bx, by), (scale * bx, scale * by), 0.1, RADIUS, 1000.0,
+                  rho)
     n = 16
     rng = np.random.default_rng(seed)
     starts = rng.uniform(-3, 3, (n, 2))
@@ -67,7 +69,7 @@ def test_controls_never_exceed_bounds(still_nav, bx, by, tx, ty, seed):
     # and MPPI does use the bound when the target is far along x (bang-bang, not inward)
     pos = sw.position.to_numpy()
     assert np.all(np.isfinite(pos))
-    sw.set_params((1, 1), (0.1, 10), (0.9, 0.2), (0.45, 0.1), 0.05, RADIUS, 1000.0)
+    sw.set_params((1, 1), (0.1, 10), (0.9, 0.2), (0.45, 0.1), 0.1, RADIUS, 1000.0, 0.8)
 
 
 def test_same_seed_same_result_and_different_seed_differs():
