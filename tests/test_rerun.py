@@ -162,6 +162,10 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
     import rerun as rr
 
     assert rr.chunk.RrdReader(str(rrd)).blueprints()  # the layout travels with the file
+    timelines = set()
+    for chunk in rr.chunk.RrdReader(str(rrd)).stream():
+        timelines |= set(chunk.timeline_names)
+    assert timelines == {TIMELINE}
     chunks = read_chunks(rrd)
     expected = {"world/starts", "world/targets", "world/targets/success_radius", "world/body",
                 "world/wake/vorticity", "slice/vorticity", "slice/starts", "slice/targets",
