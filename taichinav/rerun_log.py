@@ -104,6 +104,10 @@ class RecordingOptions:
     max_wake_frames, max_mesh_frames : int
         Caps on the number of vorticity and Q-mesh frames: a long run gets a coarser cadence
         (wake_every, mesh_every stretched by whole multiples) rather than a huge file.
+    mesh_budget_mb : float, MB
+        Budget for all Q meshes (uncompressed; the .rrd is smaller). When a frame would
+        overdraw its share, the marching-cubes step grows (up to 4) for it and the frames
+        after it; a frame still too big at step 4 is left out (the previous one stays shown).
     """
 
     wake: bool = True
@@ -117,6 +121,7 @@ class RecordingOptions:
     slice_nodes: int = 160
     max_wake_frames: int = 2000
     max_mesh_frames: int = 200
+    mesh_budget_mb: float = 200.0
 
 
 # ---- small helpers ------------------------------------------------------------------------
@@ -228,6 +233,10 @@ class _Writer:
         self.vortical = None
         self.vmax = options.vorticity_range
         self._frames_logged: set[int] = set()
+        self.mesh_step = max(1, int(options.mesh_step))
+        self.mesh_bytes = 0
+        self.mesh_frames = 0  # logged
+        self._mesh_frames_seen = 0
         self._cache: dict[int, dict] = {}
 
     # -- static scene --
@@ -380,6 +389,8 @@ class _Writer:
         mesh_ratio = max(1, int(np.rint(opt.mesh_every / every)))
         if n_frames / mesh_ratio > opt.max_mesh_frames:
             mesh_ratio *= int(np.ceil(n_frames / mesh_ratio / opt.max_mesh_frames))
+        n_mesh = (n_frames + mesh_ratio - 1) // mesh_ratio
+        budget = opt.mesh_budget_mb * 1e6
         for f in range(n_frames):
             if f in self._frames_logged:
                 continue
@@ -396,14 +407,30 @@ class _Writer:
             rec.log("world/wake/vorticity",
                     rr.Mesh3D.from_fields(vertex_colors=self.slice.mesh_colors(oz, self.vmax)))
             if want_mesh:
-                from .vortical import q_surfaces
+                self._log_meshes(fields["full"], (budget - self.mesh_bytes)
+                                 / max(1, n_mesh - self._mesh_frames_seen))
+                self._mesh_frames_seen += 1
 
-                surfs = q_surfaces(fields["full"], self.wake, levels=opt.q_levels,
-                                   step=opt.mesh_step)
-                for level, s in surfs.items():
-                    rec.log(q_entity(level), rr.Mesh3D(
-                        vertex_positions=s.vertices, triangle_indices=s.triangles,
-                        vertex_colors=_colormap(s.values, self.vmax)))
+    def _log_meshes(self, fields: dict, allowance: float):
+        """Q iso-surfaces of one snapshot, within `allowance` bytes (see mesh_budget_mb)."""
+        from .vortical import q_surfaces
+
+        rr = _rr()
+        while True:
+            surfs = q_surfaces(fields, self.wake, levels=self.opt.q_levels, step=self.mesh_step)
+            # position (12 B) and colour (4 B) per vertex, 3 indices (12 B) per triangle
+            nbytes = sum(16 * len(s.vertices) + 12 * s.n_triangles for s in surfs.values())
+            if nbytes <= allowance or self.mesh_step >= 4:
+                break
+            self.mesh_step += 1
+        if nbytes > allowance:
+            return
+        for level, s in surfs.items():
+            self.rec.log(q_entity(level), rr.Mesh3D(
+                vertex_positions=s.vertices, triangle_indices=s.triangles,
+                vertex_colors=_colormap(s.values, self.vmax)))
+        self.mesh_bytes += nbytes
+        self.mesh_frames += 1
 
     def vortical_index(self, t: float) -> int:
         if self.vortical is None:
@@ -657,7 +684,8 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
     if opt.wake and len(rows):
         w.log_wake_until(float(np.min(res.release_time[rows])), t_hi)
     return {"swimmers": len(rows), "groups": len(releases), "points": n_points,
-            "wake_frames": len(w._frames_logged)}
+            "wake_frames": len(w._frames_logged), "mesh_frames": w.mesh_frames,
+            "mesh_step": w.mesh_step, "mesh_megabytes": round(w.mesh_bytes / 1e6, 2)}
 
 
 def record_results(results_path: str | Path, rrd: str | Path | None = None, spawn: bool = False,

@@ -308,8 +308,17 @@ def test_recording_of_3d_results_has_q_surfaces(run3d):
             assert len(verts) > 0
             assert verts[:, 0].min() >= -2 - 1e-4 and verts[:, 0].max() <= 8 + 1e-4
             assert verts[:, 2].min() >= -1e-4 and verts[:, 2].max() <= 2.0 + 1e-4
-    assert info["wake_frames"] >= 2
+    assert info["wake_frames"] >= 2 and info["mesh_frames"] == len(meshes) >= 2
+    assert info["mesh_step"] == 1
     assert _check_positions(chunks, res) > 0
+    # a tight mesh budget coarsens the marching cubes, then leaves frames out
+    full = info["mesh_megabytes"] / info["mesh_frames"]
+    tight = record_results(run3d["results"], run3d["dir"] / "tight.rrd",
+                           options=RecordingOptions(wake_every=0.5, mesh_every=1.0, mesh_step=1,
+                                                    mesh_budget_mb=full * 0.6))
+    assert tight["mesh_step"] > 1
+    assert tight["mesh_megabytes"] <= full * 0.6 + 1e-9
+    assert tight["bytes"] < info["bytes"]
 
 
 def test_view_cli(run2d, tmp_path, capsys):
