@@ -116,7 +116,10 @@ def _cmd_view(args) -> int:
                           options=opt)
     if info["rrd"]:
         print(f"wrote {info['rrd']}: {info['bytes'] / 1e6:.1f} MB, {info['swimmers']} swimmers, "
-              f"{info['wake_frames']} wake frames, {info['seconds']:.1f} s")
+              f"{info['wake_frames']} wake frames"
+              + (f", {info['mesh_frames']} Q-mesh frames (marching-cubes step "
+                 f"{info['mesh_step']})" if info["mesh_frames"] else "")
+              + f", {info['seconds']:.1f} s")
     return 0
 
 
