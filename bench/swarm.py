@@ -33,21 +33,31 @@ def _swarm(wake, n, cfg, controller):
     d = wake.dim
     b = np.asarray(c.bounds[:d])
     sw.set_params(c.q[:d], c.r[:d], b, c.noise_scale * b, c.temperature,
-                  cfg.swimmer.success_radius, c.penalty)
+                  cfg.swimmer.success_radius, c.penalty, c.noise_correlation)
     rng = np.random.default_rng(0)
     start = np.zeros((n, d), np.float32)
-    start[:, 0] = rng.uniform(1.5, 8.0, n)
-    start[:, 1] = rng.uniform(-2.5, -0.5, n)
+    if controller == ksw.CONTROLLER_NONE:  # drifters: start upstream so they stay in the field
+        start[:, 0] = rng.uniform(-1.9, 1.0, n)
+        start[:, 1] = rng.uniform(-3.5, 3.5, n)
+    else:
+        start[:, 0] = rng.uniform(1.5, 8.0, n)
+        start[:, 1] = rng.uniform(-2.5, -0.5, n)
     target = start.copy()
-    target[:, 1] = rng.uniform(0.5, 2.5, n)
+    target[:, 1] = rng.uniform(0.5, 2.5, n) + (100.0 if controller == ksw.CONTROLLER_NONE else 0)
     target[:, 0] = rng.uniform(1.5, 8.0, n)
     if d == 3:
         start[:, 2] = target[:, 2] = rng.uniform(0, 2, n)
-    sw.reset(start, target, np.zeros(n, np.float32), np.arange(n, dtype=np.int32), n)
+    def reset():
+        sw.reset(start, target, np.zeros(n, np.float32), np.arange(n, dtype=np.int32), n)
+
+    reset()
+    sw.reset_to_start = reset
     return sw
 
 
-def time_steps(sw, steps, repeats):
+def time_steps(sw, steps, repeats, reset=None):
+    """Median seconds per control step over `repeats` runs of `steps` steps (after a
+    compile step); `reset` restores the initial state before each run (drifters)."""
     import taichi as ti
 
     big = 10**6  # never time out during the benchmark
@@ -56,6 +66,9 @@ def time_steps(sw, steps, repeats):
     times = []
     step = 1
     for _ in range(repeats):
+        if reset is not None:
+            reset()
+            ti.sync()
         t0 = time.perf_counter()
         for _ in range(steps):
             sw.control_step(step, big, 0)
@@ -70,7 +83,8 @@ def main(argv=None):
     ap.add_argument("--arch", default="auto")
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
-    ap.add_argument("--rollout-integrator", default="rk4", choices=["euler", "rk2", "rk4"])
+    ap.add_argument("--rollout-integrator", default=None, choices=["euler", "rk2", "rk4"],
+                    help="default: the controller default (euler; the plant is RK4)")
     ap.add_argument("--sizes", default="1000,10000")
     ap.add_argument("--drifters", default="10000,100000")
     ap.add_argument("--dims", default="2,3")
@@ -81,8 +95,9 @@ def main(argv=None):
     from taichinav.kernels import swarm as ksw
 
     arch = runtime.init(args.arch, threads=args.threads)
-    cfg = config.ExperimentConfig().replace(
-        controller={"rollout_integrator": args.rollout_integrator})
+    cfg = config.ExperimentConfig().validate()
+    if args.rollout_integrator:
+        cfg = cfg.replace(controller={"rollout_integrator": args.rollout_integrator})
     c = cfg.controller
     rows = []
     wakes = {2: analytic.karman(), 3: analytic.karman3d()}
@@ -105,7 +120,7 @@ def main(argv=None):
             rows.append(row)
         for n in [int(s) for s in args.drifters.split(",")]:
             sw = _swarm(wake, n, cfg, ksw.CONTROLLER_NONE)
-            t, active = time_steps(sw, 200, repeats)
+            t, active = time_steps(sw, 200, repeats, reset=sw.reset_to_start)
             row = dict(case="drifters", dim=dim, n_swimmers=n, samples=0, horizon=0,
                        integrator=cfg.swimmer.integrator, arch=arch, threads=args.threads,
                        median_s_per_step=t, active_at_end=active, swimmer_steps_per_s=None,

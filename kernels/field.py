@@ -43,10 +43,13 @@ class GridField:
         self.inv_spacing = tuple(1.0 / h for h in self.spacing)
         self.t0 = float(t0)
         self.dt_snap = float(dt_snap) if nt > 1 else 1.0
+        self.inv_dt_snap = 1.0 / self.dt_snap
         self.time_periodic = bool(time_periodic) and nt > 1
         self.period = float(period) if self.time_periodic else 0.0
         # last interval (last snapshot -> first snapshot + period) may be shorter than dt_snap
         self.wrap_gap = self.period - (self.nt - 1) * self.dt_snap if self.time_periodic else 0.0
+        self.inv_period = 1.0 / self.period if self.time_periodic else 0.0
+        self.inv_wrap_gap = 1.0 / max(self.wrap_gap, 1e-12)
         self.span_periodic = bool(span_periodic) and dim == 3
         self.span = self.grid_shape[2] * self.spacing[2] if self.span_periodic else 0.0
         self.dtype = dtype
@@ -87,19 +90,19 @@ class GridField:
             pass
         elif ti.static(self.time_periodic):
             tau = t - self.t0
-            tau = tau - ti.floor(tau / self.period) * self.period
-            s = tau / self.dt_snap
+            tau = tau - ti.floor(tau * self.inv_period) * self.period
+            s = tau * self.inv_dt_snap
             i0 = ti.min(ti.cast(ti.floor(s), ti.i32), self.nt - 1)
             if i0 >= self.nt - 1:
                 i0 = self.nt - 1
                 i1 = 0
-                w = (tau - (self.nt - 1) * self.dt_snap) / ti.static(max(self.wrap_gap, 1e-12))
+                w = (tau - (self.nt - 1) * self.dt_snap) * self.inv_wrap_gap
                 w = ti.min(ti.max(w, 0.0), 1.0)
             else:
                 i1 = i0 + 1
                 w = s - i0
         else:
-            s = (t - self.t0) / self.dt_snap
+            s = (t - self.t0) * self.inv_dt_snap
             if s < 0.0 or s > self.nt - 1:
                 flag = OUT_TIME
             s = ti.min(ti.max(s, 0.0), ti.cast(self.nt - 1, ti.f32))

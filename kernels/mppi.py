@@ -18,18 +18,28 @@ from . import integrate, rng
 
 
 @ti.func
-def perturbed(sw: ti.template(), i: ti.i32, k: ti.i32, h: ti.i32, kk: ti.u32):
-    """Unclipped control v of sample k at horizon step h (sample 0: the nominal)."""
+def held_noise(sw: ti.template(), kk: ti.u32):
+    """The part of sample kk's noise held over the whole horizon (standard normal)."""
+    n = ti.Vector([0.0] * sw.dim, ti.f32)
+    for d in ti.static(range(sw.dim)):
+        n[d] = rng.normal_fast(kk, 3 * sw.horizon + d)
+    return n
+
+
+@ti.func
+def perturbed(sw: ti.template(), i: ti.i32, k: ti.i32, h: ti.i32, kk: ti.u32, held):
+    """Unclipped control v of sample k at horizon step h (sample 0: the nominal).
+
+    The noise is correlated in h: `held` (from held_noise) is shared by all h, plus white
+    noise, so samples explore consistent plans (the optimum over a short horizon is nearly
+    constant); noise_correlation sets the share."""
     v = sw.nominal[i, h]
     if k > 0:
-        # correlated in h: a part held over the whole horizon plus white noise, so samples
-        # explore consistent plans (the optimum over a short horizon is nearly constant)
         rho = sw.noise_correlation[None]
         white = ti.sqrt(1.0 - rho * rho)
         noise = ti.Vector([0.0] * sw.dim, ti.f32)
         for d in ti.static(range(sw.dim)):
-            noise[d] = (rho * rng.normal_fast(kk, 3 * sw.horizon + d)
-                        + white * rng.normal_fast(kk, 3 * h + d))
+            noise[d] = rho * held[d] + white * rng.normal_fast(kk, 3 * h + d)
         v = v + sw.noise_std[None] * noise
     return v
 
@@ -46,12 +56,13 @@ def rollout_cost(sw: ti.template(), i: ti.i32, k: ti.i32, step: ti.i32, seed: ti
     goal = sw.target[i]
     t = sw.release_time[i] + step * sw.dt
     kk = rng.key(seed, sw.scenario_id[i], step, k)
+    held = held_noise(sw, kk)
     q = sw.q_diag[None]
     r = sw.r_diag[None]
     eta = sw.bounds[None]
     s = 0.0
     for h in range(sw.horizon):
-        u = clip(perturbed(sw, i, k, h, kk), eta)
+        u = clip(perturbed(sw, i, k, h, kk, held), eta)
         p, flag = integrate.step(sw.field, p, t, u, sw.dt, sw.rollout_method)
         t += sw.dt
         if flag != 0 or sw.field.in_body(p) != 0:
@@ -83,8 +94,9 @@ def update_nominal(sw: ti.template(), i: ti.i32, step: ti.i32, seed: ti.u32):
         if w > 1e-12:
             wsum += w
             kk = rng.key(seed, sw.scenario_id[i], step, k)
+            held = held_noise(sw, kk)
             for h in range(sw.horizon):
-                sw.accum[i, h] += w * perturbed(sw, i, k, h, kk)
+                sw.accum[i, h] += w * perturbed(sw, i, k, h, kk, held)
     limit = sw.bounds[None] + sw.noise_std[None]
     for h in range(sw.horizon):
         sw.nominal[i, h] = clip(sw.accum[i, h] / wsum, limit)
