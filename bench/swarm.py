@@ -78,6 +78,24 @@ def time_steps(sw, steps, repeats, reset=None):
     return statistics.median(times), sw.count_active()
 
 
+def time_drift(sw, steps, repeats):
+    """Median seconds per step of passive drifters run as the run loop runs them (10 steps a
+    launch), restarted from the same starts for each repeat."""
+    import taichi as ti
+
+    sw.drift(0, 1, 10**6)  # compile
+    times = []
+    for _ in range(repeats):
+        sw.reset_to_start()
+        ti.sync()
+        t0 = time.perf_counter()
+        for s in range(0, steps, 10):
+            sw.drift(s, 10, 10**6)
+        ti.sync()
+        times.append((time.perf_counter() - t0) / steps)
+    return statistics.median(times), sw.count_active()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--arch", default="auto")
@@ -120,7 +138,7 @@ def main(argv=None):
             rows.append(row)
         for n in [int(s) for s in args.drifters.split(",")]:
             sw = _swarm(wake, n, cfg, ksw.CONTROLLER_NONE)
-            t, active = time_steps(sw, 200, repeats, reset=sw.reset_to_start)
+            t, active = time_drift(sw, 200, repeats)
             row = dict(case="drifters", dim=dim, n_swimmers=n, samples=0, horizon=0,
                        integrator=cfg.swimmer.integrator, arch=arch, threads=args.threads,
                        median_s_per_step=t, active_at_end=active, swimmer_steps_per_s=None,

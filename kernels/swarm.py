@@ -161,6 +161,18 @@ class Swarm:
                 if ti.static(self.controller == CONTROLLER_MPPI):
                     mppi.shift_nominal(self, i)
 
+    @ti.kernel
+    def drift(self, step: ti.i32, n_steps: ti.i32, max_steps: ti.i32):
+        """Passive drifters (u = 0): advance every ACTIVE swimmer n_steps plant steps from
+        `step` in one launch (no per-step launch overhead; each thread keeps its swimmer)."""
+        zero = ti.Vector([0.0] * self.dim, ti.f32)
+        for i in range(self.n):
+            if self.status[i] == ACTIVE:
+                for s in range(n_steps):
+                    self.advance(i, zero, step + s, max_steps)
+                    if self.status[i] != ACTIVE:
+                        break
+
     @ti.func
     def advance(self, i: ti.i32, u, step: ti.i32, max_steps: ti.i32):
         """Plant step of swimmer i with control u held over dt; statuses; bookkeeping."""

@@ -151,6 +151,8 @@ class Navigator:
         max_steps = self.cfg.swimmer.max_steps
         seed = int(self.cfg.run.seed) & 0xFFFFFFFF
         check_every = 10
+        if self.cfg.controller.kind == "none":
+            return self._drift_batch(m, max_steps, progress, on_step)
         for step in range(max_steps):
             if self.gradient is not None:
                 self.gradient.optimize(step)
@@ -168,6 +170,28 @@ class Navigator:
                     if progress is not None:
                         progress.update(max_steps - step - 1)
                     break
+        return self._outcome(m)
+
+    def _drift_batch(self, m, max_steps, progress, on_step, chunk=10):
+        """Passive drifters: many steps per launch."""
+        sw = self.swarm
+        step = 0
+        while step < max_steps:
+            n = min(chunk, max_steps - step)
+            sw.drift(step, n, max_steps)
+            step += n
+            if on_step is not None:
+                on_step(step)
+            if progress is not None:
+                progress.update(n)
+            if sw.count_active() == 0:
+                if progress is not None:
+                    progress.update(max_steps - step)
+                break
+        return self._outcome(m)
+
+    def _outcome(self, m) -> dict:
+        sw = self.swarm
         sw.timeout_rest()
         out = {
             "status": sw.status.to_numpy()[:m].astype(np.uint8),
