@@ -76,8 +76,8 @@ class ControllerConfig:
     q: tuple = (1.0, 1.0, 1.0)
     r: tuple = (0.1, 10.0, 0.1)
     bounds: tuple = (0.9, 0.2, 0.5)
-    # the plant is RK4; rollouts by Euler change no more outcomes than a change of seed does
-    # on the wake-crossing scenarios (experiments/rollout_integrator.py) and are 2.4x faster
+    # the plant is RK4; Euler rollouts change about as many wake-crossing outcomes as a change
+    # of seed does (3 vs 2 of 300, experiments/rollout_integrator.py) at a third of the cost
     rollout_integrator: str = "euler"
     penalty: float = 1000.0  # cost per remaining horizon step of a rollout that leaves/hits
     iterations: int = 30  # gradient MPC: projected-gradient iterations per control step
