@@ -68,14 +68,15 @@ def nav_time_distribution(results: dict, path, period: float | None = None,
         ax.bar(bins[-1] + width * (1 + 1.2 * k), 1 - ok.mean(), width=width,
                color=COLORS.get(dim), alpha=0.8)
     ax.axvline(bins[-1] + 0.5 * width, color="0.5", lw=0.5)
-    ax.text(bins[-1] + 1.6 * width, ax.get_ylim()[1] * 0.95, "unreachable", ha="center",
-            va="top", fontsize=8, rotation=90)
+    ticks = [t for t in ax.get_xticks() if 0 <= t <= bins[-1]]
+    ax.set_xticks(ticks + [bins[-1] + width * (1 + 0.6 * (len(results) - 1))])
+    ax.set_xticklabels([f"{t:g}" for t in ticks] + ["not\nreached"])
     ax.set_xlabel("navigation time N_T (D/U)")
-    ax.set_ylabel("probability")
+    ax.set_ylabel("fraction of scenarios")
     if period:
         ax.set_title(f"wake crossing, {len(next(iter(results.values())).nav_time)} swimmers "
                      f"per wake (T_p = {period:.2f} D/U)", fontsize=9)
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper center")
     return _save(fig, path)
 
 
