@@ -31,12 +31,12 @@ class WakeConfig:
     reynolds: float = 300.0
     path: str = ""
     analytic: str = "karman"
-    dtype: str = "float32"  # device storage: float32 or float16
+    dtype: str = "auto"  # device storage: auto (as stored in the file), float32, float16
 
     def validate(self):
         _choice("wake.source", self.source, ("default", "analytic", "file"))
         _choice("wake.dim", self.dim, (2, 3))
-        _choice("wake.dtype", self.dtype, ("float32", "float16"))
+        _choice("wake.dtype", self.dtype, ("auto", "float32", "float16"))
         if self.source == "file" and not self.path:
             raise ConfigError("wake.path must name a wake file when wake.source = 'file'")
 

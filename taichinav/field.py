@@ -7,8 +7,9 @@ import numpy as np
 from .wakefile import Wake
 
 
-def to_device(wake: Wake, dtype: str = "float32"):
-    """Upload a wake's snapshots (float32, or float16 to halve memory) and solid mask.
+def to_device(wake: Wake, dtype: str = "auto"):
+    """Upload a wake's snapshots (float32, or float16 to halve memory; "auto": as stored)
+    and solid mask.
 
     Returns a GridField whose kernels sample it bi/trilinearly in space and linearly in time.
     """
@@ -18,8 +19,10 @@ def to_device(wake: Wake, dtype: str = "float32"):
     from .kernels.field import GridField
 
     runtime.require_init()
+    if dtype == "auto":
+        dtype = "float16" if wake.velocity.dtype == np.float16 else "float32"
     if dtype not in ("float32", "float16"):
-        raise ValueError(f"field dtype must be float32 or float16, got {dtype!r}")
+        raise ValueError(f"field dtype must be auto, float32 or float16, got {dtype!r}")
     axes = wake.axes
     f = GridField(
         dim=wake.dim,
