@@ -78,13 +78,13 @@ def _n_saved(cfg: ExperimentConfig) -> int:
 
 
 def new_results(cfg: ExperimentConfig, sc: scen.Scenarios, wake_path: Path, wake: Wake,
-                arch: str) -> Results:
+                arch: str, wake_sha: str | None = None) -> Results:
     ns = _n_saved(cfg)
     attrs = {
         "config": cfg.to_toml(),
         "config_name": cfg.name,
         "wake_path": str(wake_path),
-        "wake_sha256": file_sha256(wake_path),
+        "wake_sha256": wake_sha or file_sha256(wake_path),
         "wake_source": wake.source,
         "wake_dim": wake.dim,
         "taichinav_version": code_version(),
@@ -98,6 +98,34 @@ def new_results(cfg: ExperimentConfig, sc: scen.Scenarios, wake_path: Path, wake
     return Results(start=sc.start, target=sc.target, release_time=sc.release_time,
                    group=sc.group, pair=sc.pair,
                    time=np.arange(ns) * cfg.swimmer.save_every * cfg.swimmer.dt, attrs=attrs)
+
+
+# One process often runs many configs on one wake (a study's sweep): keep the wake, its hash
+# and its device field, so a multi-GB 3D wake is read, hashed and uploaded once, not per run
+# (Taichi fields are never freed before ti.reset).
+_WAKE_CACHE: dict = {}
+
+
+def load_wake_cached(path: Path) -> tuple[Wake, str]:
+    """(wake, sha256) of a wake file, cached per process while the file is unchanged."""
+    st = Path(path).stat()
+    key = str(Path(path).resolve())
+    hit = _WAKE_CACHE.get(key)
+    if hit is None or hit["stamp"] != (st.st_mtime_ns, st.st_size):
+        hit = {"stamp": (st.st_mtime_ns, st.st_size), "wake": read_wake(path),
+               "sha": file_sha256(path), "fields": {}}
+        _WAKE_CACHE.clear()  # one wake at a time keeps memory bounded
+        _WAKE_CACHE[key] = hit
+    return hit["wake"], hit["sha"]
+
+
+def _device_field(wake: Wake, dtype: str):
+    for hit in _WAKE_CACHE.values():
+        if hit["wake"] is wake:
+            if dtype not in hit["fields"]:
+                hit["fields"][dtype] = to_device(wake, dtype)
+            return hit["fields"][dtype]
+    return to_device(wake, dtype)
 
 
 class Navigator:
@@ -115,7 +143,7 @@ class Navigator:
         kind = {"mppi": ksw.CONTROLLER_MPPI, "none": ksw.CONTROLLER_NONE,
                 "gradient": ksw.CONTROLLER_EXTERNAL}[c.kind]
         self.batch = int(batch_size or cfg.run.batch_size)
-        self.field = to_device(wake, cfg.wake.dtype)
+        self.field = _device_field(wake, cfg.wake.dtype)
         self.swarm = ksw.Swarm(self.field, self.batch, horizon=c.horizon, samples=c.samples,
                                dt=cfg.swimmer.dt, integrator=cfg.swimmer.integrator,
                                rollout_integrator=c.rollout_integrator, controller=kind,
@@ -243,7 +271,7 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
         raise RunError(f"{out} already exists; pass --resume to finish it or choose --out")
     arch_used = runtime.init(arch or "auto", threads=threads)
     wake_path = resolve_wake(cfg, progress=progress)
-    wake = read_wake(wake_path)
+    wake, wake_sha = load_wake_cached(wake_path)
     if (cfg.wake.source != "file" or "{dim}" in cfg.wake.path) and wake.dim != cfg.wake.dim:
         raise RunError(f"wake {wake_path} is {wake.dim}D but the config asks for "
                        f"{cfg.wake.dim}D")
@@ -254,11 +282,11 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
         if res.attrs.get("config") != cfg.to_toml():
             raise RunError(f"{out} was made by a different config; resume it with the same "
                            "config or choose --out")
-        if res.attrs.get("wake_sha256") != file_sha256(wake_path):
+        if res.attrs.get("wake_sha256") != wake_sha:
             raise RunError(f"{out} was made with a different wake than {wake_path}; cannot "
                            "resume")
     else:
-        res = new_results(cfg, sc, wake_path, wake, arch_used)
+        res = new_results(cfg, sc, wake_path, wake, arch_used, wake_sha)
         write_results(out, res)
     todo = res.pending()
     if len(todo) == 0:

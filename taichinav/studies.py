@@ -18,7 +18,6 @@ from .config import ExperimentConfig, load
 from .navigate import resolve_wake, run_experiment
 from .results import read_results
 from .scenarios import grid_points, shedding_period
-from .wakefile import read_wake
 
 QUICK = {
     "scenarios": {"count": 12, "phases": 2},
@@ -64,7 +63,9 @@ class Study:
         return resolve_wake(self.config(dim), progress=self.progress)
 
     def period(self, dim: int) -> float:
-        return shedding_period(read_wake(self.wake_path(dim)))
+        from .navigate import load_wake_cached
+
+        return shedding_period(load_wake_cached(self.wake_path(dim))[0])
 
     def finish(self) -> dict:
         self.summary["figures"] = [str(p) for p in self.figures]
