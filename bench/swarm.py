@@ -22,8 +22,9 @@ import numpy as np
 
 
 def _swarm(wake, n, cfg, controller):
-    from taichinav.field import to_device
     from taichinav.kernels import swarm as ksw
+
+    from taichinav.field import to_device
 
     field = to_device(wake, cfg.wake.dtype)
     c = cfg.controller
@@ -109,8 +110,9 @@ def main(argv=None):
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "swarm.json"))
     args = ap.parse_args(argv)
 
-    from taichinav import analytic, config, runtime
     from taichinav.kernels import swarm as ksw
+
+    from taichinav import analytic, config, runtime
 
     arch = runtime.init(args.arch, threads=args.threads)
     cfg = config.ExperimentConfig().validate()

@@ -19,7 +19,8 @@ def group_stats(res: Results, mask: np.ndarray | None = None) -> dict:
         "finished": int(done.sum()),
         "reached": int(ok.sum()),
         "success": float(ok.sum() / max(done.sum(), 1)),
-        "statuses": {STATUS_NAMES[k]: int((st == k).sum()) for k in STATUS_NAMES if (st == k).any()},
+        "statuses": {STATUS_NAMES[k]: int((st == k).sum()) for k in STATUS_NAMES
+                     if (st == k).any()},
     }
     if nt.size:
         out.update(nav_time_median=float(np.median(nt)), nav_time_mean=float(nt.mean()),

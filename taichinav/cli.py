@@ -110,7 +110,8 @@ def _cmd_view(args) -> int:
 
     runtime.init(args.arch)
     opt = RecordingOptions(wake=not args.no_wake, wake_every=args.wake_every,
-                           mesh_every=args.mesh_every, mesh_step=args.mesh_step, slice_z=args.slice_z,
+                           mesh_every=args.mesh_every, mesh_step=args.mesh_step,
+                           slice_z=args.slice_z,
                            max_swimmers=args.max_swimmers)
     info = record_results(args.results, rrd=args.rrd, spawn=args.spawn, wake_path=args.wake,
                           options=opt)
@@ -136,7 +137,8 @@ def _cmd_wake_info(args) -> int:
                                                     if w.time_periodic else ""))
     if w.dim == 3:
         print(f"  span periodic: {w.span_periodic}")
-    print(f"  solid mask: {'yes, %d solid nodes' % int(w.solid.sum()) if w.solid is not None else 'no'}")
+    solid = f"yes, {int(w.solid.sum())} solid nodes" if w.solid is not None else "no"
+    print(f"  solid mask: {solid}")
     print(f"  source: {w.source}")
     try:
         from .wakediag import wake_diagnostics

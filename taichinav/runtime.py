@@ -7,8 +7,6 @@ Taichi's offline cache, so a second process starts fast.
 
 from __future__ import annotations
 
-import os
-
 _STATE: dict = {"arch": None, "threads": None}
 
 ARCH_CHOICES = ("auto", "cpu", "cuda", "vulkan")
@@ -69,7 +67,8 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False) ->
     if arch in ("cuda", "vulkan") and used != wanted:
         ti.reset()
         raise BackendError(f"Taichi backend {arch!r} is not available on this machine")
-    name = {ti.cuda: "cuda", ti.vulkan: "vulkan", ti.x64: "cpu", ti.arm64: "cpu"}.get(used, str(used))
+    names = {ti.cuda: "cuda", ti.vulkan: "vulkan", ti.x64: "cpu", ti.arm64: "cpu"}
+    name = names.get(used, str(used))
     _STATE["arch"] = name
     _STATE["threads"] = threads
     return name

@@ -249,7 +249,8 @@ class WakeWriter:
         self.f.close()
         if exc_type is None and self.count != self.nt:
             os.unlink(self.tmp)
-            raise _err(str(self.path), "velocity", f"got {self.count} snapshots, expected {self.nt}")
+            raise _err(str(self.path), "velocity",
+                       f"got {self.count} snapshots, expected {self.nt}")
         if exc_type is not None:
             os.unlink(self.tmp)
             return False

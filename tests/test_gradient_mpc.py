@@ -4,11 +4,11 @@ import itertools
 
 import numpy as np
 import pytest
+from taichinav.kernels import swarm as ksw
+from taichinav.kernels.gradient_mpc import GradientMPC
 
 from taichinav import analytic
 from taichinav.field import to_device
-from taichinav.kernels import swarm as ksw
-from taichinav.kernels.gradient_mpc import GradientMPC
 
 from .helpers import paper_config
 

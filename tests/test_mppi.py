@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from taichinav.kernels import swarm as ksw
 
 from taichinav import analytic
-from taichinav.kernels import swarm as ksw
 from taichinav.navigate import Navigator
 
 from .helpers import paper_config, scenarios
@@ -46,7 +46,8 @@ def test_reach_time_against_a_uniform_headwind():
     assert np.all(out["nav_time"] <= ideal + 2 * DT + 1e-6), out["nav_time"]
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=15, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(bx=st.floats(0.05, 1.5), by=st.floats(0.05, 1.5),
        tx=st.floats(-6, 6), ty=st.floats(-6, 6), seed=st.integers(0, 2**31 - 1),
        rho=st.floats(0.0, 0.95), scale=st.floats(0.1, 2.0))

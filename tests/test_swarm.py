@@ -1,9 +1,9 @@
 """The plant and statuses: RK4 drifters, leaving the field, hitting the body."""
 
 import numpy as np
+from taichinav.kernels import swarm as ksw
 
 from taichinav import analytic
-from taichinav.kernels import swarm as ksw
 from taichinav.navigate import Navigator
 from taichinav.wakefile import Wake
 
