@@ -104,8 +104,10 @@ def class_trajectories(res_2d: Results, res_3d: Results, wake_2d, wake_3d, path,
                 j = idx[s]
                 tr = res.trajectory[j]
                 ok = np.isfinite(tr[:, 0])
-                ax.plot(tr[ok, 0], tr[ok, 1], color=CLASS_COLORS[name] if
-                        np.isfinite(res.nav_time[j]) else "black", lw=1.2)
+                reached = np.isfinite(res.nav_time[j])
+                color = ("tab:blue" if name == "2D fails" else CLASS_COLORS[name]) if reached \
+                    else "black"
+                ax.plot(tr[ok, 0], tr[ok, 1], color=color, lw=1.2)
                 ax.plot(*res.start[j, :2], "o", color="k", ms=4)
                 ax.plot(*res.target[j, :2], "o", mfc="none", mec="k", ms=6)
             ax.set_title(f"{name} ({np.sum(cls == name)} of {len(cls)}) - {dim}D",

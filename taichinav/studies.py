@@ -103,8 +103,11 @@ class Study:
         self.figures.append(plots.case_study(runs, self.out / "fig3_case.png",
                                              snapshots=self.cfg.study.snapshots))
         if set(self.dims) == {2, 3}:
-            self.summary["delta_nt"] = float(runs[2][0].nav_time[0] - runs[3][0].nav_time[0])
-            self.summary["delta_nt_over_period"] = self.summary["delta_nt"] / self.period(3)
+            nt = {d: float(runs[d][0].nav_time[0]) for d in (2, 3)}
+            self.summary["nav_time"] = nt
+            if all(np.isfinite(v) for v in nt.values()):
+                self.summary["delta_nt"] = nt[2] - nt[3]
+                self.summary["delta_nt_over_period"] = self.summary["delta_nt"] / self.period(3)
 
     def spanwise_bound(self):
         """Appendix: eta_3 = 0.2 against 0.5 on the case study (3D)."""
