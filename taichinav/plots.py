@@ -223,10 +223,11 @@ def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target") -> Pat
                      "(red: boundary)", fontsize=9)
     if len(dims) == 2:
         ax = axes[2]
-        d = maps[3] - maps[2]
         both = np.isfinite(maps[2]) & np.isfinite(maps[3])
+        d = np.where(both, np.nan_to_num(maps[3], posinf=0) - np.nan_to_num(maps[2], posinf=0),
+                     np.nan)
         lim = float(np.nanmax(np.abs(np.where(both, d, np.nan)))) if both.any() else 1.0
-        im = ax.pcolormesh(gx, gy, np.where(both, d, np.nan).T, cmap="RdBu", vmin=-lim,
+        im = ax.pcolormesh(gx, gy, np.where(both, d, np.nan).T, cmap="RdBu_r", vmin=-lim,
                            vmax=lim, shading="nearest")
         only3 = np.isfinite(maps[3]) & ~np.isfinite(maps[2])
         ax.contourf(gx, gy, only3.T.astype(float), levels=[0.5, 1.5], colors="none",
