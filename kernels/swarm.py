@@ -184,11 +184,13 @@ class Swarm:
             self.status[i] = LEFT_FIELD  # keep the last position inside the field
         else:
             self.position[i] = p1
-            self.energy[i] += u.dot(u) * self.dt
+            if ti.static(self.controller != CONTROLLER_NONE):  # drifters spend nothing
+                self.energy[i] += u.dot(u) * self.dt
             self.path_length[i] += self.field.separation(p1, p0).norm()
+            e = self.field.separation(p1, self.target[i])
             if self.field.in_body(p1) != 0:
                 self.status[i] = HIT_BODY
-            elif self.field.separation(p1, self.target[i]).norm() <= self.radius[None]:
+            elif e.dot(e) <= self.radius[None] * self.radius[None]:
                 self.status[i] = REACHED
                 self.nav_time[i] = (step + 1) * self.dt
             elif step + 1 >= max_steps:
