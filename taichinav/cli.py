@@ -140,12 +140,10 @@ def _cmd_wake_info(args) -> int:
     solid = f"yes, {int(w.solid.sum())} solid nodes" if w.solid is not None else "no"
     print(f"  solid mask: {solid}")
     print(f"  source: {w.source}")
-    try:
-        from .wakediag import wake_diagnostics
-    except ImportError:
-        return 0
-    full = read_wake(args.file, load_velocity=w.dim == 2 or args.full)
-    diag = wake_diagnostics(full)
+    from .wakediag import file_diagnostics
+
+    # reads only the snapshots it needs: fast on multi-GB 3D wakes
+    diag = file_diagnostics(args.file)
     for k, v in diag.items():
         print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
     return 0
@@ -250,7 +248,6 @@ def build_parser() -> argparse.ArgumentParser:
     wsub = w.add_subparsers(dest="wake_command", required=True)
     wi = wsub.add_parser("info", help="describe and validate a wake file")
     wi.add_argument("file")
-    wi.add_argument("--full", action="store_true", help="load 3D velocity for diagnostics")
     wi.set_defaults(func=_cmd_wake_info)
     wa = wsub.add_parser("analytic", help="write an analytic wake file")
     wa.add_argument("name", choices=["uniform", "rotation", "double_gyre", "abc", "karman",

@@ -16,6 +16,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+_MODE = 0o666 & ~_UMASK
+
 FORMAT = "taichinav.results"
 VERSION = 1
 
@@ -112,6 +116,7 @@ def write_results(path: str | os.PathLike, res: Results) -> Path:
                 f.create_dataset(name, data=arr, compression="gzip" if big else None,
                                  compression_opts=1 if big else None)
             f.create_dataset("time", data=res.time)
+        os.chmod(tmp, _MODE)  # mkstemp makes 0600; published files follow the umask
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

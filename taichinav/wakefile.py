@@ -16,6 +16,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+_MODE = 0o666 & ~_UMASK
+
 FORMAT = "taichinav.wake"
 VERSION = 1
 AXES = ("x", "y", "z")
@@ -177,6 +181,7 @@ def write_wake(path: str | os.PathLike, wake: Wake, compression: str | None = No
             snap = (1, *wake.velocity.shape[1:])
             f.create_dataset("velocity", data=wake.velocity, chunks=snap,
                              compression=compression)
+        os.chmod(tmp, _MODE)  # mkstemp makes 0600; published files follow the umask
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -256,6 +261,7 @@ class WakeWriter:
             return False
         # validate the header against the streamed data before publishing
         read_wake(self.tmp, load_velocity=False, display_name=str(self.path))
+        os.chmod(self.tmp, _MODE)
         os.replace(self.tmp, self.path)
         return False
 
