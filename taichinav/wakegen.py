@@ -580,6 +580,30 @@ def generate(cfg: GenerateConfig, out: str | os.PathLike, resume: bool = False,
     cfg.validate()
     out = Path(out)
     t0 = time.monotonic()
+    lock = _lock_output(out)
+    try:
+        return _generate_locked(cfg, out, resume, progress, checkpoint_every, keep_work,
+                                stop_at, t0)
+    finally:
+        lock.close()
+
+
+def _lock_output(out: Path):
+    """An exclusive lock on <out>.lock: two processes never share one checkpoint."""
+    import fcntl
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    f = open(out.with_name(out.name + ".lock"), "w")  # noqa: SIM115 - held until done
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        raise ValueError(f"another process is generating {out}; wait for it to finish "
+                         "(it writes the file atomically)") from None
+    return f
+
+
+def _generate_locked(cfg, out, resume, progress, checkpoint_every, keep_work, stop_at, t0):
     run = _Run(cfg, out, checkpoint_every, progress)
     try:
         resumed = resume and run.load_checkpoint()
