@@ -193,7 +193,9 @@ def spanwise_bound(runs: dict, path) -> Path:
         tr = res.trajectory[0]
         ok = np.isfinite(tr[:, 0])
         for k, ax in enumerate(axes):
-            ax.plot(res.time[ok], tr[ok, k], label=f"{label}: N_T = {res.nav_time[0]:.2f}")
+            nt = res.nav_time[0]
+            ax.plot(res.time[ok], tr[ok, k],
+                    label=f"{label}: " + (f"N_T = {nt:.2f}" if np.isfinite(nt) else "not reached"))
     for k, ax in enumerate(axes):
         ax.set_xlabel("t since release (D/U)")
         ax.set_ylabel(f"{'xyz'[k]} / D")
