@@ -205,14 +205,14 @@ class ExperimentConfig:
     run: RunConfig = field(default_factory=RunConfig)
     study: StudyConfig = field(default_factory=StudyConfig)
 
-    def validate(self) -> "ExperimentConfig":
+    def validate(self) -> ExperimentConfig:
         for sec in (self.wake, self.swimmer, self.controller, self.scenarios, self.study):
             sec.validate()
         if int(self.run.batch_size) < 1:
             raise ConfigError("run.batch_size must be at least 1")
         return self
 
-    def replace(self, **sections) -> "ExperimentConfig":
+    def replace(self, **sections) -> ExperimentConfig:
         """Copy with some keys changed: replace(controller={"horizon": 20})."""
         kw = {}
         for sec, changes in sections.items():

@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, scenarios as scen
+from . import __version__
+from . import scenarios as scen
 from .config import ExperimentConfig
 from .field import time_window, to_device
 from .results import Results, read_results, write_results
 from .wakefile import Wake, file_sha256, read_wake, write_wake
-
 
 
 class RunError(RuntimeError):
