@@ -151,11 +151,13 @@ def case_study(runs: dict, path, snapshots=(5.0, 10.0, 17.5, 25.0)) -> Path:
 
 def sweep(xs, series: dict, path, xlabel: str, claim: float | None = None,
           claim_label: str = "") -> Path:
-    """Success fraction and median N_T against a swept parameter, one line per series."""
+    """Success fraction and median N_T against a swept parameter, one line per series;
+    a series may carry its own x values as (xs, success, median)."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
-    for name, (succ, med) in series.items():
-        a1.plot(xs, succ, "o-", label=name)
-        a2.plot(xs, med, "o-", label=name)
+    for name, values in series.items():
+        x, succ, med = values if len(values) == 3 else (xs, *values)
+        a1.plot(x, succ, "o-", label=name)
+        a2.plot(x, med, "o-", label=name)
     a1.set_ylabel("success fraction")
     a1.set_ylim(-0.02, 1.02)
     a2.set_ylabel("median N_T of reached (D/U)")

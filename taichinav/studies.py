@@ -131,7 +131,7 @@ class Study:
                 succ.append(st["success"])
                 med.append(st.get("nav_time_median", np.nan))
             x = np.asarray(hs) * self.cfg.swimmer.dt / tp
-            series[f"{d}D"] = (succ, med)
+            series[f"{d}D"] = (x, succ, med)  # each wake's own shedding period
             table[f"{d}D"] = {"T_H/T_p": x.tolist(), "success": succ, "median_nt": med}
         self.summary["horizon"] = table
         xs = np.asarray(hs) * self.cfg.swimmer.dt / self.period(self.dims[0])
