@@ -28,7 +28,9 @@ def _cmd_run(args) -> int:
         from .rerun_log import LiveLogger
 
         logger = LiveLogger(cfg, target=args.rerun)
-    path = run_experiment(cfg, out, resume=args.resume, progress=not args.quiet,
+    # the built-in main job resumes its own file: running it again finishes or reprints it
+    resume = args.resume or args.config is None
+    path = run_experiment(cfg, out, resume=resume, progress=not args.quiet,
                           arch=args.arch, threads=args.threads, logger=logger)
     if logger is not None:
         logger.close()
