@@ -55,11 +55,13 @@ def _print_study(summary: dict) -> None:
         print(f"  figure: {f}")
 
 
-def _cmd_study(args) -> int:
+def _cmd_study(args, kind: str | None = None) -> int:
     from . import config, runtime
     from .studies import run_study
 
     cfg = config.load(args.config)
+    if kind is not None and cfg.study.kind != kind:
+        cfg = cfg.replace(study={"kind": kind})  # Study.reach() lays out the start grid
     runtime.init(args.arch, threads=args.threads)
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
     _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
@@ -68,21 +70,7 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_reach(args) -> int:
-    from . import config
-
-    cfg = config.load(args.config)
-    if cfg.study.kind != "reach":
-        cfg = cfg.replace(study={"kind": "reach"})
-        if cfg.scenarios.kind != "reach_grid":
-            cfg = cfg.replace(scenarios={"kind": "reach_grid"})
-    from . import runtime
-    from .studies import run_study
-
-    runtime.init(args.arch, threads=args.threads)
-    dims = [int(d) for d in args.dims.split(",")] if args.dims else None
-    _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
-                           arch=args.arch, dims=dims))
-    return 0
+    return _cmd_study(args, kind="reach")
 
 
 def _cmd_reproduce(args) -> int:

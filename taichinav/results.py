@@ -9,16 +9,13 @@ file, then rename), so a killed run keeps every finished batch and never leaves 
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-_MODE = 0o666 & ~_UMASK
+from .paths import atomic_output
 
 FORMAT = "taichinav.results"
 VERSION = 1
@@ -101,27 +98,17 @@ class Results:
 def write_results(path: str | os.PathLike, res: Results) -> Path:
     """Write atomically: a crash leaves the previous file (or none), never a torn one."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".part", dir=path.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = FORMAT
-            f.attrs["version"] = VERSION
-            for k, v in res.attrs.items():
-                f.attrs[k] = v
-            for name in ROW_DATASETS:
-                arr = getattr(res, name)
-                big = arr.ndim == 3
-                f.create_dataset(name, data=arr, compression="gzip" if big else None,
-                                 compression_opts=1 if big else None)
-            f.create_dataset("time", data=res.time)
-        os.chmod(tmp, _MODE)  # mkstemp makes 0600; published files follow the umask
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["version"] = VERSION
+        for k, v in res.attrs.items():
+            f.attrs[k] = v
+        for name in ROW_DATASETS:
+            arr = getattr(res, name)
+            big = arr.ndim == 3
+            f.create_dataset(name, data=arr, compression="gzip" if big else None,
+                             compression_opts=1 if big else None)
+        f.create_dataset("time", data=res.time)
     return path
 
 

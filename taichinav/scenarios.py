@@ -109,8 +109,6 @@ def build(cfg: ScenarioConfig, wake: Wake) -> Scenarios:
         targets = _as_points(cfg.targets, "scenarios.targets")
     if dim == 2:
         starts, targets = starts[:, :2], targets[:, :2]
-    elif starts.shape[1] == 2:
-        raise ValueError("scenarios.starts give 2D points but the wake is 3D")
     phases = int(cfg.phases)
     period = shedding_period(wake) if phases > 1 else 1.0
     npair = len(starts)
@@ -142,6 +140,7 @@ def reach_grid(cfg: ScenarioConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _as_points(pts, name) -> np.ndarray:
+    """(n, 3) points; 2-component points lie on z = 0."""
     a = np.asarray(pts, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] not in (2, 3):
         raise ValueError(f"{name} must be a list of 2- or 3-component points")

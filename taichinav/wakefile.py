@@ -9,16 +9,13 @@ file, the dataset and what is wrong.
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-_MODE = 0o666 & ~_UMASK
+from .paths import atomic_output, new_part, publish
 
 FORMAT = "taichinav.wake"
 VERSION = 1
@@ -172,21 +169,10 @@ def write_wake(path: str | os.PathLike, wake: Wake, compression: str | None = No
     path = Path(path)
     wake.validate(str(path))
     check_finite(str(path), wake.velocity)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".part", dir=path.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            _write_header(f, wake)
-            snap = (1, *wake.velocity.shape[1:])
-            f.create_dataset("velocity", data=wake.velocity, chunks=snap,
-                             compression=compression)
-        os.chmod(tmp, _MODE)  # mkstemp makes 0600; published files follow the umask
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
+        _write_header(f, wake)
+        snap = (1, *wake.velocity.shape[1:])
+        f.create_dataset("velocity", data=wake.velocity, chunks=snap, compression=compression)
     return path
 
 
@@ -233,10 +219,7 @@ class WakeWriter:
         self.count = 0
 
     def __enter__(self):
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, self.tmp = tempfile.mkstemp(prefix=self.path.name + ".", suffix=".part",
-                                        dir=self.path.parent)
-        os.close(fd)
+        self.tmp = new_part(self.path)
         self.f = h5py.File(self.tmp, "w")
         _write_header(self.f, self.header)
         shape = (self.nt, *(len(a) for a in self.header.axes), self.header.dim)
@@ -261,8 +244,7 @@ class WakeWriter:
             return False
         # validate the header against the streamed data before publishing
         read_wake(self.tmp, load_velocity=False, display_name=str(self.path))
-        os.chmod(self.tmp, _MODE)
-        os.replace(self.tmp, self.path)
+        publish(self.tmp, self.path)
         return False
 
 
