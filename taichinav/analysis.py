@@ -130,3 +130,22 @@ def reach_map(res: Results, shape: tuple[int, int], group: int = 0) -> np.ndarra
         raise ValueError(f"group {group} has {len(rows)} rows, expected {nx * ny} for a "
                          f"{nx} x {ny} grid")
     return res.nav_time[rows].reshape(nx, ny)
+
+
+def phase_robustness(maps_by_phase: dict[int, np.ndarray]) -> dict:
+    """How a reachability map depends on the shedding phase at release.
+
+    maps_by_phase : {phase group: (nx, ny) N_T map, inf = unreachable}, all of one wake.
+    Returns {"phases_reached": (nx, ny) count of phases at which the node reaches,
+    "n_phases", "all_phases": fraction of nodes reachable at every phase, "any_phase":
+    fraction reachable at some phase, "per_phase": {group: reachable fraction}}.
+    """
+    groups = sorted(maps_by_phase)
+    if not groups:
+        raise ValueError("phase_robustness needs at least one phase map")
+    stack = np.stack([np.isfinite(maps_by_phase[g]) for g in groups])
+    count = stack.sum(axis=0)
+    return {"phases_reached": count, "n_phases": len(groups),
+            "all_phases": float((count == len(groups)).mean()),
+            "any_phase": float((count > 0).mean()),
+            "per_phase": {int(g): float(stack[i].mean()) for i, g in enumerate(groups)}}

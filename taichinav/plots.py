@@ -237,8 +237,33 @@ def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target") -> Pat
         ax.contourf(gx, gy, only3.T.astype(float), levels=[0.5, 1.5], colors="none",
                     hatches=["///"])
         fig.colorbar(im, ax=ax, label="N_T(3D) - N_T(2D) (D/U)")
-        ax.set_title("3D minus 2D (blue: 3D faster; hatched: only 3D reaches)", fontsize=9)
+        ax.set_title("3D minus 2D\n(blue: 3D faster; hatched: only 3D reaches)", fontsize=9)
     for ax in axes:
+        ax.add_patch(plt.Circle((0, 0), 0.5, color="0.6"))
+        ax.plot(anchor[0], anchor[1], "*", color="w", mec="k", ms=12)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x / D")
+        ax.set_ylabel("y / D")
+    return _save(fig, path)
+
+
+def reach_phases(gx, gy, robust: dict, anchor, path, mode: str = "to_target") -> Path:
+    """Per wake, at how many of the released shedding phases each grid node reaches.
+
+    robust : {dim: analysis.phase_robustness(...)}."""
+    dims = sorted(robust)
+    fig, axes = plt.subplots(1, len(dims), figsize=(5.2 * len(dims), 3.4), squeeze=False)
+    n = max(r["n_phases"] for r in robust.values())
+    cmap = plt.get_cmap("magma", n + 1)
+    what = "starts" if mode == "to_target" else "targets"
+    for ax, dim in zip(axes[0], dims):
+        r = robust[dim]
+        im = ax.pcolormesh(gx, gy, r["phases_reached"].T, cmap=cmap, vmin=-0.5, vmax=n + 0.5,
+                           shading="nearest")
+        cb = fig.colorbar(im, ax=ax, ticks=range(n + 1))
+        cb.set_label(f"phases reached (of {n})")
+        ax.set_title(f"{dim}D: {100 * r['all_phases']:.0f}% of {what} reach at every phase, "
+                     f"{100 * r['any_phase']:.0f}% at some", fontsize=9)
         ax.add_patch(plt.Circle((0, 0), 0.5, color="0.6"))
         ax.plot(anchor[0], anchor[1], "*", color="w", mec="k", ms=12)
         ax.set_aspect("equal")
@@ -269,4 +294,4 @@ def controller_comparison(res_a: Results, res_b: Results, path, names=("MPPI", "
 
 
 __all__ = ["CLASSES", "nav_time_distribution", "class_trajectories", "case_study", "sweep",
-           "bounds_map", "spanwise_bound", "reach_maps", "controller_comparison"]
+           "bounds_map", "spanwise_bound", "reach_maps", "reach_phases", "controller_comparison"]

@@ -203,6 +203,14 @@ class Study:
                                                  self.out / f"reach_phase{g}.png", sc.mode))
             self.summary.setdefault("reachable_fraction", {})[g] = {
                 d: float(np.isfinite(m).mean()) for d, m in maps.items()}
+        if len(maps_by_phase) > 1:
+            robust = {d: analysis.phase_robustness({g: m[d] for g, m in maps_by_phase.items()})
+                      for d in self.dims}
+            self.summary["phase_robustness"] = {
+                d: {k: v for k, v in r.items() if k != "phases_reached"}
+                for d, r in robust.items()}
+            self.figures.append(plots.reach_phases(gx, gy, robust, sc.anchor,
+                                                   self.out / "reach_phases.png", sc.mode))
 
 
 def run_study(cfg: ExperimentConfig, out_root="results", quick=False, progress=True,

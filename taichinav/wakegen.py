@@ -198,8 +198,9 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
     if dim == 2:
         base = {"dim": 2, "reynolds": float(re)}
     elif dim == 3:
-        base = {"dim": 3, "reynolds": float(re), "resolution": 12, "x_min": -6.0, "x_max": 17.0,
-                    "y_half": 10.0, "sponge": 3.0, "spinup": 70.0, "out_spacing": 0.1, "dtype": "float16"}
+        base = {"dim": 3, "reynolds": float(re), "resolution": 12, "x_min": -6.0,
+                "x_max": 17.0, "y_half": 10.0, "sponge": 3.0, "spinup": 70.0,
+                "out_spacing": 0.1, "dtype": "float16"}
     else:
         raise ValueError(f"--dim must be 2 or 3, got {dim}")
     base.update({k: v for k, v in overrides.items() if v is not None})
@@ -284,7 +285,8 @@ def _source_text(cfg: GenerateConfig, arch: str) -> str:
             f"{cfg.u_lattice / CS:.3f}), tau {cfg.tau:.5f}, Bouzidi cylinder, equilibrium "
             f"inlet, extrapolated outlet with {cfg.sponge:g} D sponge, absorbing layers "
             f"({cfg.inlet_layer:g} D inlet, {cfg.lateral_layer:g} D lateral, rate "
-            f"{cfg.absorb:g}), slip lateral walls at y=+-{cfg.y_half:g}, lattice x in [{cfg.x_min:g}, {cfg.x_max:g}], spin-up "
+            f"{cfg.absorb:g}), slip lateral walls at y=+-{cfg.y_half:g}, lattice x in "
+            f"[{cfg.x_min:g}, {cfg.x_max:g}], spin-up "
             f"{cfg.spinup:g} D/U, arch {arch}")
 
 
@@ -634,7 +636,8 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--resolution", type=int, default=None, metavar="CELLS_PER_D",
                    help="lattice cells per diameter (default 20 in 2D, 12 in 3D)")
     p.add_argument("--out", type=Path, default=None, metavar="FILE",
-                   help="output wake file (default: the cache, data/wakes/cylinder<dim>d_re<re>.h5)")
+                   help="output wake file (default: the cache, "
+                   "data/wakes/cylinder<dim>d_re<re>.h5)")
     p.add_argument("--resume", action="store_true",
                    help="continue from the checkpoint in <out>.work/ if there is one")
     p.add_argument("--arch", default="auto", choices=("auto", "cpu", "cuda", "vulkan"))

@@ -10,8 +10,8 @@ from taichinav.wakefile import read_wake
 
 
 def _tiny(**kw):
-    base = {"reynolds": 60.0, "resolution": 6, "x_min": -3.0, "x_max": 14.0, "y_half": 5.0, "sponge": 1.5,
-                "spinup": 1.0, "record": 1.0, "out_spacing": 0.25}
+    base = {"reynolds": 60.0, "resolution": 6, "x_min": -3.0, "x_max": 14.0, "y_half": 5.0,
+            "sponge": 1.5, "spinup": 1.0, "record": 1.0, "out_spacing": 0.25}
     base.update(kw)
     return wakegen.default_config(2, **base)
 

@@ -71,8 +71,8 @@ def static_value(chunks, entity, component):
 def rerun_verify(path):
     exe = shutil.which("rerun")
     cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
-    return subprocess.run([*cmd, "rrd", "verify", str(path)], capture_output=True, text=True, check=False,
-                          timeout=120)
+    return subprocess.run([*cmd, "rrd", "verify", str(path)], capture_output=True, text=True,
+                          check=False, timeout=120)
 
 
 # ---- fixtures: a small 2D and 3D run ----------------------------------------------------------
@@ -180,7 +180,7 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
                                                       "Points3D:positions")]
     assert min(ts) == pytest.approx(lo, abs=1e-6) and max(ts) == pytest.approx(hi, abs=1e-6)
     frames = []
-    for static, rb in chunks["slice/vorticity"]:
+    for _static, rb in chunks["slice/vorticity"]:
         frames += list(rb.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9)
     assert min(frames) == pytest.approx(lo, abs=1e-6)
     assert hi - 0.25 - 1e-6 <= max(frames) <= hi + 1e-6
@@ -195,7 +195,7 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
     series = {}
     for name in ("fraction_reached", "mean_distance", "active"):
         rows = []
-        for static, rb in chunks[f"plots/{name}"]:
+        for _static, rb in chunks[f"plots/{name}"]:
             t = rb.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9
             rows += list(zip(t, [v[0] for v in rb.column("Scalars:scalars").to_pylist()]))
         series[name] = np.array(sorted(rows))
@@ -248,7 +248,7 @@ def test_trajectory_segments_join_up_to_the_trajectory(run2d):
     releases, group_of = release_groups(res.release_time)
     n_seg = 0
     for k in range(len(releases)):
-        for static, rb in chunks.get(f"world/trajectories/phase_{k}", []):
+        for _static, rb in chunks.get(f"world/trajectories/phase_{k}", []):
             for strips in rb.column("LineStrips3D:strips").to_pylist():
                 for s in strips:
                     s = np.asarray(s)[:, :2]

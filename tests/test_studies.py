@@ -30,6 +30,18 @@ def test_reach_map_layout():
     np.testing.assert_allclose(starts[1 * 3 + 2, :2], [1.0, 1.0])
 
 
+def test_phase_robustness_on_constructed_maps():
+    inf = np.inf
+    maps = {0: np.array([[1.0, inf], [2.0, inf]]),
+            1: np.array([[3.0, 4.0], [inf, inf]]),
+            2: np.array([[5.0, inf], [6.0, inf]])}
+    r = analysis.phase_robustness(maps)
+    np.testing.assert_array_equal(r["phases_reached"], [[3, 1], [2, 0]])
+    assert r["n_phases"] == 3
+    assert r["all_phases"] == 0.25 and r["any_phase"] == 0.75
+    assert r["per_phase"] == {0: 0.5, 1: 0.5, 2: 0.5}
+
+
 @pytest.fixture(scope="module")
 def small_wakes(tmp_path_factory):
     d = tmp_path_factory.mktemp("wakes")
@@ -71,10 +83,15 @@ def test_crossing_study_2d_3d(tmp_path, small_wakes):
 def test_reach_and_horizon_studies(tmp_path, small_wakes):
     cfg = study_cfg(small_wakes, "reach").replace(
         scenarios={"kind": "reach_grid", "grid_shape": [5, 3], "grid_x": [2.0, 6.0],
-                   "grid_y": [-2.0, -1.0], "anchor": [3.0, 0.5, 1.0], "phases": 1})
+                   "grid_y": [-2.0, -1.0], "anchor": [3.0, 0.5, 1.0], "phases": 2})
     s = run_study(cfg, tmp_path, progress=False, dims=[2])
-    assert 0.0 <= s["reachable_fraction"][0][2] <= 1.0
-    assert s["runs"]["reach_2d"]["swimmers"] == 15
+    assert s["runs"]["reach_2d"]["swimmers"] == 30
+    frac = [s["reachable_fraction"][g][2] for g in (0, 1)]
+    rob = s["phase_robustness"][2]
+    # reachable at every phase <= at one phase <= at some phase
+    assert rob["all_phases"] <= min(frac) <= max(frac) <= rob["any_phase"]
+    assert rob["per_phase"] == {0: frac[0], 1: frac[1]}
+    assert (tmp_path / "reach" / "reach_phases.png").exists()
     h = run_study(study_cfg(small_wakes, "horizon", horizons=[1, 10]), tmp_path,
                   progress=False, dims=[2])
     tab = h["horizon"]["2D"]

@@ -6,8 +6,9 @@ supports (Malaspinas 2015):
     f_i = w_i [rho + c_i.j / c_s^2 + H2_i : A2 / (2 c_s^4) + sum_(a,b) H3_aab,i A3_ab / (2 c_s^6)]
 
 with H2 = c c - c_s^2 I and H3_aab = (c_a^2 - c_s^2) c_b (on D3Q19 the third-order term is
-projected with the inverse Gram matrix, see :func:`third_order_coefficients`). The equilibrium has A2 = rho u u and
-A3_ab = rho u_a^2 u_b. All lattice constants fold at compile time.
+projected with the inverse Gram matrix, see :func:`third_order_coefficients`).
+The equilibrium has A2 = rho u u and A3_ab = rho u_a^2 u_b.
+All lattice constants fold at compile time.
 """
 
 
