@@ -62,6 +62,7 @@ def _cmd_study(args, kind: str | None = None) -> int:
     cfg = config.load(args.config)
     if kind is not None and cfg.study.kind != kind:
         cfg = cfg.replace(study={"kind": kind})  # Study.reach() lays out the start grid
+    cfg = _phases_override(cfg, args)
     runtime.init(args.arch, threads=args.threads)
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
     _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
@@ -71,6 +72,19 @@ def _cmd_study(args, kind: str | None = None) -> int:
 
 def _cmd_reach(args) -> int:
     return _cmd_study(args, kind="reach")
+
+
+def _phases_override(cfg, args):
+    """--phases N: release at N shedding phases instead of the config's; the results go to
+    their own folder (<name>-<N>phases) so they never collide with the config's own run."""
+    n = getattr(args, "phases", None)
+    if n is None or n == cfg.scenarios.phases:
+        return cfg
+    if n < 1:
+        from .config import ConfigError
+
+        raise ConfigError(f"--phases must be at least 1, got {n}")
+    return cfg.replace(name=f"{cfg.name}-{n}phases", scenarios={"phases": n})
 
 
 def _cmd_reproduce(args) -> int:
@@ -204,6 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.set_defaults(func=_cmd_study)
     rc = sub.add_parser("reach", help="reachability maps of a config (N_T over a grid)")
     rc.add_argument("config")
+    rc.add_argument("--phases", type=int, default=None,
+                    help="shedding phases to release at (default: the config's)")
     study_flags(rc)
     rc.set_defaults(func=_cmd_reach)
     rp = sub.add_parser("reproduce", help="every study of experiments/: the paper's figures "

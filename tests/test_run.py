@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -123,3 +124,22 @@ def test_bad_config_exits_2_with_one_sentence(tmp_path):
     p = taichinav("run", bad)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 2 and "controller.bounds" in err
+
+
+def test_reach_phases_flag(tmp_path):
+    from taichinav.cli import _phases_override
+    from taichinav.config import ConfigError, load
+
+    cfg = load(Path(__file__).parents[1] / "experiments" / "reach_start.toml")
+
+    class Args:
+        phases = 1
+
+    one = _phases_override(cfg, Args)
+    # its own results folder, so it never collides with the config's 3-phase run
+    assert one.scenarios.phases == 1 and one.name == f"{cfg.name}-1phases"
+    Args.phases = cfg.scenarios.phases
+    assert _phases_override(cfg, Args) is cfg
+    Args.phases = 0
+    with pytest.raises(ConfigError, match="--phases"):
+        _phases_override(cfg, Args)
