@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+MODE_B_BAND = (0.7, 1.1)  # D, REFERENCE.md's band around Barkley & Henderson's 0.82 D
+MODE_A_BAND = (3.0, 5.0)  # D, around mode A's 3.96 D
 NEAR_WAKE = (1.0, 5.0, -1.5, 1.5)  # x0, x1, y0, y1 (D) where the spanwise structure is read
 
 
@@ -105,7 +107,10 @@ def spanwise_wavelength(velocity: np.ndarray, y: np.ndarray, z: np.ndarray,
     """Dominant spanwise wavelength (D) of streamwise vorticity.
 
     velocity : (nt, nx, ny, nz, 3) restricted to the near wake; y, z : node coordinates.
-    Returns {"spanwise_wavelength": D, "spanwise_peak_ratio": peak / mean power}.
+    Returns {"spanwise_wavelength": D, "spanwise_peak_ratio": peak / mean power,
+    "omega_x_rms", "mode_b_power": share of the spectrum in the mode-B band (0.7-1.1 D),
+    "mode_a_power": share at 3-5 D (mode A, 3.96 D)}: the shares say whether a wake is
+    mode-B dominated or a mix.
     """
     dy = float(y[1] - y[0])
     dz = float(z[1] - z[0])
@@ -114,9 +119,11 @@ def spanwise_wavelength(velocity: np.ndarray, y: np.ndarray, z: np.ndarray,
     if p.sum() <= 0:
         return {}
     i = int(np.argmax(p))
+    share = lambda lo, hi: float(p[(lam >= lo) & (lam <= hi)].sum() / p.sum())  # noqa: E731
     return {"spanwise_wavelength": float(lam[i]),
             "spanwise_peak_ratio": float(p[i] / p.mean()),
-            "omega_x_rms": float(np.sqrt(np.mean(om ** 2)))}
+            "omega_x_rms": float(np.sqrt(np.mean(om ** 2))),
+            "mode_b_power": share(*MODE_B_BAND), "mode_a_power": share(*MODE_A_BAND)}
 
 
 def _near_wake_slices(x, y, region=NEAR_WAKE):

@@ -57,6 +57,22 @@ def test_spanwise_wavelength_of_a_known_mode(lam):
     _x, y, z, vel = _synthetic_3d(lam)
     d = spanwise_wavelength(vel, y, z)
     assert d["spanwise_wavelength"] == pytest.approx(lam, rel=1e-6)
+    # a single mode puts all the power in its band (v's 4 D part adds dv/dz: drop it here)
+    vel[..., 1] = 0.0
+    d = spanwise_wavelength(vel, y, z)
+    in_b = 0.7 <= lam <= 1.1
+    assert d["mode_b_power"] == pytest.approx(1.0 if in_b else 0.0, abs=0.02)
+    assert d["mode_a_power"] == pytest.approx(0.0 if in_b else 1.0, abs=0.02)
+
+
+def test_mode_shares_of_a_mixed_wake():
+    _x, y, z, vel = _synthetic_3d(0.8)
+    _x, _y, _z, vel_a = _synthetic_3d(4.0)
+    vel[..., 2] += vel_a[..., 2]  # equal amplitudes: equal shares
+    vel[..., 1] = 0.0
+    d = spanwise_wavelength(vel, y, z)
+    assert d["mode_b_power"] == pytest.approx(0.5, abs=0.05)
+    assert d["mode_a_power"] == pytest.approx(0.5, abs=0.05)
 
 
 def test_wake_diagnostics_reports_only_what_the_wake_supports():
