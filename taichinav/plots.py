@@ -132,7 +132,9 @@ def case_study(runs: dict, path, snapshots=(5.0, 10.0, 17.5, 25.0)) -> Path:
         z = float(res.start[0, 2]) if dim == 3 else None
         for c, tsnap in enumerate((0.0, *snapshots)):
             ax = axes[r, c]
-            draw_vorticity(ax, wake, float(res.release_time[0]) + tsnap, z=z)
+            im, _ = draw_vorticity(ax, wake, float(res.release_time[0]) + tsnap, z=z)
+            if c:
+                ax.set_ylabel("")
             upto = ok & (res.time <= tsnap + 1e-9) if c else ok
             ax.plot(tr[upto, 0], tr[upto, 1], color=COLORS[dim], lw=1.5)
             if c and upto.any():
@@ -146,6 +148,8 @@ def case_study(runs: dict, path, snapshots=(5.0, 10.0, 17.5, 25.0)) -> Path:
                                               f"t = {tsnap:g}")), fontsize=9)
             ax.set_xlim(-1, 12)
             ax.set_ylim(-4, 3)
+    fig.colorbar(im, ax=axes, shrink=0.8, pad=0.01,
+                 label="|omega_z| D/U (3D: at the start's z)")
     return _save(fig, path)
 
 
