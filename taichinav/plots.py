@@ -157,11 +157,13 @@ def sweep(xs, series: dict, path, xlabel: str, claim: float | None = None,
           claim_label: str = "") -> Path:
     """Success fraction and median N_T against a swept parameter, one line per series;
     a series may carry its own x values as (xs, success, median)."""
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
     for name, values in series.items():
         x, succ, med = values if len(values) == 3 else (xs, *values)
-        a1.plot(x, succ, "o-", label=name)
-        a2.plot(x, med, "o-", label=name)
+        # the wakes keep their colours from figure to figure
+        color = {"2D": COLORS[2], "3D": COLORS[3]}.get(name)
+        a1.plot(x, succ, "o-", label=name, color=color)
+        a2.plot(x, med, "o-", label=name, color=color)
     a1.set_ylabel("success fraction")
     a1.set_ylim(-0.02, 1.02)
     a2.set_ylabel("median N_T of reached (D/U)")
@@ -177,24 +179,28 @@ def sweep(xs, series: dict, path, xlabel: str, claim: float | None = None,
 def bounds_map(eta_x, eta_y, success: np.ndarray, median: np.ndarray, path,
                title: str = "") -> Path:
     """Success and median N_T over the (eta_1, eta_2) actuation-bound grid."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), layout="constrained")
     for ax, data, lab, cmap in ((axes[0], success, "success fraction", "viridis"),
                                 (axes[1], median, "median N_T (D/U)", "magma")):
         im = ax.pcolormesh(eta_y, eta_x, data, cmap=cmap, shading="nearest")
         fig.colorbar(im, ax=ax, label=lab)
         ax.set_xlabel("eta_2 (transverse bound, U)")
         ax.set_ylabel("eta_1 (streamwise bound, U)")
+        ax.set_xticks(eta_y)
+        ax.set_yticks(eta_x)
         for i, ex in enumerate(eta_x):
             for j, ey in enumerate(eta_y):
-                ax.text(ey, ex, f"{data[i, j]:.2f}", ha="center", va="center", fontsize=7,
-                        color="w")
+                # dark text on the light end of the colour map, light text on the dark end
+                light = np.isfinite(data[i, j]) and im.norm(data[i, j]) > 0.6
+                ax.text(ey, ex, f"{data[i, j]:.2f}", ha="center", va="center", fontsize=8,
+                        color="k" if light else "w")
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
 
 
 def spanwise_bound(runs: dict, path) -> Path:
     """The paper's appendix: x, y, z of the case study against time for each eta_3."""
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2), layout="constrained")
     for (label, res) in runs.items():
         tr = res.trajectory[0]
         ok = np.isfinite(tr[:, 0])
@@ -202,7 +208,9 @@ def spanwise_bound(runs: dict, path) -> Path:
             nt = res.nav_time[0]
             ax.plot(res.time[ok], tr[ok, k],
                     label=f"{label}: " + (f"N_T = {nt:.2f}" if np.isfinite(nt) else "not reached"))
+    goal = next(iter(runs.values())).target[0]
     for k, ax in enumerate(axes):
+        ax.axhline(goal[k], color="k", ls=":", lw=1, label="target" if k == 0 else None)
         ax.set_xlabel("t since release (D/U)")
         ax.set_ylabel(f"{'xyz'[k]} / D")
         ax.grid(alpha=0.3)
