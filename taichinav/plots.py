@@ -294,14 +294,17 @@ def controller_comparison(res_a: Results, res_b: Results, path, names=("MPPI", "
     pb = np.where(np.isfinite(nb), nb, big)
     a1.scatter(pb, pa, s=10, alpha=0.7)
     a1.plot([0, big], [0, big], "k--", lw=0.8)
+    fail = ~np.isfinite(na) & ~np.isfinite(nb)
+    a1.annotate(f"both fail: {int(fail.sum())}", (big, big), xytext=(-8, -4),
+                textcoords="offset points", ha="right", va="top", fontsize=8)
     a1.set_xlabel(f"N_T {names[1]} (D/U; top/right edge: not reached)")
     a1.set_ylabel(f"N_T {names[0]} (D/U)")
     both = np.isfinite(na) & np.isfinite(nb)
     a2.scatter(res_b.energy[both], res_a.energy[both], s=10, alpha=0.7)
     lim = max(res_a.energy[both].max(initial=1), res_b.energy[both].max(initial=1))
     a2.plot([0, lim], [0, lim], "k--", lw=0.8)
-    a2.set_xlabel(f"energy {names[1]} (integral |u|^2 dt)")
-    a2.set_ylabel(f"energy {names[0]}")
+    a2.set_xlabel(f"energy {names[1]} (integral |u|^2 dt, U D)")
+    a2.set_ylabel(f"energy {names[0]} (U D)")
     return _save(fig, path)
 
 
