@@ -218,6 +218,15 @@ def spanwise_bound(runs: dict, path) -> Path:
     return _save(fig, path)
 
 
+def _reach_axes(ax, anchor):
+    """The body, the fixed end of every pair (a star), equal axes in D."""
+    ax.add_patch(plt.Circle((0, 0), 0.5, color="0.6"))
+    ax.plot(anchor[0], anchor[1], "*", color="w", mec="k", ms=12)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x / D")
+    ax.set_ylabel("y / D")
+
+
 def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target") -> Path:
     """N_T maps over the start (or target) grid per wake, the reachable boundary, and the
     3D-minus-2D difference where both reach."""
@@ -251,11 +260,7 @@ def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target") -> Pat
         fig.colorbar(im, ax=ax, label="N_T(3D) - N_T(2D) (D/U)")
         ax.set_title("3D minus 2D\n(blue: 3D faster; hatched: only 3D reaches)", fontsize=9)
     for ax in axes:
-        ax.add_patch(plt.Circle((0, 0), 0.5, color="0.6"))
-        ax.plot(anchor[0], anchor[1], "*", color="w", mec="k", ms=12)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x / D")
-        ax.set_ylabel("y / D")
+        _reach_axes(ax, anchor)
     return _save(fig, path)
 
 
@@ -276,11 +281,7 @@ def reach_phases(gx, gy, robust: dict, anchor, path, mode: str = "to_target") ->
         cb.set_label(f"phases reached (of {n})")
         ax.set_title(f"{dim}D: {100 * r['all_phases']:.0f}% of {what} reach at every phase, "
                      f"{100 * r['any_phase']:.0f}% at some", fontsize=9)
-        ax.add_patch(plt.Circle((0, 0), 0.5, color="0.6"))
-        ax.plot(anchor[0], anchor[1], "*", color="w", mec="k", ms=12)
-        ax.set_aspect("equal")
-        ax.set_xlabel("x / D")
-        ax.set_ylabel("y / D")
+        _reach_axes(ax, anchor)
     return _save(fig, path)
 
 
