@@ -279,8 +279,8 @@ def reach_phases(gx, gy, robust: dict, anchor, path, mode: str = "to_target") ->
                            shading="nearest")
         cb = fig.colorbar(im, ax=ax, ticks=range(n + 1))
         cb.set_label(f"phases reached (of {n})")
-        ax.set_title(f"{dim}D: {100 * r['all_phases']:.0f}% of {what} reach at every phase, "
-                     f"{100 * r['any_phase']:.0f}% at some", fontsize=9)
+        ax.set_title(f"{dim}D: {100 * r['all_phases']:.0f}% of {what} reach at every phase,\n"
+                     f"{100 * r['any_phase']:.0f}% at some phase", fontsize=9)
         _reach_axes(ax, anchor)
     return _save(fig, path)
 
