@@ -203,6 +203,9 @@ class Study:
                                                  self.out / f"reach_phase{g}.png", sc.mode))
             self.summary.setdefault("reachable_fraction", {})[g] = {
                 d: float(np.isfinite(m).mean()) for d, m in maps.items()}
+            if 2 in maps and 3 in maps:
+                self.summary.setdefault("compare_2d_3d", {})[g] = analysis.compare_reach(
+                    maps[2], maps[3])
         if len(maps_by_phase) > 1:
             robust = {d: analysis.phase_robustness({g: m[d] for g, m in maps_by_phase.items()})
                       for d in self.dims}

@@ -42,6 +42,17 @@ def test_phase_robustness_on_constructed_maps():
     assert r["per_phase"] == {0: 0.5, 1: 0.5, 2: 0.5}
 
 
+def test_compare_reach_on_constructed_maps():
+    inf = np.inf
+    m2 = np.array([[5.0, 4.0], [inf, 2.0], [inf, inf]])
+    m3 = np.array([[3.0, 6.0], [1.0, inf], [inf, 1.5]])
+    c = analysis.compare_reach(m2, m3)
+    assert c["only_3d"] == pytest.approx(2 / 6) and c["only_2d"] == pytest.approx(1 / 6)
+    assert c["both"] == pytest.approx(2 / 6)
+    # where both reach: 3D is 2 faster at one node and 2 slower at the other
+    assert c["faster_3d"] == 0.5 and c["median_delta"] == 0.0
+
+
 @pytest.fixture(scope="module")
 def small_wakes(tmp_path_factory):
     d = tmp_path_factory.mktemp("wakes")
