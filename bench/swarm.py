@@ -3,10 +3,14 @@
 Prints one JSON object per case and writes them all to bench/results/swarm.json.
 
     python bench/swarm.py [--arch cpu] [--quick] [--rollout-integrator rk4]
+    python bench/swarm.py --wake data/wakes/cylinder3d_re300.h5 --dtype float32
+
 
 Cases: 2D and 3D gridded fields (the analytic Karman street on the default navigation grid,
 0.05 D in 2D and 0.1 D in 3D), N = 1,000 and 10,000 swimmers, K = 256 samples, H = 10;
-passive RK4 drifters, N = 10^4 and 10^5, 200 steps.
+passive RK4 drifters, N = 10^4 and 10^5, 200 steps. With --wake, the same cases run in that
+wake file instead (its own dimension; swimmers released at the start of its record), and
+--dtype chooses the device storage (auto: as stored, e.g. float16 for the 3D LBM wake).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 
-def _swarm(wake, n, cfg, controller):
+def _swarm(wake, n, cfg, controller, release=0.0):
     from taichinav.kernels import swarm as ksw
 
     from taichinav.field import to_device
@@ -49,7 +53,8 @@ def _swarm(wake, n, cfg, controller):
     if d == 3:
         start[:, 2] = target[:, 2] = rng.uniform(0, 2, n)
     def reset():
-        sw.reset(start, target, np.zeros(n, np.float32), np.arange(n, dtype=np.int32), n)
+        sw.reset(start, target, np.full(n, release, np.float32), np.arange(n, dtype=np.int32),
+                 n)
 
     reset()
     sw.reset_to_start = reset
@@ -107,28 +112,39 @@ def main(argv=None):
     ap.add_argument("--sizes", default="1000,10000")
     ap.add_argument("--drifters", default="10000,100000")
     ap.add_argument("--dims", default="2,3")
+    ap.add_argument("--wake", default=None, help="a wake file to run in (default: analytic)")
+    ap.add_argument("--dtype", default="auto", choices=["auto", "float32", "float16"],
+                    help="device storage of the wake (default: as stored)")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "swarm.json"))
     args = ap.parse_args(argv)
 
     from taichinav.kernels import swarm as ksw
 
     from taichinav import analytic, config, runtime
+    from taichinav.wakefile import read_wake
 
     arch = runtime.init(args.arch, threads=args.threads)
-    cfg = config.ExperimentConfig().validate()
+    cfg = config.ExperimentConfig().validate().replace(wake={"dtype": args.dtype})
     if args.rollout_integrator:
         cfg = cfg.replace(controller={"rollout_integrator": args.rollout_integrator})
     c = cfg.controller
     rows = []
-    wakes = {2: analytic.karman(), 3: analytic.karman3d()}
+    if args.wake:
+        wake = read_wake(args.wake)
+        wakes, dims, release = {wake.dim: wake}, [wake.dim], float(wake.t[0])
+    else:
+        wakes = {2: analytic.karman(), 3: analytic.karman3d()}
+        dims, release = [int(d) for d in args.dims.split(",")], 0.0
+    source = args.wake or "analytic"
     repeats = 3 if args.quick else 5
-    for dim in [int(d) for d in args.dims.split(",")]:
+    for dim in dims:
         wake = wakes[dim]
         for n in [int(s) for s in args.sizes.split(",")]:
-            sw = _swarm(wake, n, cfg, ksw.CONTROLLER_MPPI)
+            sw = _swarm(wake, n, cfg, ksw.CONTROLLER_MPPI, release)
             steps = max(2, int(20000 / n))
             t, active = time_steps(sw, steps, repeats)
-            row = dict(case="mppi", dim=dim, n_swimmers=n, samples=c.samples,
+            row = dict(case="mppi", dim=dim, wake=source, dtype=args.dtype, n_swimmers=n,
+                       samples=c.samples,
                        horizon=c.horizon, integrator=cfg.swimmer.integrator,
                        rollout_integrator=c.rollout_integrator, arch=arch,
                        threads=args.threads, median_s_per_step=t, active_at_end=active,
@@ -139,9 +155,10 @@ def main(argv=None):
             print(json.dumps(row), flush=True)
             rows.append(row)
         for n in [int(s) for s in args.drifters.split(",")]:
-            sw = _swarm(wake, n, cfg, ksw.CONTROLLER_NONE)
+            sw = _swarm(wake, n, cfg, ksw.CONTROLLER_NONE, release)
             t, active = time_drift(sw, 200, repeats)
-            row = dict(case="drifters", dim=dim, n_swimmers=n, samples=0, horizon=0,
+            row = dict(case="drifters", dim=dim, wake=source, dtype=args.dtype, n_swimmers=n,
+                       samples=0, horizon=0,
                        integrator=cfg.swimmer.integrator, arch=arch, threads=args.threads,
                        median_s_per_step=t, active_at_end=active, swimmer_steps_per_s=None,
                        rollout_steps_per_s=None, particle_steps_per_s=n / t,

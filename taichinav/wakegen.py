@@ -304,6 +304,77 @@ def work_dir(out: Path) -> Path:
     return out.with_name(out.name + ".work")
 
 
+def _solver(cfg: GenerateConfig):
+    """The (cached) LBM solver of a configuration, its parameters set; and its SolverConfig."""
+    from .kernels.lbm.solver import LBMSolver, SolverConfig
+
+    n = cfg.resolution
+    scfg = SolverConfig(shape=cfg.shape, lattice="D2Q9" if cfg.dim == 2 else "D3Q19",
+                        collision=cfg.collision, x_boundary="inflow", y_boundary="slip",
+                        cylinder=(-cfg.x_min * n, cfg.y_half * n, 0.5 * n),
+                        sponge_start=round((cfg.x_max - cfg.sponge - cfg.x_min) * n),
+                        force_batch=cfg.steps_per_output, absorb=cfg.absorb,
+                        inlet_layer=round(cfg.inlet_layer * n),
+                        lateral_layer=round(cfg.lateral_layer * n))
+    key = ("solver", scfg)
+    if key not in _KERNEL_CACHE:  # compile once per configuration and process
+        _KERNEL_CACHE[key] = LBMSolver(scfg)
+    solver = _KERNEL_CACHE[key]
+    solver.set_params(tau=cfg.tau, u_inlet=cfg.u_lattice,
+                      tau_sponge=max(cfg.tau_sponge, cfg.tau))
+    return solver, scfg
+
+
+def cost(cfg: GenerateConfig) -> dict:
+    """What a run of ``cfg`` costs, from its configuration alone: lattice, steps, updates,
+    memory of the populations and size of the output record."""
+    q = 9 if cfg.dim == 2 else 19
+    steps = (cfg.n_spinup + cfg.n_record - 1) * cfg.steps_per_output
+    out_nodes = int(np.prod([len(a) for a in cfg.output_axes()]))
+    return {"lattice": list(cfg.shape), "cells": cfg.cells, "steps": steps,
+            "updates": steps * cfg.cells,
+            "population_bytes": 2 * q * 4 * cfg.cells,  # two buffers of Q float32 per cell
+            "output_bytes": cfg.n_record * out_nodes * cfg.dim * np.dtype(cfg.dtype).itemsize,
+            "simulated_time": cfg.spinup + cfg.record}
+
+
+def estimate(cfg: GenerateConfig, seconds: float = 5.0) -> dict:
+    """``cost(cfg)`` plus the solver's rate measured here (a few steps after compiling, from
+    the run's own initial state) and the wall time it implies. Writes nothing."""
+    from . import runtime
+
+    runtime.require_init()
+    solver, _ = _solver(cfg)
+    solver.initialize(_initial_velocity(cfg))
+    solver.advance(2)  # compile: one kernel per direction between the two buffers
+    batch = cfg.steps_per_output
+    done, t0 = 0, time.perf_counter()
+    while done < 2 * batch or (time.perf_counter() - t0 < seconds and done < 100 * batch):
+        solver.advance(batch)
+        done += batch
+    wall = time.perf_counter() - t0
+    out = cost(cfg)
+    mlups = done * cfg.cells / wall / 1e6
+    out.update(measured_steps=done, mlups=mlups, arch=runtime.current_arch(),
+               estimated_seconds=out["updates"] / (mlups * 1e6))
+    return out
+
+
+def format_estimate(cfg: GenerateConfig, est: dict) -> str:
+    """The estimate as a few lines for a person."""
+    sec = int(round(est["estimated_seconds"]))
+    h, m = divmod(sec // 60, 60)
+    when = f"{h} h {m:02d} min" if h else (f"{m} min" if m else f"{sec} s")
+    return (f"{cfg.dim}D Re={cfg.reynolds:g} at {cfg.resolution} cells/D: lattice "
+            f"{'x'.join(map(str, est['lattice']))} = {est['cells'] / 1e6:.2f} M cells, "
+            f"{est['steps']:,} steps over {est['simulated_time']:g} D/U, "
+            f"{est['updates'] / 1e9:.1f} G cell updates\n"
+            f"populations {est['population_bytes'] / 2**30:.2f} GiB, output record "
+            f"{est['output_bytes'] / 2**30:.2f} GiB ({cfg.dtype})\n"
+            f"measured {est['mlups']:.1f} MLUPS on {est['arch']} over {est['measured_steps']} "
+            f"steps: about {when} here")
+
+
 # ------------------------------------------------------------------------ run
 class _Run:
     """One generation run; holds the solver, the partial record and the force history."""
@@ -313,7 +384,6 @@ class _Run:
 
         from . import runtime
         from .kernels.lbm.sample import GridSampler
-        from .kernels.lbm.solver import LBMSolver, SolverConfig
 
         runtime.require_init()
         self.arch = runtime.current_arch()
@@ -324,20 +394,7 @@ class _Run:
         self.ckpt = self.wdir / "checkpoint.npz"
         n = cfg.resolution
         shape = cfg.shape
-        cx, cy = -cfg.x_min * n, cfg.y_half * n
-        sponge_start = round((cfg.x_max - cfg.sponge - cfg.x_min) * n)
-        scfg = SolverConfig(shape=shape, lattice="D2Q9" if cfg.dim == 2 else "D3Q19",
-                            collision=cfg.collision, x_boundary="inflow", y_boundary="slip",
-                            cylinder=(cx, cy, 0.5 * n), sponge_start=sponge_start,
-                            force_batch=cfg.steps_per_output, absorb=cfg.absorb,
-                            inlet_layer=round(cfg.inlet_layer * n),
-                            lateral_layer=round(cfg.lateral_layer * n))
-        key = ("solver", scfg)
-        if key not in _KERNEL_CACHE:  # compile once per configuration and process
-            _KERNEL_CACHE[key] = LBMSolver(scfg)
-        self.solver = _KERNEL_CACHE[key]
-        self.solver.set_params(tau=cfg.tau, u_inlet=cfg.u_lattice,
-                               tau_sponge=max(cfg.tau_sponge, cfg.tau))
+        self.solver, scfg = _solver(cfg)
         axes = cfg.output_axes()
         self.axes = axes
         origin = [(axes[0][0] - cfg.x_min) * n, (axes[1][0] + cfg.y_half) * n]
@@ -659,6 +716,9 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint-every", type=float, default=180.0,
                    help="seconds between checkpoints (180)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--estimate", action="store_true",
+                   help="print what the run would cost (lattice, memory, file size, and the "
+                   "wall time from a few steps timed here), write nothing and exit")
 
 
 def config_from_args(args) -> GenerateConfig:
@@ -685,6 +745,12 @@ def run_generate(args) -> int:
         print(f"{out} is already complete; nothing to resume")
         return 0
     arch = runtime.init(arch=args.arch, threads=args.threads)
+    if getattr(args, "estimate", False):
+        est = estimate(cfg)
+        print(format_estimate(cfg, est))
+        print(json.dumps({k: (round(v, 3) if isinstance(v, float) else v)
+                          for k, v in est.items()}))
+        return 0
     print(f"generating {out}: {cfg.dim}D Re={cfg.reynolds:g}, {cfg.resolution} cells/D, "
           f"lattice {'x'.join(map(str, cfg.shape))} = {cfg.cells / 1e6:.2f} M cells, tau "
           f"{cfg.tau:.4f}, u_lattice {cfg.u_lattice:.4f}, {cfg.steps_per_output} steps per "

@@ -110,3 +110,33 @@ def test_running_strouhal_from_zero_crossings():
     assert wakegen.running_strouhal(t, 0.5 * np.sin(2 * np.pi * 0.2 * t)) == pytest.approx(
         0.2, rel=1e-3)
     assert np.isnan(wakegen.running_strouhal(t, np.zeros_like(t)))
+
+
+def test_cost_of_the_default_3d_run_follows_from_its_configuration():
+    cfg = wakegen.default_config(3, 300.0)
+    c = wakegen.cost(cfg)
+    n = cfg.resolution
+    assert c["lattice"] == [23 * n + 1, 20 * n + 1, 4 * n]
+    # simulated time / lattice time step, and every cell updated every step
+    assert c["steps"] == pytest.approx((cfg.spinup + cfg.record) / cfg.dt, rel=1e-3)
+    assert c["updates"] == c["steps"] * c["cells"]
+    assert c["population_bytes"] == 2 * 19 * 4 * c["cells"]
+    # float16 record over the 141 x 81 x 40 navigation grid, 3 components
+    assert c["output_bytes"] == cfg.n_record * 141 * 81 * 40 * 3 * 2
+
+
+def test_estimate_times_the_solver_and_writes_nothing(tmp_path, capsys):
+    cfg = _tiny()
+    est = wakegen.estimate(cfg, seconds=0.2)
+    assert est["measured_steps"] >= 2 * cfg.steps_per_output and est["mlups"] > 0
+    assert est["estimated_seconds"] == pytest.approx(est["updates"] / (est["mlups"] * 1e6))
+    assert "MLUPS" in wakegen.format_estimate(cfg, est)
+    p = argparse.ArgumentParser()
+    wakegen.add_generate_arguments(p)
+    out = tmp_path / "w.h5"
+    args = p.parse_args(["--dim", "2", "--re", "60", "--resolution", "6", "--domain", "-3",
+                         "14", "5", "--region", "-2", "8", "-4", "4", "--spinup", "1",
+                         "--record", "1", "--out-spacing", "0.25", "--out", str(out), "--estimate"])
+    assert wakegen.run_generate(args) == 0
+    assert "cell updates" in capsys.readouterr().out
+    assert list(tmp_path.iterdir()) == []
