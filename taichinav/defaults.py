@@ -1,6 +1,6 @@
 """The built-in default wake of the main job: the project's own LBM cylinder wake.
 
-Generated on first use (about four minutes in 2D on a 2-core CPU) and cached under
+Generated on first use (4 to 5 minutes in 2D on a 2-core CPU) and cached under
 data/wakes/ (or $TAICHINAV_DATA/wakes/), so later runs start at once.
 """
 
