@@ -25,7 +25,8 @@ CONTROLLER_EXTERNAL = 2  # nominal sequence supplied by another optimiser (gradi
 class Swarm:
     """Device state of n swimmers navigating one GridField.
 
-    Compile-time: dim, n, horizon, samples, dt, integrators, controller, trajectory cadence.
+    Compile-time: dim, n, horizon, samples, dt, integrators, controller, the planner's flow
+    model (forecast), trajectory cadence.
     Runtime (fields, set by :meth:`set_params`): Q and R diagonals, bounds eta, noise std,
     temperature, success radius, rollout penalty.
 
@@ -42,7 +43,7 @@ class Swarm:
 
     def __init__(self, field, n, horizon=10, samples=256, dt=0.05, integrator="rk4",
                  rollout_integrator="rk4", controller=CONTROLLER_MPPI, save_every=10,
-                 n_saved=2):
+                 n_saved=2, forecast="exact"):
         self.field = field
         self.dim = field.dim
         self.n = int(n)
@@ -52,6 +53,7 @@ class Swarm:
         self.plant_method = integrate.NAMES[integrator]
         self.rollout_method = integrate.NAMES[rollout_integrator]
         self.controller = int(controller)
+        self.forecast = integrate.FORECASTS[forecast]  # the planner's model of the flow
         self.save_every = int(save_every)
         self.n_saved = int(n_saved)
         d = self.dim

@@ -164,3 +164,22 @@ def compare_reach(map_2d: np.ndarray, map_3d: np.ndarray) -> dict:
         d = map_3d[both] - map_2d[both]
         out.update(faster_3d=float((d < 0).mean()), median_delta=float(np.median(d)))
     return out
+
+
+def compare_to_reference(ref: Results, other: Results) -> dict:
+    """The same scenarios under a reference and another setting, row by row: how many reach
+    in each, how many only in one, and N_T / energy where both reach (other minus ref)."""
+    if ref.n != other.n or not np.allclose(ref.start, other.start):
+        raise ValueError("compare_to_reference needs the same scenarios in both results")
+    a, b = ref.status == REACHED, other.status == REACHED
+    both = a & b
+    out = {"reached_ref": int(a.sum()), "reached": int(b.sum()),
+           "only_ref": int((a & ~b).sum()), "only_other": int((b & ~a).sum()),
+           "both": int(both.sum())}
+    if both.any():
+        d_nt = other.nav_time[both] - ref.nav_time[both]
+        out.update(median_delta_nav_time=float(np.median(d_nt)),
+                   median_nav_time_ratio=float(np.median(other.nav_time[both])
+                                               / np.median(ref.nav_time[both])),
+                   median_delta_energy=float(np.median(other.energy[both] - ref.energy[both])))
+    return out

@@ -81,9 +81,15 @@ class ControllerConfig:
     rollout_integrator: str = "euler"
     penalty: float = 1000.0  # cost per remaining horizon step of a rollout that leaves/hits
     iterations: int = 30  # gradient MPC: projected-gradient iterations per control step
+    # what the planner knows of the flow over its horizon: "exact" (the wake as it will be,
+    # the paper's assumption), "frozen" (the flow of the current instant held over the
+    # horizon: it senses the flow but cannot forecast it), "still" (no flow: it plans its own
+    # motion only, knowing where the body and the field's edges are)
+    forecast: str = "exact"
 
     def validate(self):
         _choice("controller.kind", self.kind, ("mppi", "gradient", "none"))
+        _choice("controller.forecast", self.forecast, ("exact", "frozen", "still"))
         if int(self.iterations) < 1:
             raise ConfigError("controller.iterations must be at least 1")
         _choice("controller.rollout_integrator", self.rollout_integrator,
@@ -165,7 +171,8 @@ class StudyConfig:
     kind: crossing (2D against 3D: N_T distributions, delta-N_T classes), case (one
     start/target pair in both wakes), horizon (T_H sweep), bounds (eta_1 x eta_2 sweep),
     spanwise_bound (eta_3 on the case study), controllers (MPPI against gradient MPC),
-    reach (reachability maps), rollout (rollout-integrator check).
+    reach (reachability maps), forecast (what the planner's knowledge of the flow is worth:
+    exact, frozen and still-water models on the wake crossing).
     """
 
     kind: str = "crossing"
@@ -177,11 +184,15 @@ class StudyConfig:
     case_start: tuple = (4.34, -2.65, 1.0)
     case_target: tuple = (3.36, 0.29, 1.0)
     controllers: tuple = ("mppi", "gradient")
+    forecasts: tuple = ("exact", "frozen", "still")
     snapshots: tuple = (5.0, 10.0, 17.5, 25.0)
 
     def validate(self):
         _choice("study.kind", self.kind, ("crossing", "case", "horizon", "bounds",
-                                          "spanwise_bound", "controllers", "reach"))
+                                          "spanwise_bound", "controllers", "reach",
+                                          "forecast"))
+        for f in self.forecasts:
+            _choice("study.forecasts", f, ("exact", "frozen", "still"))
         for d in self.dims:
             _choice("study.dims", d, (2, 3))
         if any(int(h) < 1 for h in self.horizons):

@@ -147,7 +147,8 @@ class Navigator:
         self.swarm = ksw.Swarm(self.field, self.batch, horizon=c.horizon, samples=c.samples,
                                dt=cfg.swimmer.dt, integrator=cfg.swimmer.integrator,
                                rollout_integrator=c.rollout_integrator, controller=kind,
-                               save_every=cfg.swimmer.save_every, n_saved=_n_saved(cfg))
+                               save_every=cfg.swimmer.save_every, n_saved=_n_saved(cfg),
+                               forecast=c.forecast)
         d = self.dim
         bounds = np.asarray(c.bounds[:d], np.float64)
         self.swarm.set_params(c.q[:d], c.r[:d], bounds, c.noise_scale * bounds, c.temperature,

@@ -309,5 +309,44 @@ def controller_comparison(res_a: Results, res_b: Results, path, names=("MPPI", "
     return _save(fig, path)
 
 
+def forecast_comparison(runs: dict, path, reference: str = "exact") -> Path:
+    """Success and N_T of the same scenarios under each flow model of the planner.
+
+    runs: {dim: {forecast: Results}}. Left: success fraction per model, one bar per wake.
+    Right: N_T of each scenario under a model against the reference model (not reached: on
+    the top edge)."""
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
+    names = list(next(iter(runs.values())).keys())
+    w = 0.8 / max(len(runs), 1)
+    for j, (d, by_model) in enumerate(sorted(runs.items())):
+        succ = [float(np.mean(by_model[m].status == 1)) for m in names]
+        xs = np.arange(len(names)) + (j - (len(runs) - 1) / 2) * w
+        bars = a1.bar(xs, succ, width=w, color=COLORS.get(d), label=f"{d}D wake")
+        for b_, v in zip(bars, succ):
+            a1.annotate(f"{100 * v:.0f}%", (b_.get_x() + b_.get_width() / 2, v),
+                        xytext=(0, 2), textcoords="offset points", ha="center", fontsize=8)
+    a1.set_xticks(np.arange(len(names)), names)
+    a1.set_xlabel("planner's flow model over the horizon")
+    a1.set_ylabel("success fraction")
+    a1.set_ylim(0, 1.05)
+    a1.legend(fontsize=8)
+    markers = ["o", "s", "^", "v", "D"]
+    allnt = np.concatenate([r.nav_time for bm in runs.values() for r in bm.values()])
+    big = np.nanmax(np.where(np.isfinite(allnt), allnt, np.nan), initial=1.0) * 1.08
+    for d, by_model in sorted(runs.items()):
+        ref = np.where(np.isfinite(by_model[reference].nav_time),
+                       by_model[reference].nav_time, big)
+        for k, m in enumerate(x for x in names if x != reference):
+            nt = np.where(np.isfinite(by_model[m].nav_time), by_model[m].nav_time, big)
+            a2.scatter(ref, nt, s=9, alpha=0.6, color=COLORS.get(d),
+                       marker=markers[k % len(markers)], label=f"{m}, {d}D")
+    a2.plot([0, big], [0, big], "k--", lw=0.8)
+    a2.set_xlabel(f"N_T with the {reference} model (D/U; right edge: not reached)")
+    a2.set_ylabel("N_T with the other model (D/U; top edge: not reached)")
+    a2.legend(fontsize=8)
+    return _save(fig, path)
+
+
 __all__ = ["CLASSES", "nav_time_distribution", "class_trajectories", "case_study", "sweep",
-           "bounds_map", "spanwise_bound", "reach_maps", "reach_phases", "controller_comparison"]
+           "bounds_map", "spanwise_bound", "reach_maps", "reach_phases", "controller_comparison",
+           "forecast_comparison"]

@@ -184,6 +184,20 @@ class Study:
         self.figures.append(plots.controller_comparison(
             a, b, self.out / "controllers.png", names=tuple(self.cfg.study.controllers[:2])))
 
+    def forecast(self):
+        """What the planner's knowledge of the flow is worth: the wake crossing with the exact
+        forecast (the paper's assumption), the current flow frozen over the horizon, and a
+        still-water model, on the same scenarios, in each wake."""
+        models = list(self.cfg.study.forecasts)
+        runs = {d: {m: self.run(f"forecast_{m}_{d}d", self.config(d, controller={
+            "forecast": m})) for m in models} for d in self.dims}
+        ref = "exact" if "exact" in models else models[0]
+        self.summary["forecast"] = {
+            d: {m: analysis.compare_to_reference(by[ref], by[m]) for m in models if m != ref}
+            for d, by in runs.items()}
+        self.figures.append(plots.forecast_comparison(runs, self.out / "forecast.png",
+                                                      reference=ref))
+
     def reach(self):
         """Reachability maps: N_T from every start on a grid (or to every target)."""
         sc = self.cfg.scenarios

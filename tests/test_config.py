@@ -24,6 +24,8 @@ def test_toml_round_trip():
     ("[controler]\n", "unknown section [controler]"),
     ("[controller]\nhorizon = 1.5\n", "controller.horizon must be an integer"),
     ("[controller]\nkind = 'pid'\n", "controller.kind = 'pid'"),
+    ("[controller]\nforecast = 'oracle'\n", "controller.forecast = 'oracle' is not one of"),
+    ("[study]\nforecasts = ['exact', 'perfect']\n", "study.forecasts = 'perfect'"),
     ("[controller]\nbounds = [1, 2]\n", "needs 3 values"),
     ("[swimmer]\ndt = -1\n", "swimmer.dt must be positive"),
     ("[wake]\nsource = 'file'\n", "wake.path must name"),

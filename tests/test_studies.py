@@ -107,3 +107,38 @@ def test_reach_and_horizon_studies(tmp_path, small_wakes):
                   progress=False, dims=[2])
     tab = h["horizon"]["2D"]
     assert len(tab["success"]) == 2 and tab["T_H/T_p"][1] == pytest.approx(10 * 0.05 * 0.212)
+
+
+def test_compare_to_reference_on_constructed_results():
+    from taichinav.results import Results
+
+    def res(status, nt, energy):
+        n = len(status)
+        return Results(start=np.zeros((n, 2)), target=np.ones((n, 2)), release_time=np.zeros(n),
+                       group=np.zeros(n, np.int32), pair=np.arange(n), time=np.zeros(1),
+                       status=np.asarray(status, np.uint8),
+                       nav_time=np.asarray(nt, float), energy=np.asarray(energy, float),
+                       path_length=np.ones(n))
+
+    inf = np.inf
+    ref = res([1, 1, 1, 2], [4.0, 6.0, 8.0, inf], [1.0, 1.0, 1.0, 2.0])
+    other = res([1, 2, 1, 1], [5.0, inf, 10.0, 9.0], [2.0, 3.0, 1.5, 1.0])
+    c = analysis.compare_to_reference(ref, other)
+    assert (c["reached_ref"], c["reached"], c["only_ref"], c["only_other"], c["both"]) == \
+        (3, 3, 1, 1, 2)
+    # where both reach: +1 and +2 D/U, medians 7.5 against 6
+    assert c["median_delta_nav_time"] == 1.5 and c["median_nav_time_ratio"] == 7.5 / 6.0
+    assert c["median_delta_energy"] == pytest.approx(0.5 * (1.0 + 0.5))
+    with pytest.raises(ValueError, match="same scenarios"):
+        analysis.compare_to_reference(ref, res([1], [1.0], [1.0]))
+
+
+def test_forecast_study(tmp_path, small_wakes):
+    s = run_study(study_cfg(small_wakes, "forecast", forecasts=["exact", "still"]), tmp_path,
+                  progress=False, dims=[2])
+    assert set(s["runs"]) == {"forecast_exact_2d", "forecast_still_2d"}
+    c = s["forecast"][2]["still"]
+    n = s["runs"]["forecast_exact_2d"]["swimmers"]
+    assert c["reached_ref"] == s["runs"]["forecast_exact_2d"]["reached"]
+    assert c["only_ref"] + c["both"] == c["reached_ref"] and c["both"] <= n
+    assert (tmp_path / "forecast" / "forecast.png").read_bytes()[:4] == b"\x89PNG"
