@@ -185,6 +185,7 @@ class StudyConfig:
     case_target: tuple = (3.36, 0.29, 1.0)
     controllers: tuple = ("mppi", "gradient")
     forecasts: tuple = ("exact", "frozen", "still")
+    forecast_horizons: tuple = ()  # forecast study: horizons (steps) to repeat it at
     snapshots: tuple = (5.0, 10.0, 17.5, 25.0)
 
     def validate(self):
@@ -195,7 +196,7 @@ class StudyConfig:
             _choice("study.forecasts", f, ("exact", "frozen", "still"))
         for d in self.dims:
             _choice("study.dims", d, (2, 3))
-        if any(int(h) < 1 for h in self.horizons):
+        if any(int(h) < 1 for h in (*self.horizons, *self.forecast_horizons)):
             raise ConfigError("study.horizons must be positive step counts")
 
 

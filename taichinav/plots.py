@@ -160,10 +160,14 @@ def sweep(xs, series: dict, path, xlabel: str, claim: float | None = None,
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
     for name, values in series.items():
         x, succ, med = values if len(values) == 3 else (xs, *values)
-        # the wakes keep their colours from figure to figure
-        color = {"2D": COLORS[2], "3D": COLORS[3]}.get(name)
-        a1.plot(x, succ, "o-", label=name, color=color)
-        a2.plot(x, med, "o-", label=name, color=color)
+        # the wakes keep their colours from figure to figure ("2D", or "<variant>, 2D")
+        color = {"2D": COLORS[2], "3D": COLORS[3]}.get(name.split(", ")[-1])
+        style = "o-"
+        if ", " in name:  # variants of one wake: one line style each, in order
+            k = [n for n in series if n.endswith(name.split(", ")[-1])].index(name)
+            style = ["o-", "s--", "^:", "v-."][k % 4]
+        a1.plot(x, succ, style, label=name, color=color)
+        a2.plot(x, med, style, label=name, color=color)
     a1.set_ylabel("success fraction")
     a1.set_ylim(-0.02, 1.02)
     a2.set_ylabel("median N_T of reached (D/U)")
@@ -338,8 +342,11 @@ def forecast_comparison(runs: dict, path, reference: str = "exact") -> Path:
                        by_model[reference].nav_time, big)
         for k, m in enumerate(x for x in names if x != reference):
             nt = np.where(np.isfinite(by_model[m].nav_time), by_model[m].nav_time, big)
-            a2.scatter(ref, nt, s=9, alpha=0.6, color=COLORS.get(d),
-                       marker=markers[k % len(markers)], label=f"{m}, {d}D")
+            # one colour per wake; models by marker, the second and later ones hollow
+            c = COLORS.get(d)
+            a2.scatter(ref, nt, s=12, alpha=0.7, marker=markers[k % len(markers)],
+                       facecolors=c if k == 0 else "none", edgecolors=c, linewidths=0.8,
+                       label=f"{m}, {d}D")
     a2.plot([0, big], [0, big], "k--", lw=0.8)
     a2.set_xlabel(f"N_T with the {reference} model (D/U; right edge: not reached)")
     a2.set_ylabel("N_T with the other model (D/U; top edge: not reached)")

@@ -197,6 +197,30 @@ class Study:
             for d, by in runs.items()}
         self.figures.append(plots.forecast_comparison(runs, self.out / "forecast.png",
                                                       reference=ref))
+        # a forecast matters more the further the planner looks ahead: repeat at more horizons
+        base = int(self.cfg.controller.horizon)
+        hs = sorted({base, *(int(h) for h in self.cfg.study.forecast_horizons)})
+        if len(hs) == 1:
+            return
+        series, table = {}, {}
+        for d in self.dims:
+            tp = self.period(d)
+            for m in models:
+                succ, med = [], []
+                for h in hs:
+                    r = runs[d][m] if h == base else self.run(
+                        f"forecast_{m}_{d}d_H{h}", self.config(d, controller={
+                            "forecast": m, "horizon": h}))
+                    st = analysis.group_stats(r)
+                    succ.append(st["success"])
+                    med.append(st.get("nav_time_median", np.nan))
+                x = np.asarray(hs) * self.cfg.swimmer.dt / tp
+                series[f"{m}, {d}D"] = (x, succ, med)
+                table.setdefault(f"{d}D", {"T_H/T_p": x.tolist()})[m] = {
+                    "success": succ, "median_nt": med}
+        self.summary["forecast_by_horizon"] = table
+        self.figures.append(plots.sweep(None, series, self.out / "forecast_horizon.png",
+                                        "T_H / T_p"))
 
     def reach(self):
         """Reachability maps: N_T from every start on a grid (or to every target)."""

@@ -134,9 +134,14 @@ def test_compare_to_reference_on_constructed_results():
 
 
 def test_forecast_study(tmp_path, small_wakes):
-    s = run_study(study_cfg(small_wakes, "forecast", forecasts=["exact", "still"]), tmp_path,
-                  progress=False, dims=[2])
-    assert set(s["runs"]) == {"forecast_exact_2d", "forecast_still_2d"}
+    s = run_study(study_cfg(small_wakes, "forecast", forecasts=["exact", "still"],
+                            forecast_horizons=[3]), tmp_path, progress=False, dims=[2])
+    assert set(s["runs"]) == {"forecast_exact_2d", "forecast_still_2d",
+                              "forecast_exact_2d_H3", "forecast_still_2d_H3"}
+    tab = s["forecast_by_horizon"]["2D"]
+    assert tab["T_H/T_p"] == pytest.approx([3 * 0.05 * 0.212, 10 * 0.05 * 0.212])
+    assert tab["exact"]["success"][1] == s["runs"]["forecast_exact_2d"]["success"]
+    assert (tmp_path / "forecast" / "forecast_horizon.png").exists()
     c = s["forecast"][2]["still"]
     n = s["runs"]["forecast_exact_2d"]["swimmers"]
     assert c["reached_ref"] == s["runs"]["forecast_exact_2d"]["reached"]
