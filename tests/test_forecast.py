@@ -16,9 +16,9 @@ CURRENT = (0.5, 0.0)
 START, TARGET = [0.0, 0.0], [0.0, 2.0]
 
 
-def _run(forecast, wake, **swimmer):
-    cfg = paper_config(swimmer={"max_time": 14.0, "save_every": 5, **swimmer},
-                       controller={"forecast": forecast, "r": (0.1, 1.0, 0.1)})
+def _run(forecast, wake, kind="mppi"):
+    cfg = paper_config(swimmer={"max_time": 14.0, "save_every": 5},
+                       controller={"forecast": forecast, "r": (0.1, 1.0, 0.1), "kind": kind})
     nav = Navigator(cfg, wake, batch_size=2)
     return nav.run_batch(np.arange(2), scenarios([START, [1.0, -1.0]], [TARGET, [1.0, 1.0]]))
 
@@ -36,12 +36,14 @@ def test_frozen_forecast_is_exact_in_a_steady_flow(current):
     np.testing.assert_array_equal(exact["nav_time"], frozen["nav_time"])
 
 
+def drift(out):
+    """Furthest downstream of the start, D."""
+    return np.nanmax(out["trajectory"][:, :, 0] - out["trajectory"][:, :1, 0], axis=1)
+
+
 def test_a_still_water_planner_is_carried_downstream_and_arrives_later(current):
     exact, still = _run("exact", current), _run("still", current)
     assert np.all(exact["status"] == ksw.REACHED) and np.all(still["status"] == ksw.REACHED)
-
-    def drift(out):  # furthest downstream of the start, D
-        return np.nanmax(out["trajectory"][:, :, 0] - out["trajectory"][:, :1, 0], axis=1)
 
     # the exact planner holds its line against the current (u_x = -0.5 is inside the bound
     # 0.9); the still-water planner answers the current only once it has been carried off
@@ -50,6 +52,14 @@ def test_a_still_water_planner_is_carried_downstream_and_arrives_later(current):
     assert np.all(still["nav_time"] > exact["nav_time"])
     # and the exact planner is within a few steps of the bang-bang time (2 - 1/3) / 0.2
     assert np.all(exact["nav_time"] <= (2 - 1 / 3) / 0.2 + 0.5), exact["nav_time"]
+
+
+def test_gradient_mpc_plans_in_still_water_too(current):
+    # the same crossing with the paper's own controller: the still-water plan drifts off the
+    # line the exact MPPI planner holds (< 0.12 D, above), and still arrives
+    out = _run("still", current, kind="gradient")
+    assert np.all(out["status"] == ksw.REACHED)
+    assert np.all(drift(out) > 0.15), drift(out)
 
 
 def test_frozen_forecast_differs_in_an_unsteady_wake():
