@@ -5,7 +5,6 @@ Prints one JSON object per case and writes them all to bench/results/swarm.json.
     python bench/swarm.py [--arch cpu] [--quick] [--rollout-integrator rk4]
     python bench/swarm.py --wake data/wakes/cylinder3d_re300.h5 --dtype float32
 
-
 Cases: 2D and 3D gridded fields (the analytic Karman street on the default navigation grid,
 0.05 D in 2D and 0.1 D in 3D), N = 1,000 and 10,000 swimmers, K = 256 samples, H = 10;
 passive RK4 drifters, N = 10^4 and 10^5, 200 steps. With --wake, the same cases run in that

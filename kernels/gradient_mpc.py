@@ -43,10 +43,8 @@ class GradientMPC:
         alive = 1.0
         for h in range(self.horizon):
             u = ctrl[i, h]
-            p_new, flag = integrate.model_step(sw.field, p, t, u, sw.dt, sw.rollout_method,
-                                               sw.forecast)
-            if ti.static(sw.forecast == integrate.EXACT):
-                t += sw.dt  # a frozen forecast holds the current instant
+            p_new, flag, t = integrate.model_step(sw.field, p, t, u, sw.dt,
+                                                  sw.rollout_method, sw.forecast)
             bad = 0
             if flag != 0 or sw.field.in_body(p_new) != 0:
                 bad = 1

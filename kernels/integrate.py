@@ -24,10 +24,14 @@ def step(field: ti.template(), p, t: ti.f32, u, dt: ti.f32, method: ti.template(
 @ti.func
 def model_step(field: ti.template(), p, t: ti.f32, u, dt: ti.f32, method: ti.template(),
                forecast: ti.template()):
-    """One rollout step in the planner's model of the flow (forecast: EXACT, FROZEN, STILL).
-    FROZEN samples every stage at t, the caller holding t at the current instant."""
+    """One rollout step in the planner's model of the flow (forecast: EXACT, FROZEN, STILL);
+    returns (new position, out-of-field flag, the model's time after the step). FROZEN
+    samples every stage at t and keeps t: the model holds the current instant."""
     p_new = p
     flag = 0
+    t_next = t
+    if ti.static(forecast == EXACT):
+        t_next = t + dt
     if ti.static(forecast == STILL):
         p_new = field.wrap(p + dt * u)
         base, frac, f_space = field.cell(p_new)  # only the flag: no flow is sampled
@@ -36,7 +40,7 @@ def model_step(field: ti.template(), p, t: ti.f32, u, dt: ti.f32, method: ti.tem
         p_new, flag = _step(field, p, t, u, dt, method, True)
     else:
         p_new, flag = _step(field, p, t, u, dt, method, False)
-    return p_new, flag
+    return p_new, flag, t_next
 
 
 @ti.func

@@ -63,10 +63,8 @@ def rollout_cost(sw: ti.template(), i: ti.i32, k: ti.i32, step: ti.i32, seed: ti
     s = 0.0
     for h in range(sw.horizon):
         u = clip(perturbed(sw, i, k, h, kk, held), eta)
-        p, flag = integrate.model_step(sw.field, p, t, u, sw.dt, sw.rollout_method,
-                                       sw.forecast)
-        if ti.static(sw.forecast == integrate.EXACT):
-            t += sw.dt  # a frozen forecast holds the current instant
+        p, flag, t = integrate.model_step(sw.field, p, t, u, sw.dt, sw.rollout_method,
+                                          sw.forecast)
         if flag != 0 or sw.field.in_body(p) != 0:
             # leaving the field or hitting the body ends the plan: charge every remaining step
             s += sw.penalty[None] * (sw.horizon - h)

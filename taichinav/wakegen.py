@@ -745,7 +745,7 @@ def run_generate(args) -> int:
         print(f"{out} is already complete; nothing to resume")
         return 0
     arch = runtime.init(arch=args.arch, threads=args.threads)
-    if getattr(args, "estimate", False):
+    if args.estimate:
         est = estimate(cfg)
         print(format_estimate(cfg, est))
         print(json.dumps({k: (round(v, 3) if isinstance(v, float) else v)
