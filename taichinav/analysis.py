@@ -155,14 +155,17 @@ def compare_reach(map_2d: np.ndarray, map_3d: np.ndarray) -> dict:
     """The 3D-minus-2D comparison of two reachability maps of one grid and phase.
 
     Returns fractions of grid nodes reachable only in 3D / only in 2D / in both, and where both
-    reach: the fraction at which 3D is faster and the median of N_T(3D) - N_T(2D) (D/U)."""
+    reach: the fraction at which 3D is faster and the median of N_T(3D) - N_T(2D) (D/U).
+
+    The sign is the issue's "3D-minus-2D difference" map (negative: 3D faster), the opposite of
+    the crossing study's delta N_T = N_T(2D) - N_T(3D); the key names it to keep them apart."""
     a, b = np.isfinite(map_2d), np.isfinite(map_3d)
     both = a & b
     out = {"only_3d": float((b & ~a).mean()), "only_2d": float((a & ~b).mean()),
            "both": float(both.mean())}
     if both.any():
         d = map_3d[both] - map_2d[both]
-        out.update(faster_3d=float((d < 0).mean()), median_delta=float(np.median(d)))
+        out.update(faster_3d=float((d < 0).mean()), median_nt_3d_minus_2d=float(np.median(d)))
     return out
 
 

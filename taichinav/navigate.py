@@ -7,44 +7,23 @@ count, or whether the run was resumed.
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__
 from . import scenarios as scen
 from .config import ExperimentConfig
 from .field import time_window, to_device
+from .paths import data_dir
+from .provenance import code_version
 from .results import Results, read_results, write_results
 from .wakefile import Wake, file_sha256, read_wake, write_wake
 
 
 class RunError(RuntimeError):
     """A run cannot proceed (one sentence: what and why)."""
-
-
-def data_dir() -> Path:
-    from .paths import data_dir as _data_dir
-
-    return _data_dir()
-
-
-def code_version() -> str:
-    """taichinav version plus the git commit of the source tree, when there is one."""
-    here = Path(__file__).resolve().parent
-    try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here,
-                             capture_output=True, text=True, timeout=5)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=here, capture_output=True, text=True, timeout=5)
-        if rev.returncode == 0:
-            return f"{__version__}+g{rev.stdout.strip()}" + ("-dirty" if dirty.stdout else "")
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return __version__
 
 
 def resolve_wake(cfg: ExperimentConfig, progress: bool = True) -> Path:
@@ -103,7 +82,9 @@ def new_results(cfg: ExperimentConfig, sc: scen.Scenarios, wake_path: Path, wake
 # One process often runs many configs on one wake (a study's sweep): keep the wake, its hash
 # and its device field, so a multi-GB 3D wake is read, hashed and uploaded once, not per run
 # (Taichi fields are never freed before ti.reset).
+# Two entries: a study alternating between its 2D and its 3D wake keeps both.
 _WAKE_CACHE: dict = {}
+_WAKE_CACHE_SIZE = 2
 
 
 def load_wake_cached(path: Path) -> tuple[Wake, str]:
@@ -114,7 +95,9 @@ def load_wake_cached(path: Path) -> tuple[Wake, str]:
     if hit is None or hit["stamp"] != (st.st_mtime_ns, st.st_size):
         hit = {"stamp": (st.st_mtime_ns, st.st_size), "wake": read_wake(path),
                "sha": file_sha256(path), "fields": {}}
-        _WAKE_CACHE.clear()  # one wake at a time keeps memory bounded
+        _WAKE_CACHE.pop(key, None)
+        while len(_WAKE_CACHE) >= _WAKE_CACHE_SIZE:  # bounded memory: drop the oldest wake
+            _WAKE_CACHE.pop(next(iter(_WAKE_CACHE)))
         _WAKE_CACHE[key] = hit
     return hit["wake"], hit["sha"]
 
@@ -245,14 +228,19 @@ def active_steps(outcome: dict, cfg: ExperimentConfig) -> int:
     return int(np.sum(steps))
 
 
-def check_time_window(wake: Wake, sc: scen.Scenarios, max_time: float, name: str) -> None:
+def check_time_window(wake: Wake, sc: scen.Scenarios, cfg: ExperimentConfig, name: str) -> None:
+    """Refuse scenarios that would sample the wake outside its record: the last swimmer's
+    release + max_time, plus the horizon that an exact forecast looks ahead from there (a
+    rollout past the record would be charged the out-of-field penalty, biasing late plans)."""
     lo, hi = time_window(wake)
     first = float(np.min(sc.release_time))
-    last = float(np.max(sc.release_time)) + max_time
+    ahead = cfg.controller.horizon * cfg.swimmer.dt if cfg.controller.forecast == "exact" else 0
+    last = float(np.max(sc.release_time)) + cfg.swimmer.max_time + ahead
     if first < lo - 1e-9 or last > hi + 1e-6:
         raise RunError(f"wake {name} records t in [{lo:.3f}, {hi:.3f}] D/U but the scenarios "
-                       f"need [{first:.3f}, {last:.3f}] (release times + swimmer.max_time); "
-                       "shorten swimmer.max_time or use a longer wake")
+                       f"need [{first:.3f}, {last:.3f}] (release times + swimmer.max_time"
+                       + (" + the planning horizon" if ahead else "") + "); shorten "
+                       "swimmer.max_time or use a longer wake")
 
 
 def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
@@ -277,7 +265,7 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
         raise RunError(f"wake {wake_path} is {wake.dim}D but the config asks for "
                        f"{cfg.wake.dim}D")
     sc = scen.build(cfg.scenarios, wake)
-    check_time_window(wake, sc, cfg.swimmer.max_time, str(wake_path))
+    check_time_window(wake, sc, cfg, str(wake_path))
     if resume and out.exists():
         res = read_results(out)
         if res.attrs.get("config") != cfg.to_toml():
@@ -286,6 +274,11 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
         if res.attrs.get("wake_sha256") != wake_sha:
             raise RunError(f"{out} was made with a different wake than {wake_path}; cannot "
                            "resume")
+        made_by = f"{code_version()} on {arch_used}"
+        if made_by != f"{res.attrs.get('taichinav_version')} on {res.attrs.get('arch')}":
+            # same config and wake, other code or device: finish it, but say so in the file
+            res.attrs["resumed_with"] = ", ".join(
+                v for v in (res.attrs.get("resumed_with"), made_by) if v)
     else:
         res = new_results(cfg, sc, wake_path, wake, arch_used, wake_sha)
         write_results(out, res)

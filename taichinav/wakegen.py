@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from .paths import data_dir
+from .provenance import code_version
 from .wakediag import NEAR_WAKE, force_diagnostics, spanwise_wavelength
 from .wakefile import Wake, WakeWriter
 
@@ -208,17 +209,9 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
 
 
 # ------------------------------------------------------------------- cache paths
-def data_root() -> Path:
-    """Folder for generated data: $TAICHINAV_DATA, else <repo>/data (ignored by git)."""
-    env = os.environ.get("TAICHINAV_DATA")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parent.parent / "data"
-
-
 def default_wake_path(dim: int, re: float) -> Path:
     """Cache path of the default wake, e.g. data/wakes/cylinder2d_re300.h5."""
-    return data_root() / "wakes" / f"cylinder{int(dim)}d_re{float(re):g}.h5"
+    return data_dir() / "wakes" / f"cylinder{int(dim)}d_re{float(re):g}.h5"
 
 
 def ensure_default_wake(dim: int = 2, re: float = 300.0, progress: bool = True) -> Path:
@@ -280,7 +273,7 @@ def _initial_velocity(cfg: GenerateConfig) -> np.ndarray:
 
 def _source_text(cfg: GenerateConfig, arch: str) -> str:
     lat = "D2Q9" if cfg.dim == 2 else "D3Q19"
-    return (f"taichinav {__version__} lattice-Boltzmann {lat}, collision {cfg.collision}, "
+    return (f"taichinav {code_version()} lattice-Boltzmann {lat}, collision {cfg.collision}, "
             f"{cfg.resolution} cells/D, u_lattice {cfg.u_lattice:.5f} (Ma "
             f"{cfg.u_lattice / CS:.3f}), tau {cfg.tau:.5f}, Bouzidi cylinder, equilibrium "
             f"inlet, extrapolated outlet with {cfg.sponge:g} D sponge, absorbing layers "

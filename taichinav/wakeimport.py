@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from .provenance import code_version
 from .wakefile import Wake, WakeFormatError, write_wake
 
 
@@ -122,7 +122,7 @@ def import_wake(src: str | Path, out: str | Path, m: ImportMapping, reynolds: fl
         wake = Wake(x=axes[0], y=axes[1], z=axes[2] if dim == 3 else None, t=t, velocity=vel,
                     reynolds=float(reynolds), time_periodic=time_periodic, period=period,
                     span_periodic=span_periodic, solid=solid,
-                    source=f"imported from {src.name} by taichinav {__version__} "
+                    source=f"imported from {src.name} by taichinav {code_version()} "
                            f"(layout {layout}, length scale {m.length_scale}, velocity scale "
                            f"{m.velocity_scale})")
     finally:

@@ -109,8 +109,16 @@ def test_resume_after_sigkill_matches_uninterrupted_run(tmp_path, wake_file):
     q = taichinav("run", cfg, "--out", out, "--quiet", "--arch", "cpu")
     _, err = q.communicate(timeout=120)
     assert q.returncode == 2 and "--resume" in err
+    # finished by other code: the rows still match, and the file says who finished it
+    import h5py
+
+    with h5py.File(out, "r+") as f:
+        f.attrs["taichinav_version"] = "0.0.1+gold"
     run_ok("run", cfg, "--out", out, "--quiet", "--arch", "cpu", "--resume")
-    assert_same(read_results(out), read_results(ref))
+    done = read_results(out)
+    assert_same(done, read_results(ref))
+    assert done.attrs["taichinav_version"] == "0.0.1+gold"
+    assert done.attrs["resumed_with"].endswith(" on cpu")
 
 
 def test_bad_config_exits_2_with_one_sentence(tmp_path):
@@ -143,3 +151,26 @@ def test_reach_phases_flag(tmp_path):
     Args.phases = 0
     with pytest.raises(ConfigError, match="--phases"):
         _phases_override(cfg, Args)
+
+
+def test_time_window_counts_the_exact_forecasts_horizon():
+    """Scenarios whose exact-forecast rollouts would look past the record are refused."""
+    from taichinav import config
+    from taichinav.navigate import RunError, check_time_window
+    from taichinav.scenarios import Scenarios
+
+    k = analytic.karman(extent=((-2, 4), (-2, 2)), spacing=0.2)
+    rec = k.__class__(**{**k.__dict__, "t": np.arange(201) * 0.05, "time_periodic": False,
+                         "period": None,
+                         "velocity": np.repeat(k.velocity[:1], 201, axis=0)})
+    sc = Scenarios(start=np.zeros((1, 2)), target=np.ones((1, 2)), release_time=np.zeros(1),
+                   group=np.zeros(1, np.int32), pair=np.zeros(1, np.int32))
+    cfg = config.from_dict({"swimmer": {"max_time": 9.6, "dt": 0.05},
+                            "controller": {"horizon": 10}})
+    with pytest.raises(RunError, match="planning horizon"):
+        check_time_window(rec, sc, cfg, "w")  # 9.6 + 10 x 0.05 > 10 D/U
+    check_time_window(rec, sc, cfg.replace(controller={"forecast": "frozen"}), "w")
+    check_time_window(rec, sc, cfg.replace(controller={"horizon": 8}), "w")
+    with pytest.raises(RunError, match="max_time"):
+        check_time_window(rec, sc, cfg.replace(swimmer={"max_time": 10.5},
+                                               controller={"forecast": "frozen"}), "w")

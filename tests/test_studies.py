@@ -44,13 +44,13 @@ def test_phase_robustness_on_constructed_maps():
 
 def test_compare_reach_on_constructed_maps():
     inf = np.inf
-    m2 = np.array([[5.0, 4.0], [inf, 2.0], [inf, inf]])
-    m3 = np.array([[3.0, 6.0], [1.0, inf], [inf, 1.5]])
+    m2 = np.array([[5.0, 4.0], [inf, 2.0], [inf, inf], [6.0, inf]])
+    m3 = np.array([[3.0, 5.0], [1.0, inf], [inf, 1.5], [2.0, inf]])
     c = analysis.compare_reach(m2, m3)
-    assert c["only_3d"] == pytest.approx(2 / 6) and c["only_2d"] == pytest.approx(1 / 6)
-    assert c["both"] == pytest.approx(2 / 6)
-    # where both reach: 3D is 2 faster at one node and 2 slower at the other
-    assert c["faster_3d"] == 0.5 and c["median_delta"] == 0.0
+    assert c["only_3d"] == pytest.approx(2 / 8) and c["only_2d"] == pytest.approx(1 / 8)
+    assert c["both"] == pytest.approx(3 / 8)
+    # where both reach, N_T(3D) - N_T(2D) is -2, +1, -4: 3D faster at 2 of 3, median -2
+    assert c["faster_3d"] == pytest.approx(2 / 3) and c["median_nt_3d_minus_2d"] == -2.0
 
 
 @pytest.fixture(scope="module")
@@ -147,3 +147,26 @@ def test_forecast_study(tmp_path, small_wakes):
     assert c["reached_ref"] == s["runs"]["forecast_exact_2d"]["reached"]
     assert c["only_ref"] + c["both"] == c["reached_ref"] and c["both"] <= n
     assert (tmp_path / "forecast" / "forecast.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_shedding_period_and_phase_origin_from_the_velocity_probe():
+    """A non-periodic record without a 'strouhal' attribute: T_p from the probe's spectrum
+    and phase 0 at the probe's upward zero crossing (what LBM wakes rely on)."""
+    import dataclasses
+
+    from taichinav.scenarios import _probe_series, phase_origin, shedding_period
+
+    k = analytic.karman(extent=((-2, 6), (-2, 2)), spacing=0.1)
+    reps = 12  # about 57 D/U, like the LBM record
+    nt = len(k.t)
+    rec = dataclasses.replace(k, t=k.t[0] + 0.3 + np.arange(reps * nt) * (k.period / nt),
+                              velocity=np.concatenate([np.roll(k.velocity, -6, 0)] * reps),
+                              time_periodic=False, period=None, attrs={})
+    assert shedding_period(rec) == pytest.approx(1 / 0.212, rel=0.005)
+    t0 = phase_origin(rec)
+    assert rec.t[0] <= t0 < rec.t[0] + k.period
+    v = _probe_series(rec)
+    i = int(np.searchsorted(rec.t, t0))
+    assert v[i - 1] - v.mean() < 0 <= v[i] - v.mean()
+    with pytest.raises(ValueError, match="too few snapshots"):
+        shedding_period(dataclasses.replace(rec, t=rec.t[:8], velocity=rec.velocity[:8]))

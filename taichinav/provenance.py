@@ -1,0 +1,26 @@
+"""What made a file: the code version recorded in results, wakes and study summaries."""
+
+from __future__ import annotations
+
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+
+from . import __version__
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """taichinav version plus the git commit of the source tree, when there is one
+    (e.g. 0.1.0+gee57731, with -dirty if tracked files differ from the commit)."""
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here,
+                             capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, capture_output=True, text=True, timeout=5)
+        if rev.returncode == 0:
+            return f"{__version__}+g{rev.stdout.strip()}" + ("-dirty" if dirty.stdout else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return __version__
