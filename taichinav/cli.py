@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import zipfile
 from pathlib import Path
 
 from . import __version__
@@ -15,7 +16,7 @@ from . import __version__
 
 def _cmd_run(args) -> int:
     from . import analysis, config
-    from .navigate import run_experiment
+    from .navigate import RunError, run_experiment
     from .results import read_results
 
     cfg = config.load(args.config) if args.config else config.ExperimentConfig(
@@ -23,15 +24,22 @@ def _cmd_run(args) -> int:
     if args.seed is not None:
         cfg = cfg.replace(run={"seed": args.seed})
     out = Path(args.out or cfg.run.output)
+    # the built-in main job resumes its own file: running it again finishes or reprints it
+    resume = args.resume or args.config is None
+    if out.exists() and not resume:  # before a recording is opened
+        raise RunError(f"{out} already exists; pass --resume to finish it or choose --out")
     logger = None
     if args.rerun is not None:
         from .rerun_log import LiveLogger
 
         logger = LiveLogger(cfg, target=args.rerun)
-    # the built-in main job resumes its own file: running it again finishes or reprints it
-    resume = args.resume or args.config is None
-    path = run_experiment(cfg, out, resume=resume, progress=not args.quiet,
-                          arch=args.arch, threads=args.threads, logger=logger)
+    try:
+        path = run_experiment(cfg, out, resume=resume, progress=not args.quiet,
+                              arch=args.arch, threads=args.threads, logger=logger)
+    except BaseException:
+        if logger is not None:
+            logger.abort()
+        raise
     if logger is not None:
         logger.close()
     print(analysis.format_summary(read_results(path), title=f"{cfg.name}: {path}"))
@@ -66,7 +74,7 @@ def _cmd_study(args, kind: str | None = None) -> int:
     runtime.init(args.arch, threads=args.threads)
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
     _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
-                           arch=args.arch, dims=dims))
+                           arch=args.arch, dims=dims, phases=getattr(args, "phases", None)))
     return 0
 
 
@@ -93,8 +101,9 @@ def _cmd_reproduce(args) -> int:
 
     runtime.init(args.arch, threads=args.threads)
     only = args.only.split(",") if args.only else None
+    dims = [int(d) for d in args.dims.split(",")] if args.dims else None
     for s in reproduce(args.experiments, args.out, quick=args.quick, only=only,
-                       progress=not args.quiet, arch=args.arch):
+                       progress=not args.quiet, arch=args.arch, dims=dims):
         _print_study(s)
     return 0
 
@@ -302,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (ConfigError, WakeFormatError, ResultsFormatError, RunError, BackendError,
-            ValueError, FileNotFoundError) as e:
+            ValueError, OSError, zipfile.BadZipFile) as e:  # OSError: unwritable, disk full
         print(f"taichinav: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

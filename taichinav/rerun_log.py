@@ -48,6 +48,7 @@ with the defaults (2D: 2.7 MB, 1.3 s). Live logging spends about 2.2 s of a 40 s
 
 from __future__ import annotations
 
+import os
 import time
 import uuid
 from dataclasses import dataclass, replace
@@ -55,6 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .paths import new_part, publish
 from .results import HIT_BODY, LEFT_FIELD, REACHED, RUNNING, STATUS_NAMES, TIMED_OUT, Results
 from .wakefile import Wake
 
@@ -713,13 +715,20 @@ def record_results(results_path: str | Path, rrd: str | Path | None = None, spaw
     if rrd is None and not spawn:
         rrd = Path(results_path).with_suffix(".rrd")
     t0 = time.perf_counter()
-    rec = _open(rrd, spawn)
+    part = new_part(rrd) if rrd is not None else None  # never a half recording under rrd
     try:
-        info = log_results(rec, res, wake, opt)
+        rec = _open(part, spawn)
+        try:
+            info = log_results(rec, res, wake, opt)
+        finally:
+            if wake is not None and isinstance(wake.velocity, LazySnapshots):
+                wake.velocity.close()
+        _flush(rec, spawn)
+        if part is not None:
+            publish(part, rrd)
     finally:
-        if wake is not None and isinstance(wake.velocity, LazySnapshots):
-            wake.velocity.close()
-    _flush(rec, spawn)
+        if part is not None and os.path.exists(part):
+            os.unlink(part)
     info["seconds"] = time.perf_counter() - t0
     info["rrd"] = str(rrd) if rrd is not None else None
     info["bytes"] = Path(rrd).stat().st_size if rrd is not None else 0
@@ -760,7 +769,10 @@ class LiveLogger:
         self.every = int(every or cfg.swimmer.save_every)
         spawn = target == "spawn"
         self.path = None if spawn else Path(target)
-        self.rec = _open(self.path, spawn)
+        # the recording grows in a part file, renamed onto path by close(): an interrupted or
+        # failed run leaves no half recording, and never clobbers an earlier one
+        self._part = new_part(self.path) if self.path is not None else None
+        self.rec = _open(self._part, spawn)
         self.writer: _Writer | None = None
         self.releases = None
         self.group_of = None
@@ -866,3 +878,15 @@ class LiveLogger:
             _flush(self.rec, self.path is None)
         except ViewError as e:
             print(f"taichinav: warning: {e}", file=sys.stderr)
+        if self._part is not None:
+            publish(self._part, self.path)
+            self._part = None
+
+    def abort(self):
+        """Drop the recording of a run that failed (its part file), keeping any old one."""
+        try:
+            self.rec.disconnect()
+        finally:
+            if self._part is not None and os.path.exists(self._part):
+                os.unlink(self._part)
+            self._part = None

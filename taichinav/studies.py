@@ -30,9 +30,10 @@ QUICK = {
 
 class Study:
     def __init__(self, cfg: ExperimentConfig, out_root: Path, quick=False, progress=True,
-                 arch=None, dims=None):
+                 arch=None, dims=None, phases=None):
         self.cfg = cfg
         self.quick = quick
+        self.phases = phases  # asked for explicitly (--phases): wins over --quick's count
         self.name = cfg.name + ("-quick" if quick else "")
         self.out = Path(out_root) / self.name
         self.progress = progress
@@ -42,6 +43,8 @@ class Study:
         self.figures: list[Path] = []
         if quick:
             self.cfg = cfg.replace(scenarios=QUICK["scenarios"])
+        if phases is not None:
+            self.cfg = self.cfg.replace(scenarios={"phases": int(phases)})
 
     # ---- helpers ----------------------------------------------------------------------
     def config(self, dim: int, **changes) -> ExperimentConfig:
@@ -230,7 +233,8 @@ class Study:
         maps_by_phase = {}
         for d in self.dims:
             c = self.config(d, scenarios={"kind": "reach_grid", "grid_shape": shape,
-                                          "phases": 1 if self.quick else sc.phases})
+                                          "phases": 1 if self.quick and self.phases is None
+                                          else sc.phases})
             r = self.run(f"reach_{d}d", c)
             for g in np.unique(r.group):
                 maps_by_phase.setdefault(int(g), {})[d] = analysis.reach_map(r, shape, int(g))
@@ -255,9 +259,10 @@ class Study:
 
 
 def run_study(cfg: ExperimentConfig, out_root="results", quick=False, progress=True,
-              arch=None, dims=None) -> dict:
+              arch=None, dims=None, phases=None) -> dict:
     """Run one study config; return its summary (also written to summary.json)."""
-    st = Study(cfg, Path(out_root), quick=quick, progress=progress, arch=arch, dims=dims)
+    st = Study(cfg, Path(out_root), quick=quick, progress=progress, arch=arch, dims=dims,
+               phases=phases)
     getattr(st, cfg.study.kind)()
     return st.finish()
 
@@ -274,12 +279,15 @@ def study_configs(folder="experiments") -> list[Path]:
 
 
 def reproduce(folder="experiments", out_root="results", quick=False, only=None,
-              progress=True, arch=None) -> list[dict]:
-    """Every study of `folder` (or those named in `only`)."""
-    out = []
-    for p in study_configs(folder):
-        cfg = load(p)
-        if only and cfg.name not in only and p.stem not in only:
-            continue
-        out.append(run_study(cfg, out_root, quick=quick, progress=progress, arch=arch))
-    return out
+              progress=True, arch=None, dims=None) -> list[dict]:
+    """Every study of `folder` (or those named in `only`, by name or file stem)."""
+    configs = [(p, load(p)) for p in study_configs(folder)]
+    if only:
+        known = {p.stem for p, _ in configs} | {c.name for _, c in configs}
+        unknown = sorted(set(only) - known)
+        if unknown:
+            raise ValueError(f"no study named {', '.join(unknown)} in {folder}/ (there are: "
+                             f"{', '.join(sorted(p.stem for p, _ in configs))})")
+        configs = [(p, c) for p, c in configs if c.name in only or p.stem in only]
+    return [run_study(c, out_root, quick=quick, progress=progress, arch=arch, dims=dims)
+            for _, c in configs]

@@ -157,6 +157,10 @@ class GenerateConfig:
             raise ValueError(f"--re must be positive, got {self.reynolds}")
         if self.resolution < 4:
             raise ValueError(f"--resolution must be at least 4 cells per D, got {self.resolution}")
+        for flag, v in (("--out-interval", self.out_interval),
+                        ("--out-spacing", self.out_spacing), ("--span", self.span)):
+            if not v > 0:
+                raise ValueError(f"{flag} must be positive, got {v}")
         if not 0 < self.mach <= 0.4:
             raise ValueError(f"--mach must lie in (0, 0.4], got {self.mach}")
         if self.tau <= 0.5005:

@@ -120,7 +120,9 @@ def import_wake(src: str | Path, out: str | Path, m: ImportMapping, reynolds: fl
             order = [c for c in layout if c != "t"]
             solid = np.transpose(solid, [order.index(c) for c in "xyz"[:dim]]).astype(np.uint8)
         wake = Wake(x=axes[0], y=axes[1], z=axes[2] if dim == 3 else None, t=t, velocity=vel,
-                    reynolds=float(reynolds), time_periodic=time_periodic, period=period,
+                    reynolds=float(reynolds), time_periodic=time_periodic,
+                    period=None if period is None
+                    else float(period) * m.length_scale / m.velocity_scale,
                     span_periodic=span_periodic, solid=solid,
                     source=f"imported from {src.name} by taichinav {code_version()} "
                            f"(layout {layout}, length scale {m.length_scale}, velocity scale "

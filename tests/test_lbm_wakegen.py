@@ -76,6 +76,9 @@ def test_cli_arguments_and_bad_input():
         wakegen.config_from_args(p.parse_args(["--dim", "2", "--resolution", "2"]))
     with pytest.raises(ValueError, match="region"):
         wakegen.config_from_args(p.parse_args(["--dim", "2", "--region", "-2", "40", "-4", "4"]))
+    for flag in ("--out-spacing", "--out-interval", "--span"):
+        with pytest.raises(ValueError, match=f"{flag} must be positive, got 0"):
+            wakegen.config_from_args(p.parse_args(["--dim", "3", flag, "0"]))
 
 
 def test_default_paths(monkeypatch, tmp_path):

@@ -132,6 +132,21 @@ def test_bad_config_exits_2_with_one_sentence(tmp_path):
     p = taichinav("run", bad)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 2 and "controller.bounds" in err
+    # a re-run without --resume is refused before its recording could clobber the old one
+    good = tmp_path / "good.toml"
+    good.write_text("name = 'x'\n")
+    (tmp_path / "r.h5").write_bytes(b"old results")
+    (tmp_path / "r.rrd").write_bytes(b"old recording")
+    p = taichinav("run", good, "--out", tmp_path / "r.h5", "--rerun", tmp_path / "r.rrd")
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and "--resume" in err
+    assert (tmp_path / "r.rrd").read_bytes() == b"old recording"
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["bad.toml", "good.toml", "r.h5",
+                                                          "r.rrd"]
+    # an unwritable output is one sentence too, not a traceback
+    p = taichinav("wake", "analytic", "uniform", "--out", "/proc/no/such/dir/u.h5")
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 2 and "Traceback" not in err and err.startswith("taichinav: error")
 
 
 def test_reach_phases_flag(tmp_path):

@@ -170,3 +170,12 @@ def test_shedding_period_and_phase_origin_from_the_velocity_probe():
     assert v[i - 1] - v.mean() < 0 <= v[i] - v.mean()
     with pytest.raises(ValueError, match="too few snapshots"):
         shedding_period(dataclasses.replace(rec, t=rec.t[:8], velocity=rec.velocity[:8]))
+
+
+def test_reproduce_refuses_an_unknown_study_name(tmp_path):
+    from taichinav.studies import reproduce
+
+    (tmp_path / "one.toml").write_text('name = "one"\n[study]\nkind = "crossing"\n')
+    with pytest.raises(ValueError, match="no study named nosuch .*there are: one"):
+        reproduce(tmp_path, tmp_path / "out", only=["nosuch"], progress=False)
+    assert not (tmp_path / "out").exists()

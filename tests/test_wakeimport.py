@@ -78,3 +78,23 @@ def test_cli_import_exits_2_on_bad_layout(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert read_wake(tmp_path / "o.h5").velocity.shape == (3, 9, 5, 2)
+
+
+def test_scaled_period_and_a_transposed_solid_mask(tmp_path):
+    """--period is in the input's time unit like t; the mask follows --layout like velocity."""
+    x, y, z, t, u, v, w = dns_arrays()
+    src = tmp_path / "dns.h5"
+    solid = np.zeros((9, 5, 4), np.uint8)
+    solid[2, 1, 3] = 1  # one asymmetric node: a wrong transpose moves or loses it
+    with h5py.File(src, "w") as f:
+        for k, a in dict(x=x, y=y, z=z, t=t).items():
+            f[k] = a
+        f["vel"] = np.stack([u, v, w], -1).transpose(0, 3, 2, 1, 4)  # (t, z, y, x, 3)
+        f["mask"] = solid.transpose(2, 1, 0)
+    m = ImportMapping(z="z", velocity="vel", solid="mask", layout="tzyx", length_scale=2.0,
+                      velocity_scale=0.5, u=None, v=None)
+    wk = read_wake(import_wake(src, tmp_path / "w.h5", m, reynolds=300, time_periodic=True,
+                               period=0.6))
+    assert wk.time_periodic and wk.period == pytest.approx(0.6 * 2.0 / 0.5)
+    np.testing.assert_array_equal(wk.solid, solid)
+    np.testing.assert_allclose(wk.velocity[..., 1], 0.5 * v, atol=1e-6)
