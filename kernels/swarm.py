@@ -37,6 +37,7 @@ class Swarm:
     scenario_id : (n,) global scenario index (keys the random numbers)
     status : (n,) i32, ACTIVE / REACHED / TIMED_OUT / LEFT_FIELD / HIT_BODY / UNUSED
     nav_time, energy, path_length : (n,) D/U, U^2 D/U (integral |u|^2 dt), D
+    end_step : (n,) i32, plant steps taken when the swimmer stopped (any status)
     nominal : (n, horizon) dim-vectors, unclipped nominal control sequence
     trajectory, control : (n, n_saved) dim-vectors, every save_every steps (NaN after the end)
     """
@@ -66,6 +67,7 @@ class Swarm:
         self.nav_time = ti.field(ti.f32, self.n)
         self.energy = ti.field(ti.f32, self.n)
         self.path_length = ti.field(ti.f32, self.n)
+        self.end_step = ti.field(ti.i32, self.n)
         self.applied = vec(self.n)
         self.nominal = vec((self.n, self.horizon))
         self.accum = vec((self.n, self.horizon))
@@ -120,6 +122,7 @@ class Swarm:
             self.nav_time[i] = ti.math.inf
             self.energy[i] = 0.0
             self.path_length[i] = 0.0
+            self.end_step[i] = 0
             self.applied[i] = zero
             for h in range(self.horizon):
                 self.nominal[i, h] = zero
@@ -198,6 +201,8 @@ class Swarm:
             elif step + 1 >= max_steps:
                 self.status[i] = TIMED_OUT
         nxt = step + 1
+        if self.status[i] != ACTIVE:
+            self.end_step[i] = nxt
         # save on the cadence, and the final position of a swimmer that just ended (in the
         # next slot, so every line ends where the swimmer stopped)
         if nxt % self.save_every == 0 or self.status[i] != ACTIVE:

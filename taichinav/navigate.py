@@ -210,6 +210,7 @@ class Navigator:
             "nav_time": sw.nav_time.to_numpy()[:m].astype(np.float64),
             "energy": sw.energy.to_numpy()[:m].astype(np.float64),
             "path_length": sw.path_length.to_numpy()[:m].astype(np.float64),
+            "end_time": sw.end_step.to_numpy()[:m].astype(np.float64) * self.cfg.swimmer.dt,
             "final_position": sw.position.to_numpy()[:m],
             "trajectory": sw.trajectory.to_numpy()[:m],
             "control": sw.control.to_numpy()[:m],
@@ -218,14 +219,8 @@ class Navigator:
 
 
 def active_steps(outcome: dict, cfg: ExperimentConfig) -> int:
-    """Plant steps the swimmers of a batch were active (for swimmer-steps/s reports)."""
-    st = outcome["status"]
-    steps = np.where(st == 1, np.round(outcome["nav_time"] / cfg.swimmer.dt), 0.0)
-    steps = np.where(st == 2, cfg.swimmer.max_steps, steps)
-    saved = np.isfinite(outcome["trajectory"][:, :, 0]).sum(axis=1)
-    other = (st >= 3)
-    steps = np.where(other, np.maximum(saved - 1, 0) * cfg.swimmer.save_every, steps)
-    return int(np.sum(steps))
+    """Plant steps the swimmers of a batch took (for swimmer-steps/s reports)."""
+    return int(np.round(np.nansum(outcome["end_time"]) / cfg.swimmer.dt))
 
 
 def check_time_window(wake: Wake, sc: scen.Scenarios, cfg: ExperimentConfig, name: str) -> None:

@@ -45,6 +45,8 @@ class Results:
     nav_time : (N,) float64, D/U (inf where not reached)
     energy : (N,) float64, integral of |u|^2 dt (U^2 D/U)
     path_length : (N,) float64, D
+    end_time : (N,) float64, D/U since release at which the swimmer stopped, whatever its
+        status (NaN while running, and in files written before it was recorded)
     final_position : (N, dim) float32, D
     trajectory, control : (N, n_saved, dim) float32, every `time` entry (NaN after the end)
     time : (n_saved,) float64, D/U since release
@@ -61,6 +63,7 @@ class Results:
     nav_time: np.ndarray = None
     energy: np.ndarray = None
     path_length: np.ndarray = None
+    end_time: np.ndarray = None
     final_position: np.ndarray = None
     trajectory: np.ndarray = None
     control: np.ndarray = None
@@ -76,6 +79,8 @@ class Results:
         for name in ("energy", "path_length"):
             if getattr(self, name) is None:
                 setattr(self, name, np.zeros(n))
+        if self.end_time is None:
+            self.end_time = np.full(n, np.nan)
         if self.final_position is None:
             self.final_position = np.full((n, dim), np.nan, np.float32)
         for name in ("trajectory", "control"):
@@ -108,6 +113,7 @@ def write_results(path: str | os.PathLike, res: Results) -> Path:
             big = arr.ndim == 3
             f.create_dataset(name, data=arr, compression="gzip" if big else None,
                              compression_opts=1 if big else None)
+        f.create_dataset("end_time", data=res.end_time)
         f.create_dataset("time", data=res.time)
     return path
 
@@ -132,6 +138,8 @@ def read_results(path: str | os.PathLike) -> Results:
             if name not in f:
                 raise ResultsFormatError(f"{path}: dataset '{name}' is missing")
         data = {name: f[name][()] for name in (*ROW_DATASETS, "time")}
+        if "end_time" in f:  # optional: files before it have none
+            data["end_time"] = f["end_time"][()]
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
                  if k not in ("format", "version")}
     return Results(**data, attrs=attrs)

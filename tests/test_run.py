@@ -70,6 +70,13 @@ def test_results_file_records_provenance(tmp_path, wake_file):
     for key in ("config", "wake_path", "wake_sha256", "taichinav_version", "seed", "arch"):
         assert key in r.attrs
     assert "[controller]" in r.attrs["config"] and len(r.attrs["wake_sha256"]) == 64
+    # every swimmer's stop time: N_T when it reached, max_time when it timed out; the
+    # swimmer-steps reported are exactly the steps taken
+    done = r.status == 1
+    np.testing.assert_allclose(r.end_time[done], r.nav_time[done], atol=1e-9)
+    assert np.all(r.end_time[r.status == 2] == pytest.approx(2.0))
+    assert np.all((r.end_time >= 0) & (r.end_time <= 2.0 + 1e-9))
+    assert r.attrs["swimmer_steps"] == round(r.end_time.sum() / 0.05)
     # the two phases are released half a shedding period apart
     rel = np.unique(r.release_time)
     assert abs((rel[1] - rel[0]) - 0.5 / 0.212) < 1e-6
