@@ -67,7 +67,8 @@ def test_controls_never_exceed_bounds(still_nav, bx, by, tx, ty, seed, rho, scal
         u = sw.applied.to_numpy()
         assert np.all(np.abs(u[:, 0]) <= bx * (1 + 1e-6))
         assert np.all(np.abs(u[:, 1]) <= by * (1 + 1e-6))
-    # and MPPI does use the bound when the target is far along x (bang-bang, not inward)
+    # no sampled bound, noise scale or correlation makes the plan blow up (NaN weights);
+    # bang-bang use of the bound is checked by test_reaches_in_bang_bang_time_without_flow
     pos = sw.position.to_numpy()
     assert np.all(np.isfinite(pos))
     sw.set_params((1, 1), (0.1, 10), (0.9, 0.2), (0.45, 0.1), 0.1, RADIUS, 1000.0, 0.8)

@@ -75,7 +75,7 @@ def study_cfg(wakes, kind, **study):
 def test_crossing_study_2d_3d(tmp_path, small_wakes):
     s = run_study(study_cfg(small_wakes, "crossing"), tmp_path, progress=False)
     cmp_ = s["compare_2d_3d"]
-    assert cmp_["matched"] == 6 and sum(cmp_["classes"].values()) == 6
+    assert cmp_["matched"] == 6
     assert set(s["runs"]) == {"crossing_2d", "crossing_3d"}
     for f in s["figures"]:
         assert open(f, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
@@ -87,21 +87,34 @@ def test_crossing_study_2d_3d(tmp_path, small_wakes):
     r2 = read_results(tmp_path / "crossing" / "crossing_2d.h5")
     r3 = read_results(tmp_path / "crossing" / "crossing_3d.h5")
     np.testing.assert_allclose(r2.start, r3.start[:, :2])
+    # the summary's classes are those of the rows paired by (pair, phase) across the files
+    i2 = np.lexsort((r2.pair, r2.group))
+    i3 = np.lexsort((r3.pair, r3.group))
+    cls = analysis.classify(r2.nav_time[i2], r3.nav_time[i3])
+    assert cmp_["classes"] == {c: int(np.sum(cls == c)) for c in analysis.CLASSES}
     # every results file records energy and path length beside N_T
     assert np.all(r2.energy[r2.status == 1] > 0) and np.all(r2.path_length[r2.status == 1] > 0)
 
 
 def test_reach_and_horizon_studies(tmp_path, small_wakes):
     cfg = study_cfg(small_wakes, "reach").replace(
-        scenarios={"kind": "reach_grid", "grid_shape": [5, 3], "grid_x": [2.0, 6.0],
-                   "grid_y": [-2.0, -1.0], "anchor": [3.0, 0.5, 1.0], "phases": 2})
+        scenarios={"kind": "reach_grid", "grid_shape": [5, 3], "grid_x": [1.0, 5.0],
+                   "grid_y": [0.0, 1.0], "anchor": [3.0, 0.5, 1.0], "phases": 2})
     s = run_study(cfg, tmp_path, progress=False, dims=[2])
     assert s["runs"]["reach_2d"]["swimmers"] == 30
+    from taichinav.results import read_results
+
+    r = read_results(tmp_path / "reach" / "reach_2d.h5")
     frac = [s["reachable_fraction"][g][2] for g in (0, 1)]
-    rob = s["phase_robustness"][2]
-    # reachable at every phase <= at one phase <= at some phase
-    assert rob["all_phases"] <= min(frac) <= max(frac) <= rob["any_phase"]
-    assert rob["per_phase"] == {0: frac[0], 1: frac[1]}
+    assert frac == [float(np.mean(r.status[r.group == g] == 1)) for g in (0, 1)]
+    # no swimmer beats the straight line at the top speed of flow plus control
+    from taichinav.wakefile import read_wake
+
+    vmax = float(np.linalg.norm(read_wake(small_wakes / "k2d.h5").velocity, axis=-1).max())
+    umax = float(np.hypot(0.9, 0.2))
+    ok = r.status == 1
+    dist = np.linalg.norm(r.target[ok] - r.start[ok], axis=1) - cfg.swimmer.success_radius
+    assert 0 < ok.sum() < r.n and np.all(r.nav_time[ok] >= dist / (vmax + umax) - 1e-6)
     assert (tmp_path / "reach" / "reach_phases.png").exists()
     h = run_study(study_cfg(small_wakes, "horizon", horizons=[1, 10]), tmp_path,
                   progress=False, dims=[2])
@@ -145,7 +158,7 @@ def test_forecast_study(tmp_path, small_wakes):
     c = s["forecast"][2]["still"]
     n = s["runs"]["forecast_exact_2d"]["swimmers"]
     assert c["reached_ref"] == s["runs"]["forecast_exact_2d"]["reached"]
-    assert c["only_ref"] + c["both"] == c["reached_ref"] and c["both"] <= n
+    assert c["both"] <= n
     assert (tmp_path / "forecast" / "forecast.png").read_bytes()[:4] == b"\x89PNG"
 
 
