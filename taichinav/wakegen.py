@@ -218,6 +218,22 @@ def default_wake_path(dim: int, re: float) -> Path:
     return data_dir() / "wakes" / f"cylinder{int(dim)}d_re{float(re):g}.h5"
 
 
+def output_path(cfg: GenerateConfig) -> Path:
+    """Where `wake generate` writes without --out: the default wake's cache path for the
+    default settings, that path with _n<cells/D> for another resolution; any other change
+    must be named with --out, so that a one-off run never replaces the default wake."""
+    base = default_config(cfg.dim, cfg.reynolds)
+    path = default_wake_path(cfg.dim, cfg.reynolds)
+    if cfg == base:
+        return path
+    if cfg == dataclasses.replace(base, resolution=cfg.resolution):
+        return path.with_name(f"{path.stem}_n{cfg.resolution}{path.suffix}")
+    changed = [f.name for f in dataclasses.fields(cfg)
+               if getattr(cfg, f.name) != getattr(base, f.name) and f.name != "resolution"]
+    raise ValueError(f"settings other than the default wake's ({', '.join(changed)}) need "
+                     "--out FILE, so that the default wake's cache is not replaced")
+
+
 def ensure_default_wake(dim: int = 2, re: float = 300.0, progress: bool = True) -> Path:
     """Return the default wake's path, generating it first if it is not cached."""
     path = default_wake_path(dim, re)
@@ -737,7 +753,7 @@ def run_generate(args) -> int:
     from . import runtime
 
     cfg = config_from_args(args)
-    out = Path(args.out) if args.out is not None else default_wake_path(cfg.dim, cfg.reynolds)
+    out = Path(args.out) if args.out is not None else output_path(cfg)
     if args.resume and out.exists() and not work_dir(out).exists():
         print(f"{out} is already complete; nothing to resume")
         return 0

@@ -84,6 +84,13 @@ def test_cli_arguments_and_bad_input():
 def test_default_paths(monkeypatch, tmp_path):
     monkeypatch.setenv("TAICHINAV_DATA", str(tmp_path))
     assert wakegen.default_wake_path(2, 300.0) == tmp_path / "wakes" / "cylinder2d_re300.h5"
+    # without --out: only the default settings write the default wake's cache file
+    wakes = tmp_path / "wakes"
+    assert wakegen.output_path(wakegen.default_config(3, 300.0)) == wakes / "cylinder3d_re300.h5"
+    assert (wakegen.output_path(wakegen.default_config(3, 300.0, resolution=16))
+            == wakes / "cylinder3d_re300_n16.h5")
+    with pytest.raises(ValueError, match=r"\(mach\) need --out"):
+        wakegen.output_path(wakegen.default_config(2, 300.0, mach=0.1))
     cfg = wakegen.default_config(2, 300.0)
     assert cfg.u_lattice / wakegen.CS <= 0.15 + 1e-12
     assert 0.5 < cfg.tau < 0.53
