@@ -456,7 +456,9 @@ class _Writer:
         tt = res.time.astype(np.float64)
         rel = res.release_time[done].astype(np.float64)
         end = _end_index(res.trajectory[done])
-        t_end = rel + tt[np.maximum(end, 0)]
+        # when each swimmer stopped: recorded exactly (end_time), else its last saved slot
+        t_end = rel + np.where(np.isfinite(res.end_time[done]), res.end_time[done],
+                               tt[np.maximum(end, 0)])
         releases, _ = release_groups(rel)
         grid = np.unique(np.round((releases[:, None] + tt[None, :]) * 1e9).astype(np.int64))
         grid = grid / 1e9
