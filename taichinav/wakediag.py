@@ -134,6 +134,21 @@ def _near_wake_slices(x, y, region=NEAR_WAKE):
     return slice(ix[0], ix[-1] + 1), slice(iy[0], iy[-1] + 1)
 
 
+def near_wake_spanwise(read, x, y, z, nt: int, span: float | None = None,
+                       max_snapshots: int = 40) -> dict:
+    """:func:`spanwise_wavelength` of the near wake (NEAR_WAKE) over up to max_snapshots
+    evenly spaced snapshots; {} where the grid does not cover it.
+
+    read(i, sx, sy) returns snapshot i's (nx', ny', nz, 3) block at x-slice sx, y-slice sy:
+    from memory, a file, or a solver's record, so a multi-GB wake is never read whole."""
+    sl = _near_wake_slices(x, y)
+    if z is None or len(z) < 4 or sl is None or nt < 1:
+        return {}
+    idx = np.unique(np.linspace(0, nt - 1, min(max_snapshots, nt)).astype(int))
+    vel = np.stack([np.asarray(read(int(i), *sl)) for i in idx])
+    return spanwise_wavelength(vel, y[sl[1]], z, span)
+
+
 def wake_diagnostics(wake, max_snapshots: int = 40) -> dict:
     """Fidelity figures that a wake supports.
 
@@ -149,13 +164,9 @@ def wake_diagnostics(wake, max_snapshots: int = 40) -> dict:
         if t0 is not None and np.sum(np.asarray(dg["time"]) >= t0) < 16:
             t0 = None
         out.update(force_diagnostics(dg["time"], cd, dg["cl"], t_start=t0))
-    if wake.z is not None and wake.velocity.size and len(wake.z) >= 4:
-        sl = _near_wake_slices(wake.x, wake.y)
-        if sl is not None:
-            idx = np.unique(np.linspace(0, len(wake.t) - 1, min(max_snapshots, len(wake.t)))
-                            .astype(int))
-            vel = np.asarray(wake.velocity[idx][:, sl[0], sl[1]])
-            out.update(spanwise_wavelength(vel, wake.y[sl[1]], wake.z, wake.span))
+    if wake.velocity.size:
+        out.update(near_wake_spanwise(lambda i, sx, sy: wake.velocity[i, sx, sy], wake.x,
+                                      wake.y, wake.z, len(wake.t), wake.span, max_snapshots))
     return out
 
 
@@ -167,13 +178,8 @@ def file_diagnostics(path, max_snapshots: int = 40) -> dict:
 
     wake = read_wake(path, load_velocity=False)
     out = wake_diagnostics(wake)
-    if wake.z is not None and len(wake.z) >= 4:
-        sl = _near_wake_slices(wake.x, wake.y)
-        if sl is not None:
-            idx = np.unique(np.linspace(0, len(wake.t) - 1, min(max_snapshots, len(wake.t)))
-                            .astype(int))
-            with h5py.File(path, "r") as f:
-                ds = f["velocity"]
-                vel = np.stack([ds[i, sl[0], sl[1]] for i in idx])
-            out.update(spanwise_wavelength(vel, wake.y[sl[1]], wake.z, wake.span))
+    with h5py.File(path, "r") as f:
+        ds = f["velocity"]
+        out.update(near_wake_spanwise(lambda i, sx, sy: ds[i, sx, sy], wake.x, wake.y, wake.z,
+                                      len(wake.t), wake.span, max_snapshots))
     return out

@@ -31,7 +31,7 @@ import numpy as np
 
 from .paths import data_dir
 from .provenance import code_version
-from .wakediag import NEAR_WAKE, force_diagnostics, spanwise_wavelength
+from .wakediag import force_diagnostics, near_wake_spanwise
 from .wakefile import Wake, WakeWriter
 
 CS = 1.0 / math.sqrt(3.0)
@@ -617,14 +617,9 @@ class _Run:
 
     def _spanwise_diagnostics(self, n_snapshots: int = 40) -> dict:
         x, y, z = self.axes
-        ix = np.nonzero((x >= NEAR_WAKE[0]) & (x <= NEAR_WAKE[1]))[0]
-        iy = np.nonzero((y >= NEAR_WAKE[2]) & (y <= NEAR_WAKE[3]))[0]
-        if len(ix) == 0 or len(iy) < 3:
-            return {}
         ds = self.rec["velocity"]
-        idx = np.unique(np.linspace(0, self.cfg.n_record - 1, n_snapshots).astype(int))
-        vel = np.stack([ds[i, ix[0]:ix[-1] + 1, iy[0]:iy[-1] + 1] for i in idx])
-        return spanwise_wavelength(vel, y[iy], z)
+        return near_wake_spanwise(lambda i, sx, sy: ds[i, sx, sy], x, y, z, self.cfg.n_record,
+                                  max_snapshots=n_snapshots)
 
     def close(self) -> None:
         if self.rec is not None:
