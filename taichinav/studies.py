@@ -16,6 +16,7 @@ import numpy as np
 from . import analysis, plots
 from .config import ExperimentConfig, load
 from .navigate import resolve_wake, run_experiment
+from .provenance import code_version
 from .results import read_results
 from .scenarios import grid_points, shedding_period
 
@@ -41,6 +42,7 @@ class Study:
         self.dims = tuple(dims or cfg.study.dims)
         self.summary: dict = {"study": cfg.study.kind, "name": self.name, "quick": quick}
         self.figures: list[Path] = []
+        self._periods: dict[int, float] = {}
         if quick:
             self.cfg = cfg.replace(scenarios=QUICK["scenarios"])
         if phases is not None:
@@ -59,18 +61,42 @@ class Study:
         self.summary.setdefault("runs", {})[variant] = {
             **analysis.group_stats(res), "swimmers": res.n,
             "wall_seconds": float(res.attrs.get("wall_seconds", time.perf_counter() - t0)),
-            "swimmer_steps": int(res.attrs.get("swimmer_steps", 0))}
+            "swimmer_steps": int(res.attrs.get("swimmer_steps", 0)),
+            "taichinav_version": res.attrs.get("taichinav_version"),
+            **({"resumed_with": res.attrs["resumed_with"]} if "resumed_with" in res.attrs
+               else {})}
+        self.summary.setdefault("wakes", {})[f"{cfg.wake.dim}D"] = {
+            "path": res.attrs.get("wake_path"), "sha256": res.attrs.get("wake_sha256")}
         return res
 
     def wake_path(self, dim: int) -> Path:
         return resolve_wake(self.config(dim), progress=self.progress)
 
     def period(self, dim: int) -> float:
-        from .navigate import load_wake_cached
+        """The shedding period T_p of the study's wake of this dimension (D/U)."""
+        if dim not in self._periods:
+            from .navigate import load_wake_cached
 
-        return shedding_period(load_wake_cached(self.wake_path(dim))[0])
+            self._periods[dim] = shedding_period(load_wake_cached(self.wake_path(dim))[0])
+        return self._periods[dim]
+
+    def horizon_sweep(self, dim: int, horizons, name: str, done=None, **controller):
+        """Success and median N_T at each horizon (steps) in one wake, the runs named
+        name.format(h=H); `done` maps horizons to results already run. Returns (T_H / T_p,
+        success, median N_T)."""
+        succ, med = [], []
+        for h in horizons:
+            r = (done or {}).get(h)
+            if r is None:
+                r = self.run(name.format(h=h), self.config(dim, controller={
+                    **controller, "horizon": h}))
+            st = analysis.group_stats(r)
+            succ.append(st["success"])
+            med.append(st.get("nav_time_median", np.nan))
+        return np.asarray(horizons) * self.cfg.swimmer.dt / self.period(dim), succ, med
 
     def finish(self) -> dict:
+        self.summary["code_version"] = code_version()
         self.summary["figures"] = [str(p) for p in self.figures]
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "summary.json").write_text(json.dumps(self.summary, indent=1,
@@ -126,14 +152,7 @@ class Study:
         hs = list(QUICK["horizons"] if self.quick else self.cfg.study.horizons)
         series, table = {}, {}
         for d in self.dims:
-            tp = self.period(d)
-            succ, med = [], []
-            for h in hs:
-                r = self.run(f"horizon_{d}d_H{h}", self.config(d, controller={"horizon": h}))
-                st = analysis.group_stats(r)
-                succ.append(st["success"])
-                med.append(st.get("nav_time_median", np.nan))
-            x = np.asarray(hs) * self.cfg.swimmer.dt / tp
+            x, succ, med = self.horizon_sweep(d, hs, f"horizon_{d}d_H{{h}}")
             series[f"{d}D"] = (x, succ, med)  # each wake's own shedding period
             table[f"{d}D"] = {"T_H/T_p": x.tolist(), "success": succ, "median_nt": med}
         self.summary["horizon"] = table
@@ -207,17 +226,9 @@ class Study:
             return
         series, table = {}, {}
         for d in self.dims:
-            tp = self.period(d)
             for m in models:
-                succ, med = [], []
-                for h in hs:
-                    r = runs[d][m] if h == base else self.run(
-                        f"forecast_{m}_{d}d_H{h}", self.config(d, controller={
-                            "forecast": m, "horizon": h}))
-                    st = analysis.group_stats(r)
-                    succ.append(st["success"])
-                    med.append(st.get("nav_time_median", np.nan))
-                x = np.asarray(hs) * self.cfg.swimmer.dt / tp
+                x, succ, med = self.horizon_sweep(d, hs, f"forecast_{m}_{d}d_H{{h}}",
+                                                  done={base: runs[d][m]}, forecast=m)
                 series[f"{m}, {d}D"] = (x, succ, med)
                 table.setdefault(f"{d}D", {"T_H/T_p": x.tolist()})[m] = {
                     "success": succ, "median_nt": med}

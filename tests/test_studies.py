@@ -81,6 +81,9 @@ def test_crossing_study_2d_3d(tmp_path, small_wakes):
         assert open(f, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     saved = json.loads((tmp_path / "crossing" / "summary.json").read_text())
     assert saved["compare_2d_3d"]["matched"] == 6
+    # the summary names the code and both wakes it was made with
+    assert saved["code_version"].startswith("0.") and set(saved["wakes"]) == {"2D", "3D"}
+    assert all(len(w["sha256"]) == 64 for w in saved["wakes"].values())
     # the same pairs and phases in both wakes (3D keeps z, 2D drops it)
     from taichinav.results import read_results
 
