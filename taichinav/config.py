@@ -194,10 +194,18 @@ class StudyConfig:
                                           "forecast"))
         for f in self.forecasts:
             _choice("study.forecasts", f, ("exact", "frozen", "still"))
+        for c in self.controllers:
+            _choice("study.controllers", c, ("mppi", "gradient", "none"))
+        if self.kind == "controllers" and len(self.controllers) < 2:
+            raise ConfigError("study.controllers must name at least two controllers to "
+                              f"compare, got {list(self.controllers)}")
         for d in self.dims:
             _choice("study.dims", d, (2, 3))
-        if any(int(h) < 1 for h in (*self.horizons, *self.forecast_horizons)):
-            raise ConfigError("study.horizons must be positive step counts")
+        for name in ("horizons", "forecast_horizons"):
+            hs = getattr(self, name)
+            if any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in hs):
+                raise ConfigError(f"study.{name} must be positive step counts (integers), "
+                                  f"got {list(hs)}")
 
 
 @dataclass(frozen=True)
@@ -256,6 +264,31 @@ def _positive(key, value):
         raise ConfigError(f"{key} must be positive, got {value!r}")
 
 
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _check_elements(name: str, v, default: tuple) -> None:
+    """The elements of a list key have the kind of its default's (integers, numbers,
+    strings, or points), so a typo fails here, naming the key, not deep in a run."""
+    if not default:
+        return
+    d0 = default[0]
+    if isinstance(d0, int) and not isinstance(d0, bool):
+        ok, kind = all(isinstance(x, int) and not isinstance(x, bool) for x in v), "integers"
+    elif isinstance(d0, float):
+        ok, kind = all(_is_number(x) for x in v), "numbers"
+    elif isinstance(d0, str):
+        ok, kind = all(isinstance(x, str) for x in v), "strings"
+    elif isinstance(d0, tuple):
+        ok = all(isinstance(x, (list, tuple)) and all(_is_number(c) for c in x) for x in v)
+        kind = "points (lists of numbers)"
+    else:
+        return
+    if not ok:
+        raise ConfigError(f"{name} must be a list of {kind}, got {list(v)!r}")
+
+
 def _coerce_section(sec: str, cls, raw: dict) -> dict:
     names = {f.name: f for f in fields(cls)}
     out = {}
@@ -266,6 +299,7 @@ def _coerce_section(sec: str, cls, raw: dict) -> dict:
         if isinstance(default, tuple):
             if not isinstance(v, (list, tuple)):
                 raise ConfigError(f"{sec}.{k} must be a list, got {v!r}")
+            _check_elements(f"{sec}.{k}", v, default)
             v = tuple(tuple(x) if isinstance(x, list) else x for x in v)
         elif isinstance(default, bool):
             if not isinstance(v, bool):

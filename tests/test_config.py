@@ -30,6 +30,11 @@ def test_toml_round_trip():
     ("[swimmer]\ndt = -1\n", "swimmer.dt must be positive"),
     ("[wake]\nsource = 'file'\n", "wake.path must name"),
     ("[scenarios]\nx_range = [5, 1]\n", "scenarios.x_range"),
+    ("[controller]\nq = ['a', 1, 1]\n", "controller.q must be a list of numbers"),
+    ("[scenarios]\ngrid_shape = [200.5, 100]\n", "grid_shape must be a list of integers"),
+    ("[study]\nforecast_horizons = [5.5]\n", "study.forecast_horizons must be positive"),
+    ("[study]\nkind = 'controllers'\ncontrollers = ['mppi']\n", "at least two controllers"),
+    ("[study]\ncontrollers = ['mppi', 'grad']\n", "study.controllers = 'grad'"),
 ])
 def test_errors_name_the_key(text, needle):
     with pytest.raises(ConfigError, match=None) as e:
