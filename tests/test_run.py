@@ -85,8 +85,11 @@ def test_results_file_records_provenance(tmp_path, wake_file):
     assert "group" in s and "success" in s
 
 
-def test_same_seed_same_results_at_one_and_two_threads(tmp_path, wake_file):
+@pytest.mark.parametrize("controller", ["mppi", "gradient"])
+def test_same_seed_same_results_at_one_and_two_threads(tmp_path, wake_file, controller):
     cfg = write_config(tmp_path / "c.toml", wake_file, count=4, phases=1, max_time=2.5, batch=3)
+    if controller != "mppi":  # gradient MPC's autodiff reductions must not depend on it either
+        cfg.write_text(cfg.read_text() + f"[controller]\nkind = '{controller}'\n")
     run_ok("run", cfg, "--out", tmp_path / "t1.h5", "--quiet", "--arch", "cpu", "--threads", 1)
     run_ok("run", cfg, "--out", tmp_path / "t2.h5", "--quiet", "--arch", "cpu", "--threads", 2)
     assert_same(read_results(tmp_path / "t1.h5"), read_results(tmp_path / "t2.h5"))
