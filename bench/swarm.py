@@ -24,12 +24,9 @@ from pathlib import Path
 import numpy as np
 
 
-def _swarm(wake, n, cfg, controller, release=0.0):
+def _swarm(field, wake, n, cfg, controller, release=0.0):
     from taichinav.kernels import swarm as ksw
 
-    from taichinav.field import to_device
-
-    field = to_device(wake, cfg.wake.dtype)
     c = cfg.controller
     sw = ksw.Swarm(field, n, horizon=c.horizon, samples=c.samples, dt=cfg.swimmer.dt,
                    integrator=cfg.swimmer.integrator, rollout_integrator=c.rollout_integrator,
@@ -136,10 +133,15 @@ def main(argv=None):
         dims, release = [int(d) for d in args.dims.split(",")], 0.0
     source = args.wake or "analytic"
     repeats = 3 if args.quick else 5
+    from taichinav.field import to_device
+
     for dim in dims:
         wake = wakes[dim]
+        # one device field per wake, shared by every case: a 3D LBM wake is 3-7 GB on the
+        # device, and Taichi frees no field before ti.reset
+        field = to_device(wake, cfg.wake.dtype)
         for n in [int(s) for s in args.sizes.split(",")]:
-            sw = _swarm(wake, n, cfg, ksw.CONTROLLER_MPPI, release)
+            sw = _swarm(field, wake, n, cfg, ksw.CONTROLLER_MPPI, release)
             steps = max(2, int(20000 / n))
             t, active = time_steps(sw, steps, repeats)
             row = dict(case="mppi", dim=dim, wake=source, dtype=args.dtype, n_swimmers=n,
@@ -154,7 +156,7 @@ def main(argv=None):
             print(json.dumps(row), flush=True)
             rows.append(row)
         for n in [int(s) for s in args.drifters.split(",")]:
-            sw = _swarm(wake, n, cfg, ksw.CONTROLLER_NONE, release)
+            sw = _swarm(field, wake, n, cfg, ksw.CONTROLLER_NONE, release)
             t, active = time_drift(sw, 200, repeats)
             row = dict(case="drifters", dim=dim, wake=source, dtype=args.dtype, n_swimmers=n,
                        samples=0, horizon=0,
