@@ -81,6 +81,12 @@ def force_diagnostics(time, cd, cl, t_start: float | None = None) -> dict:
            "cl_mean": float(np.mean(lft)), "window": float(t[-1] - t[0])}
     if np.isfinite(st):
         out["periods"] = float(st * (t[-1] - t[0]))
+    # a developed wake has the same mean drag in both halves of the window: a drift says the
+    # spin-up was too short (3D wakes lose drag as their spanwise structure grows)
+    half = t < 0.5 * (t[0] + t[-1])
+    if half.sum() >= 8 and (~half).sum() >= 8:
+        out["cd_mean_first_half"] = float(np.mean(d[half]))
+        out["cd_mean_second_half"] = float(np.mean(d[~half]))
     return out
 
 

@@ -36,6 +36,10 @@ def test_force_diagnostics_uses_the_window():
     assert d["st"] == pytest.approx(0.165, rel=0.005)
     assert d["cl_amplitude"] == pytest.approx(0.33, rel=0.01)
     assert d["cl_rms"] == pytest.approx(0.33 / np.sqrt(2), rel=0.01)
+    assert d["cd_mean_first_half"] == pytest.approx(d["cd_mean_second_half"], abs=1e-3)
+    # a drag that still falls through the window shows in its halves
+    d = force_diagnostics(t, cd - 0.002 * (t - 40), cl, t_start=40.0)
+    assert d["cd_mean_first_half"] - d["cd_mean_second_half"] == pytest.approx(0.06, abs=2e-3)
 
 
 def _synthetic_3d(wavelength, nt=4):
