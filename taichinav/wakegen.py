@@ -197,14 +197,18 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
 
     2D: 20 cells per D, lattice x in [-10, 20], y in [-12, 12] (blockage 4.2%), 40 D/U of
     spin-up, 60 D/U recorded, output 0.05 D every 0.05 D/U, float32.
-    3D: 12 cells per D, x in [-6, 17], y in [-10, 10] (blockage 5%), span 4 D, 70 D/U of
+    3D: 12 cells per D, x in [-10, 17], y in [-10, 10] (blockage 5%), span 4 D, 50 D/U of
     spin-up, 60 D/U recorded, output 0.1 D every 0.05 D/U, float16 (about 3 GB).
     """
     if dim == 2:
         base = {"dim": 2, "reynolds": float(re)}
     elif dim == 3:
-        base = {"dim": 3, "reynolds": float(re), "resolution": 12, "x_min": -6.0,
-                "x_max": 17.0, "y_half": 10.0, "sponge": 3.0, "spinup": 70.0,
+        # the inlet 10 D upstream, as in 2D: at -6 D the inlet layer pins the free stream
+        # where the body still slows it, and Cd rises 4% (2D, 12 cells/D: 1.489 against
+        # 1.430; the lateral walls at 10 or 12 D make no difference). 50 D/U of spin-up: the
+        # 3D drag has settled by 40 D/U.
+        base = {"dim": 3, "reynolds": float(re), "resolution": 12, "x_min": -10.0,
+                "x_max": 17.0, "y_half": 10.0, "sponge": 3.0, "spinup": 50.0,
                 "out_spacing": 0.1, "dtype": "float16"}
     else:
         raise ValueError(f"--dim must be 2 or 3, got {dim}")

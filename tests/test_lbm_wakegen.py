@@ -126,7 +126,7 @@ def test_cost_of_the_default_3d_run_follows_from_its_configuration():
     cfg = wakegen.default_config(3, 300.0)
     c = wakegen.cost(cfg)
     n = cfg.resolution
-    assert c["lattice"] == [23 * n + 1, 20 * n + 1, 4 * n]
+    assert c["lattice"] == [27 * n + 1, 20 * n + 1, 4 * n]
     # simulated time / lattice time step, and every cell updated every step
     assert c["steps"] == pytest.approx((cfg.spinup + cfg.record) / cfg.dt, rel=1e-3)
     assert c["updates"] == c["steps"] * c["cells"]
