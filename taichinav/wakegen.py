@@ -242,6 +242,7 @@ def ensure_default_wake(dim: int = 2, re: float = 300.0, progress: bool = True) 
     """Return the default wake's path, generating it first if it is not cached."""
     path = default_wake_path(dim, re)
     if path.exists():
+        _warn_if_stale(path, default_config(dim, re))
         return path
     from . import runtime
 
@@ -249,6 +250,28 @@ def ensure_default_wake(dim: int = 2, re: float = 300.0, progress: bool = True) 
         runtime.init()
     generate(default_config(dim, re), path, resume=True, progress=progress)
     return path
+
+
+def _warn_if_stale(path: Path, cfg: GenerateConfig) -> None:
+    """A cached default wake made by older default settings is still used (remaking a 3D
+    wake takes an hour or more), but never silently: results record its hash either way."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            made = f.attrs.get("generate_config")
+    except OSError:
+        return
+    if made is None:
+        return
+    made = GenerateConfig.from_json(made.decode() if isinstance(made, bytes) else made)
+    if made != cfg:
+        changed = [f.name for f in dataclasses.fields(cfg)
+                   if getattr(made, f.name) != getattr(cfg, f.name)]
+        print(f"taichinav: warning: the cached default wake {path} was made with older default "
+              f"settings ({', '.join(changed)} differ); using it. Delete it, or run `taichinav "
+              f"wake generate --dim {cfg.dim} --re {cfg.reynolds:g}` after moving it, to make "
+              "the current default", file=sys.stderr)
 
 
 # ---------------------------------------------------------------------- helpers

@@ -150,3 +150,23 @@ def test_estimate_times_the_solver_and_writes_nothing(tmp_path, capsys):
     assert wakegen.run_generate(args) == 0
     assert "cell updates" in capsys.readouterr().out
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_stale_cached_default_wake_is_used_with_a_warning(monkeypatch, tmp_path, capsys):
+    import dataclasses
+
+    import h5py
+
+    monkeypatch.setenv("TAICHINAV_DATA", str(tmp_path))
+    path = wakegen.default_wake_path(3, 300.0)
+    path.parent.mkdir(parents=True)
+    old = dataclasses.replace(wakegen.default_config(3, 300.0), x_min=-6.0, spinup=70.0)
+    with h5py.File(path, "w") as f:
+        f.attrs["generate_config"] = old.to_json()
+    assert wakegen.ensure_default_wake(3, 300.0) == path
+    err = capsys.readouterr().err
+    assert "older default settings (x_min, spinup differ)" in err
+    with h5py.File(path, "w") as f:
+        f.attrs["generate_config"] = wakegen.default_config(3, 300.0).to_json()
+    wakegen.ensure_default_wake(3, 300.0)
+    assert capsys.readouterr().err == ""
