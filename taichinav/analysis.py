@@ -27,7 +27,24 @@ def group_stats(res: Results, mask: np.ndarray | None = None) -> dict:
                    nav_time_min=float(nt.min()), nav_time_max=float(nt.max()),
                    energy_mean=float(res.energy[mask][ok].mean()),
                    path_length_mean=float(res.path_length[mask][ok].mean()))
+    miss = done & ~ok
+    if miss.any():
+        # how close the swimmers that did not reach came: their final distance to the target,
+        # and what they spent trying
+        out.update(miss_distance_median=float(np.median(final_distance(res)[mask][miss])),
+                   miss_energy_mean=float(res.energy[mask][miss].mean()),
+                   miss_path_length_mean=float(res.path_length[mask][miss].mean()))
     return out
+
+
+def final_distance(res: Results) -> np.ndarray:
+    """(N,) distance (D) from each swimmer's final position to its target, with the
+    minimum-image convention along a periodic span (results attr ``wake_span`` > 0)."""
+    e = np.asarray(res.final_position, np.float64) - np.asarray(res.target, np.float64)
+    span = float(res.attrs.get("wake_span", 0.0) or 0.0)
+    if span > 0 and e.shape[1] == 3:
+        e[:, 2] -= np.floor(e[:, 2] / span + 0.5) * span
+    return np.sqrt((e ** 2).sum(axis=1))
 
 
 def summary(res: Results) -> dict:
@@ -46,22 +63,30 @@ def format_summary(res: Results, title: str = "") -> str:
                  f"({100 * a['success']:.1f}%); " + ", ".join(f"{k}: {v}" for k, v in
                                                             a["statuses"].items()))
     hdr = (f"{'group':>5} {'n':>6} {'success':>8} {'N_T med':>8} {'N_T mean':>8} "
-           f"{'N_T min':>8} {'N_T max':>8} {'energy':>8} {'path':>7}")
+           f"{'N_T min':>8} {'N_T max':>8} {'energy':>8} {'path':>7} | {'miss':>6} "
+           f"{'energy':>8} {'path':>7}")
     lines.append(hdr)
 
     def row(name, g):
         if "nav_time_median" in g:
-            return (f"{name:>5} {g['n']:>6} {100 * g['success']:>7.1f}% "
-                    f"{g['nav_time_median']:>8.2f} {g['nav_time_mean']:>8.2f} "
-                    f"{g['nav_time_min']:>8.2f} {g['nav_time_max']:>8.2f} "
-                    f"{g['energy_mean']:>8.3f} {g['path_length_mean']:>7.2f}")
-        return f"{name:>5} {g['n']:>6} {100 * g['success']:>7.1f}% {'-':>8}"
+            r = (f"{name:>5} {g['n']:>6} {100 * g['success']:>7.1f}% "
+                 f"{g['nav_time_median']:>8.2f} {g['nav_time_mean']:>8.2f} "
+                 f"{g['nav_time_min']:>8.2f} {g['nav_time_max']:>8.2f} "
+                 f"{g['energy_mean']:>8.3f} {g['path_length_mean']:>7.2f}")
+        else:
+            r = f"{name:>5} {g['n']:>6} {100 * g['success']:>7.1f}% " + " ".join(
+                f"{'-':>{w}}" for w in (8, 8, 8, 8, 8, 7))
+        if "miss_distance_median" in g:
+            r += (f" | {g['miss_distance_median']:>6.2f} {g['miss_energy_mean']:>8.3f} "
+                  f"{g['miss_path_length_mean']:>7.2f}")
+        return r
 
     for k, g in s["groups"].items():
         lines.append(row(str(k), g))
     lines.append(row("all", a))
-    lines.append("N_T in D/U over reached swimmers; energy = mean integral of |u|^2 dt; "
-                 "path in D")
+    lines.append("N_T in D/U, energy (mean integral of |u|^2 dt) and path (D) over reached "
+                 "swimmers; after |: the others' median final distance to the target (D), "
+                 "energy and path")
     return "\n".join(lines)
 
 

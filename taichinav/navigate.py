@@ -66,6 +66,8 @@ def new_results(cfg: ExperimentConfig, sc: scen.Scenarios, wake_path: Path, wake
         "wake_sha256": wake_sha or file_sha256(wake_path),
         "wake_source": wake.source,
         "wake_dim": wake.dim,
+        # periodic span (D) for minimum-image distances to targets; 0: not periodic
+        "wake_span": float(wake.span or 0.0),
         "taichinav_version": code_version(),
         "seed": int(cfg.run.seed),
         "arch": arch,

@@ -149,6 +149,28 @@ def test_compare_to_reference_on_constructed_results():
         analysis.compare_to_reference(ref, res([1], [1.0], [1.0]))
 
 
+def test_miss_distance_uses_the_periodic_span():
+    from taichinav.results import Results
+
+    # three swimmers in a 4 D periodic span: reached; timed out 0.5 D short in x; timed out at
+    # z = 3.9 against a target at z = 0.1 (0.2 D away through the wrap, 3.8 D without it)
+    target = np.array([[1.0, 0.0, 0.5], [1.0, 0.0, 0.5], [1.0, 0.0, 0.1]])
+    final = np.array([[1.0, 0.1, 0.5], [0.5, 0.0, 0.5], [1.0, 0.0, 3.9]])
+    res = Results(start=np.zeros((3, 3)), target=target, release_time=np.zeros(3),
+                  group=np.zeros(3, np.int32), pair=np.arange(3), time=np.zeros(1),
+                  status=np.array([1, 2, 2], np.uint8), nav_time=np.array([3.0, np.inf, np.inf]),
+                  energy=np.array([1.0, 2.0, 4.0]), path_length=np.array([1.0, 5.0, 7.0]),
+                  final_position=final, attrs={"wake_span": 4.0})
+    np.testing.assert_allclose(analysis.final_distance(res), [0.1, 0.5, 0.2], atol=1e-6)
+    st = analysis.group_stats(res)
+    assert st["miss_distance_median"] == pytest.approx(0.35, abs=1e-6)
+    assert st["miss_energy_mean"] == 3.0 and st["miss_path_length_mean"] == 6.0
+    assert st["energy_mean"] == 1.0  # reached swimmers only
+    assert "0.35" in analysis.format_summary(res)
+    res.attrs["wake_span"] = 0.0  # not periodic: the straight distance
+    assert analysis.final_distance(res)[2] == pytest.approx(3.8, abs=1e-6)
+
+
 def test_forecast_study(tmp_path, small_wakes):
     s = run_study(study_cfg(small_wakes, "forecast", forecasts=["exact", "still"],
                             forecast_horizons=[3]), tmp_path, progress=False, dims=[2])
