@@ -31,7 +31,7 @@ class WakeConfig:
     reynolds: float = 300.0
     path: str = ""
     analytic: str = "karman"
-    dtype: str = "auto"  # device storage: auto (as stored in the file), float32, float16
+    dtype: str = "auto"  # device storage: auto (field.device_dtype), float32, float16
 
     def validate(self):
         _choice("wake.source", self.source, ("default", "analytic", "file"))

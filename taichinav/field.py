@@ -8,8 +8,8 @@ from .wakefile import Wake
 
 
 def to_device(wake: Wake, dtype: str = "auto"):
-    """Upload a wake's snapshots (float32, or float16 to halve memory; "auto": as stored)
-    and solid mask.
+    """Upload a wake's snapshots (float32, or float16 to halve memory; "auto": see
+    :func:`device_dtype`) and solid mask.
 
     Returns a GridField whose kernels sample it bi/trilinearly in space and linearly in time.
     """
@@ -19,10 +19,7 @@ def to_device(wake: Wake, dtype: str = "auto"):
     from .kernels.field import GridField
 
     runtime.require_init()
-    if dtype == "auto":
-        dtype = "float16" if wake.velocity.dtype == np.float16 else "float32"
-    if dtype not in ("float32", "float16"):
-        raise ValueError(f"field dtype must be auto, float32 or float16, got {dtype!r}")
+    dtype = device_dtype(wake, dtype, runtime.current_arch())
     axes = wake.axes
     f = GridField(
         dim=wake.dim,
@@ -39,6 +36,38 @@ def to_device(wake: Wake, dtype: str = "auto"):
     )
     f.load(np.asarray(wake.velocity), wake.solid)
     return f
+
+
+def device_dtype(wake: Wake, dtype: str, arch: str | None) -> str:
+    """The storage a wake gets on the device: float32 or float16.
+
+    "auto" keeps float32 wakes float32. A float16 wake (the 3D LBM wake) is upcast to float32
+    on a CPU when twice its float32 size fits in 70% of the free memory (the upload makes one
+    transient copy): the upcast is exact, so results are the same bit for bit, and CPU MPPI
+    runs 20-45% faster without the half-precision conversions (bench/swarm.py --wake).
+    On a GPU it stays float16, where half-precision loads are native and memory is scarcer.
+    """
+    if dtype not in ("auto", "float32", "float16"):
+        raise ValueError(f"field dtype must be auto, float32 or float16, got {dtype!r}")
+    if dtype != "auto":
+        return dtype
+    if wake.velocity.dtype != np.float16:
+        return "float32"
+    if arch == "cpu" and 2 * 4 * wake.velocity.size <= 0.7 * _free_memory_bytes():
+        return "float32"
+    return "float16"
+
+
+def _free_memory_bytes() -> float:
+    """MemAvailable of /proc/meminfo (0 where it cannot be read: then nothing is upcast)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0.0
 
 
 def time_window(wake: Wake) -> tuple[float, float]:

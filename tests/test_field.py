@@ -1,5 +1,7 @@
 """The field on device: exact on multilinear fields, periodic wraps, flags outside."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -106,3 +108,27 @@ def test_float16_storage():
     a, _ = probe(f32, pts, t)
     b, _ = probe(f16, pts, t)
     np.testing.assert_allclose(a, b, atol=5e-3 * np.abs(a).max())
+
+
+def test_auto_storage_upcasts_a_float16_wake_on_the_cpu_exactly(monkeypatch):
+    from taichinav import field as host_field
+
+    w = linear_wake(2)
+    w16 = dataclasses.replace(w, velocity=w.velocity.astype(np.float16))
+    big, small = 1e12, 1.0
+    monkeypatch.setattr(host_field, "_free_memory_bytes", lambda: big)
+    assert host_field.device_dtype(w, "auto", "cpu") == "float32"
+    assert host_field.device_dtype(w16, "auto", "cpu") == "float32"
+    assert host_field.device_dtype(w16, "auto", "cuda") == "float16"  # native half on a GPU
+    assert host_field.device_dtype(w16, "float16", "cpu") == "float16"  # asked for: kept
+    monkeypatch.setattr(host_field, "_free_memory_bytes", lambda: small)
+    assert host_field.device_dtype(w16, "auto", "cpu") == "float16"  # no room to upcast
+    with pytest.raises(ValueError, match="dtype"):
+        host_field.device_dtype(w16, "float64", "cpu")
+    # the upcast is exact: a float16 wake sampled from float32 storage gives the same numbers
+    rng = np.random.default_rng(3)
+    pts = np.stack([rng.uniform(-1, 2, 50), rng.uniform(0, 1.5, 50)], 1)
+    t = rng.uniform(0, 1.5, 50)
+    a, _ = probe(to_device(w16, "float16"), pts, t)
+    b, _ = probe(to_device(w16, "float32"), pts, t)
+    np.testing.assert_array_equal(a, b)
