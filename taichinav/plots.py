@@ -87,7 +87,8 @@ def class_trajectories(res_2d: Results, res_3d: Results, wake_2d, wake_3d, path,
     i2, i3 = pair_rows(res_2d, res_3d)
     cls = classify(res_2d.nav_time[i2], res_3d.nav_time[i3])
     shown = ["3D faster", "2D fails", "2D faster"]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 5.8), sharex=True, sharey=True)
+    # rows sized to the panels' equal aspect (14 x 8 D), so they do not float apart
+    fig, axes = plt.subplots(2, 3, figsize=(13, 5.0), sharex=True, sharey=True)
     for c, name in enumerate(shown):
         sel = np.flatnonzero(cls == name)
         if name == "3D faster" and sel.size:
@@ -123,8 +124,8 @@ def case_study(runs: dict, path, snapshots=(5.0, 10.0, 17.5, 25.0)) -> Path:
     |omega_z| at release, then the swimmer at several times since release."""
     dims = sorted(runs)
     ncol = 1 + len(snapshots)
-    fig, axes = plt.subplots(len(dims), ncol, figsize=(3.2 * ncol, 2.8 * len(dims)),
-                             squeeze=False)
+    fig, axes = plt.subplots(len(dims), ncol, figsize=(3.2 * ncol, 2.0 * len(dims) + 0.3),
+                             squeeze=False, layout="constrained")
     for r, dim in enumerate(dims):
         res, wake = runs[dim]
         tr = res.trajectory[0]
