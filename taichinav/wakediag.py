@@ -152,7 +152,16 @@ def near_wake_spanwise(read, x, y, z, nt: int, span: float | None = None,
         return {}
     idx = np.unique(np.linspace(0, nt - 1, min(max_snapshots, nt)).astype(int))
     vel = np.stack([np.asarray(read(int(i), *sl)) for i in idx])
-    return spanwise_wavelength(vel, y[sl[1]], z, span)
+    out = spanwise_wavelength(vel, y[sl[1]], z, span)
+    if out and len(idx) >= 4:
+        # each half of the record on its own: a spanwise structure still changing shows here
+        h = len(idx) // 2
+        for name, part in (("first_half", vel[:h]), ("second_half", vel[h:])):
+            d = spanwise_wavelength(part, y[sl[1]], z, span)
+            for k in ("spanwise_wavelength", "mode_b_power"):
+                if k in d:
+                    out[f"{k}_{name}"] = d[k]
+    return out
 
 
 def wake_diagnostics(wake, max_snapshots: int = 40) -> dict:

@@ -96,3 +96,16 @@ def test_wake_diagnostics_reports_only_what_the_wake_supports():
     d = wake_diagnostics(w2)
     assert d["st"] == pytest.approx(0.2, rel=0.01) and d["cd_mean"] == pytest.approx(1.4)
     assert "spanwise_wavelength" not in d
+
+
+def test_spanwise_halves_show_a_changing_structure():
+    from taichinav.wakediag import near_wake_spanwise
+
+    x, y, z, a = _synthetic_3d(4.0, nt=6)
+    _x, _y, _z, b = _synthetic_3d(0.8, nt=6)
+    vel = np.concatenate([a, b])  # mode A for the first half of the record, then mode B
+    vel[..., 1] = 0.0
+    d = near_wake_spanwise(lambda i, sx, sy: vel[i, sx, sy], x, y, z, len(vel))
+    assert d["spanwise_wavelength_first_half"] == pytest.approx(4.0)
+    assert d["spanwise_wavelength_second_half"] == pytest.approx(0.8)
+    assert d["mode_b_power_first_half"] < 0.05 < 0.95 < d["mode_b_power_second_half"]
