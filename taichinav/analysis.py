@@ -37,13 +37,20 @@ def group_stats(res: Results, mask: np.ndarray | None = None) -> dict:
     return out
 
 
+def min_image(sep: np.ndarray, span: float | None) -> np.ndarray:
+    """Separations (..., dim) with z wrapped into [-span/2, span/2) along a periodic span
+    (span None or 0: unchanged), as the kernels' field.separation does."""
+    if span and sep.shape[-1] == 3:
+        sep = sep.copy()
+        sep[..., 2] -= np.floor(sep[..., 2] / span + 0.5) * span
+    return sep
+
+
 def final_distance(res: Results) -> np.ndarray:
     """(N,) distance (D) from each swimmer's final position to its target, with the
     minimum-image convention along a periodic span (results attr ``wake_span`` > 0)."""
     e = np.asarray(res.final_position, np.float64) - np.asarray(res.target, np.float64)
-    span = float(res.attrs.get("wake_span", 0.0) or 0.0)
-    if span > 0 and e.shape[1] == 3:
-        e[:, 2] -= np.floor(e[:, 2] / span + 0.5) * span
+    e = min_image(e, float(res.attrs.get("wake_span", 0.0) or 0.0))
     return np.sqrt((e ** 2).sum(axis=1))
 
 

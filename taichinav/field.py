@@ -44,7 +44,7 @@ def device_dtype(wake: Wake, dtype: str, arch: str | None) -> str:
     "auto" keeps float32 wakes float32. A float16 wake (the 3D LBM wake) is upcast to float32
     on a CPU when twice its float32 size fits in 70% of the free memory (the upload makes one
     transient copy): the upcast is exact, so results are the same bit for bit, and CPU MPPI
-    runs 20-45% faster without the half-precision conversions (bench/swarm.py --wake).
+    runs 19-47% faster without the half-precision conversions (bench/swarm.py --wake).
     On a GPU it stays float16, where half-precision loads are native and memory is scarcer.
     """
     if dtype not in ("auto", "float32", "float16"):

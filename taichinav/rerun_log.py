@@ -56,6 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .analysis import min_image
 from .paths import new_part, publish
 from .results import HIT_BODY, LEFT_FIELD, REACHED, RUNNING, STATUS_NAMES, TIMED_OUT, Results
 from .wakefile import Wake
@@ -478,9 +479,8 @@ class _Writer:
         released = j >= 0
         jj = np.clip(j, 0, end_s[None, :])
         sep = traj[np.arange(len(sel))[None, :], jj] - res.target[sel][None].astype(np.float32)
-        if self.wake is not None and self.wake.span is not None and res.dim == 3:
-            span = self.wake.span
-            sep[..., 2] = (sep[..., 2] + span / 2) % span - span / 2
+        if self.wake is not None:
+            sep = min_image(sep, self.wake.span)
         dist = np.linalg.norm(sep, axis=-1)
         n_rel = released.sum(1)
         mean_d = np.where(n_rel > 0, np.sum(np.where(released, dist, 0), 1)

@@ -206,7 +206,7 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
         # the inlet 10 D upstream, as in 2D: at -6 D the inlet layer pins the free stream
         # where the body still slows it, and Cd rises 4% (2D, 12 cells/D: 1.489 against
         # 1.430; the lateral walls at 10 or 12 D make no difference). 50 D/U of spin-up: the
-        # 3D drag has settled by 40 D/U.
+        # record's two halves then give the same mean Cd (1.370, 1.364: `wake info`).
         base = {"dim": 3, "reynolds": float(re), "resolution": 12, "x_min": -10.0,
                 "x_max": 17.0, "y_half": 10.0, "sponge": 3.0, "spinup": 50.0,
                 "out_spacing": 0.1, "dtype": "float16"}
