@@ -49,9 +49,11 @@ def draw_vorticity(ax, wake_path, time, z=None, vmax=3.0, absolute=True):
     return im, ts
 
 
-def nav_time_distribution(results: dict, path, period: float | None = None,
+def nav_time_distribution(results: dict, path, period: float | dict | None = None,
                           max_time: float | None = None) -> Path:
-    """The paper's Fig. 1b: probability of N_T in 2D and 3D, with an 'unreachable' bin."""
+    """The paper's Fig. 1b: probability of N_T in 2D and 3D, with an 'unreachable' bin.
+
+    period : the shedding period T_p, one for all wakes or {dim: T_p} (each wake has its own)."""
     fig, ax = plt.subplots(figsize=(6, 3.6))
     finite = [r.nav_time[np.isfinite(r.nav_time)] for r in results.values()]
     hi = max([f.max() for f in finite if f.size] + [1.0])
@@ -74,8 +76,10 @@ def nav_time_distribution(results: dict, path, period: float | None = None,
     ax.set_xlabel("navigation time N_T (D/U)")
     ax.set_ylabel("fraction of scenarios")
     if period:
+        periods = period if isinstance(period, dict) else {d: period for d in results}
+        tp = ", ".join(f"{periods[d]:.2f} ({d}D)" for d in sorted(results) if periods.get(d))
         ax.set_title(f"wake crossing, {len(next(iter(results.values())).nav_time)} swimmers "
-                     f"per wake (T_p = {period:.2f} D/U)", fontsize=9)
+                     f"per wake (T_p = {tp} D/U)", fontsize=9)
     ax.legend(fontsize=8, loc="upper center")
     return _save(fig, path)
 
@@ -232,9 +236,10 @@ def _reach_axes(ax, anchor):
     ax.set_ylabel("y / D")
 
 
-def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target") -> Path:
+def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target",
+               phase: int | None = None, n_phases: int = 1) -> Path:
     """N_T maps over the start (or target) grid per wake, the reachable boundary, and the
-    3D-minus-2D difference where both reach."""
+    3D-minus-2D difference where both reach; `phase` (of `n_phases`) names the release."""
     dims = sorted(maps)
     ncol = len(dims) + (1 if len(dims) == 2 else 0)
     fig, axes = plt.subplots(1, ncol, figsize=(5.2 * ncol, 3.4), squeeze=False)
@@ -248,7 +253,8 @@ def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target") -> Pat
         ax.contour(gx, gy, np.isfinite(m).T.astype(float), levels=[0.5], colors="r",
                    linewidths=1)
         fig.colorbar(im, ax=ax, label="N_T (D/U)")
-        ax.set_title(f"{dim}D: {100 * np.isfinite(m).mean():.0f}% of "
+        when = f", phase {phase + 1} of {n_phases}" if phase is not None and n_phases > 1 else ""
+        ax.set_title(f"{dim}D{when}: {100 * np.isfinite(m).mean():.0f}% of "
                      f"{'starts' if mode == 'to_target' else 'targets'} reachable "
                      "(red: boundary)", fontsize=9)
     if len(dims) == 2:

@@ -110,7 +110,7 @@ class Study:
         periods = {d: self.period(d) for d in self.dims}
         self.summary["periods"] = periods
         self.figures.append(plots.nav_time_distribution(
-            res, self.out / "fig1b_nav_time.png", period=periods[self.dims[0]]))
+            res, self.out / "fig1b_nav_time.png", period=periods))
         if set(self.dims) == {2, 3}:
             self.summary["compare_2d_3d"] = analysis.compare_2d_3d(res[2], res[3],
                                                                   period=periods[3])
@@ -186,23 +186,21 @@ class Study:
         d = self.dims[0]
         res = {k: self.run(f"controller_{k}_{d}d", self.config(d, controller={"kind": k}))
                for k in self.cfg.study.controllers}
-        a, b = (res[k] for k in self.cfg.study.controllers[:2])
-        ra, rb = a.status == 1, b.status == 1
-        both = ra & rb
+        ka, kb = self.cfg.study.controllers[:2]
+        a, b = res[ka], res[kb]
+        both = (a.status == 1) & (b.status == 1)
+        # the second controller is the reference: median_nav_time_ratio = N_T(a) / N_T(b)
+        # over the scenarios both reach (the "within 5%" figure)
         self.summary["controllers"] = {
             "reached": {k: int((r.status == 1).sum()) for k, r in res.items()},
-            "success_sets_differ": int(np.sum(ra != rb)),
             "median_nt": {k: float(np.median(r.nav_time[r.status == 1])) for k, r in
                           res.items() if (r.status == 1).any()},
             "median_nt_both": {k: float(np.median(r.nav_time[both])) for k, r in res.items()}
             if both.any() else {},
             "median_energy_both": {k: float(np.median(r.energy[both])) for k, r in res.items()}
             if both.any() else {},
-        }
-        m = self.summary["controllers"]["median_nt_both"]
-        if m:
-            ka, kb = self.cfg.study.controllers[:2]
-            self.summary["controllers"]["median_nt_ratio"] = m[ka] / m[kb]
+            "reference": kb, "compared": ka,
+            "comparison": analysis.compare_to_reference(b, a)}
         self.figures.append(plots.controller_comparison(
             a, b, self.out / "controllers.png", names=tuple(self.cfg.study.controllers[:2])))
 
@@ -253,7 +251,8 @@ class Study:
             run["swimmer_steps_per_s"] = run["swimmer_steps"] / max(run["wall_seconds"], 1e-9)
         for g, maps in maps_by_phase.items():
             self.figures.append(plots.reach_maps(gx, gy, maps, sc.anchor,
-                                                 self.out / f"reach_phase{g}.png", sc.mode))
+                                                 self.out / f"reach_phase{g}.png", sc.mode,
+                                                 phase=g, n_phases=len(maps_by_phase)))
             self.summary.setdefault("reachable_fraction", {})[g] = {
                 d: float(np.isfinite(m).mean()) for d, m in maps.items()}
             if 2 in maps and 3 in maps:

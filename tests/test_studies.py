@@ -125,6 +125,26 @@ def test_reach_and_horizon_studies(tmp_path, small_wakes):
     assert len(tab["success"]) == 2 and tab["T_H/T_p"][1] == pytest.approx(10 * 0.05 * 0.212)
 
 
+def test_controllers_study(tmp_path, small_wakes):
+    """MPPI against gradient MPC on the same scenarios: the summary's counts are the files'."""
+    from taichinav.results import read_results
+
+    cfg = study_cfg(small_wakes, "controllers", controllers=["mppi", "gradient"]).replace(
+        controller={"iterations": 5})
+    s = run_study(cfg, tmp_path, progress=False, dims=[2])["controllers"]
+    c = s["comparison"]
+    a = read_results(tmp_path / "controllers" / "controller_mppi_2d.h5")
+    b = read_results(tmp_path / "controllers" / "controller_gradient_2d.h5")
+    ra, rb = a.status == 1, b.status == 1
+    assert s["reached"] == {"mppi": int(ra.sum()), "gradient": int(rb.sum())}
+    assert (c["only_ref"], c["only_other"], c["both"]) == (
+        int((rb & ~ra).sum()), int((ra & ~rb).sum()), int((ra & rb).sum()))
+    if (ra & rb).any():
+        assert c["median_nav_time_ratio"] == pytest.approx(
+            np.median(a.nav_time[ra & rb]) / np.median(b.nav_time[ra & rb]))
+    assert (tmp_path / "controllers" / "controllers.png").exists()
+
+
 def test_compare_to_reference_on_constructed_results():
     from taichinav.results import Results
 
