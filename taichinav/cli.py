@@ -58,7 +58,9 @@ def _print_study(summary: dict) -> None:
         med = r.get("nav_time_median")
         print(f"  run {name}: {r['reached']}/{r['n']} reached"
               + (f", median N_T {med:.2f}" if med is not None else "")
-              + f", {r['wall_seconds']:.0f} s")
+              + f", {r['wall_seconds']:.0f} s"
+              + (f", {r['swimmer_steps_per_s']:,.0f} swimmer-steps/s"
+                 if r.get("swimmer_steps") else ""))
     for f in summary.get("figures", []):
         print(f"  figure: {f}")
 

@@ -62,6 +62,8 @@ class Study:
             **analysis.group_stats(res), "swimmers": res.n,
             "wall_seconds": float(res.attrs.get("wall_seconds", time.perf_counter() - t0)),
             "swimmer_steps": int(res.attrs.get("swimmer_steps", 0)),
+            "swimmer_steps_per_s": int(res.attrs.get("swimmer_steps", 0))
+            / max(float(res.attrs.get("wall_seconds", 0.0)), 1e-9),
             "taichinav_version": res.attrs.get("taichinav_version"),
             **({"resumed_with": res.attrs["resumed_with"]} if "resumed_with" in res.attrs
                else {})}
@@ -247,8 +249,6 @@ class Study:
             r = self.run(f"reach_{d}d", c)
             for g in np.unique(r.group):
                 maps_by_phase.setdefault(int(g), {})[d] = analysis.reach_map(r, shape, int(g))
-            run = self.summary["runs"][f"reach_{d}d"]
-            run["swimmer_steps_per_s"] = run["swimmer_steps"] / max(run["wall_seconds"], 1e-9)
         for g, maps in maps_by_phase.items():
             self.figures.append(plots.reach_maps(gx, gy, maps, sc.anchor,
                                                  self.out / f"reach_phase{g}.png", sc.mode,

@@ -119,6 +119,11 @@ def test_reach_and_horizon_studies(tmp_path, small_wakes):
     dist = np.linalg.norm(r.target[ok] - r.start[ok], axis=1) - cfg.swimmer.success_radius
     assert 0 < ok.sum() < r.n and np.all(r.nav_time[ok] >= dist / (vmax + umax) - 1e-6)
     assert (tmp_path / "reach" / "reach_phases.png").exists()
+    # the cost it reports: every plant step every swimmer took, and the rate over the run
+    run = s["runs"]["reach_2d"]
+    assert run["swimmer_steps"] == round(np.nansum(r.end_time) / cfg.swimmer.dt) > 0
+    assert run["swimmer_steps_per_s"] == pytest.approx(run["swimmer_steps"]
+                                                       / run["wall_seconds"])
     h = run_study(study_cfg(small_wakes, "horizon", horizons=[1, 10]), tmp_path,
                   progress=False, dims=[2])
     tab = h["horizon"]["2D"]
