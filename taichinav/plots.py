@@ -242,7 +242,8 @@ def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target",
     3D-minus-2D difference where both reach; `phase` (of `n_phases`) names the release."""
     dims = sorted(maps)
     ncol = len(dims) + (1 if len(dims) == 2 else 0)
-    fig, axes = plt.subplots(1, ncol, figsize=(5.2 * ncol, 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, ncol, figsize=(5.2 * ncol, 3.6), squeeze=False,
+                             layout="constrained")
     axes = axes[0]
     vmax = max(float(np.nanmax(np.where(np.isfinite(m), m, np.nan))) if np.isfinite(m).any()
                else 1.0 for m in maps.values())
@@ -255,8 +256,8 @@ def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target",
         fig.colorbar(im, ax=ax, label="N_T (D/U)")
         when = f", phase {phase + 1} of {n_phases}" if phase is not None and n_phases > 1 else ""
         ax.set_title(f"{dim}D{when}: {100 * np.isfinite(m).mean():.0f}% of "
-                     f"{'starts' if mode == 'to_target' else 'targets'} reachable "
-                     "(red: boundary)", fontsize=9)
+                     f"{'starts' if mode == 'to_target' else 'targets'} reachable\n"
+                     "(red: the reachable boundary)", fontsize=9)
     if len(dims) == 2:
         ax = axes[2]
         both = np.isfinite(maps[2]) & np.isfinite(maps[3])
@@ -280,7 +281,8 @@ def reach_phases(gx, gy, robust: dict, anchor, path, mode: str = "to_target") ->
 
     robust : {dim: analysis.phase_robustness(...)}."""
     dims = sorted(robust)
-    fig, axes = plt.subplots(1, len(dims), figsize=(5.2 * len(dims), 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(dims), figsize=(5.2 * len(dims), 3.6), squeeze=False,
+                             layout="constrained")
     n = max(r["n_phases"] for r in robust.values())
     cmap = plt.get_cmap("magma", n + 1)
     what = "starts" if mode == "to_target" else "targets"
