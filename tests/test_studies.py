@@ -144,9 +144,9 @@ def test_controllers_study(tmp_path, small_wakes):
     assert s["reached"] == {"mppi": int(ra.sum()), "gradient": int(rb.sum())}
     assert (c["only_ref"], c["only_other"], c["both"]) == (
         int((rb & ~ra).sum()), int((ra & ~rb).sum()), int((ra & rb).sum()))
-    if (ra & rb).any():
-        assert c["median_nav_time_ratio"] == pytest.approx(
-            np.median(a.nav_time[ra & rb]) / np.median(b.nav_time[ra & rb]))
+    assert (ra & rb).any()  # a run where both reach something, so the ratio is checked
+    assert c["median_nav_time_ratio"] == pytest.approx(
+        np.median(a.nav_time[ra & rb]) / np.median(b.nav_time[ra & rb]))
     assert (tmp_path / "controllers" / "controllers.png").exists()
 
 
