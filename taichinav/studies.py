@@ -62,11 +62,11 @@ class Study:
             **analysis.group_stats(res), "swimmers": res.n,
             "wall_seconds": float(res.attrs.get("wall_seconds", time.perf_counter() - t0)),
             "swimmer_steps": int(res.attrs.get("swimmer_steps", 0)),
-            "swimmer_steps_per_s": int(res.attrs.get("swimmer_steps", 0))
-            / max(float(res.attrs.get("wall_seconds", 0.0)), 1e-9),
             "taichinav_version": res.attrs.get("taichinav_version"),
             **({"resumed_with": res.attrs["resumed_with"]} if "resumed_with" in res.attrs
                else {})}
+        run = self.summary["runs"][variant]
+        run["swimmer_steps_per_s"] = run["swimmer_steps"] / max(run["wall_seconds"], 1e-9)
         self.summary.setdefault("wakes", {})[f"{cfg.wake.dim}D"] = {
             "path": res.attrs.get("wake_path"), "sha256": res.attrs.get("wake_sha256")}
         return res
