@@ -23,6 +23,7 @@ def _cmd_run(args) -> int:
         name="default", run=config.RunConfig(output="results/default.h5")).validate()
     if args.seed is not None:
         cfg = cfg.replace(run={"seed": args.seed})
+    cfg = _batch_override(cfg, args)
     out = Path(args.out or cfg.run.output)
     # the built-in main job resumes its own file: running it again finishes or reprints it
     resume = args.resume or args.config is None
@@ -72,7 +73,7 @@ def _cmd_study(args, kind: str | None = None) -> int:
     cfg = config.load(args.config)
     if kind is not None and cfg.study.kind != kind:
         cfg = cfg.replace(study={"kind": kind})  # Study.reach() lays out the start grid
-    cfg = _phases_override(cfg, args)
+    cfg = _batch_override(_phases_override(cfg, args), args)
     runtime.init(args.arch, threads=args.threads)
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
     _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
@@ -82,6 +83,14 @@ def _cmd_study(args, kind: str | None = None) -> int:
 
 def _cmd_reach(args) -> int:
     return _cmd_study(args, kind="reach")
+
+
+def _batch_override(cfg, args):
+    """--batch-size N: swimmers per batch, a checkpoint after each; results do not depend
+    on it, so a file may be resumed with another (small on a machine that may stop)."""
+    if args.batch_size is None:
+        return cfg
+    return cfg.replace(run={"batch_size": args.batch_size})
 
 
 def _phases_override(cfg, args):
@@ -105,7 +114,8 @@ def _cmd_reproduce(args) -> int:
     only = args.only.split(",") if args.only else None
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
     for s in reproduce(args.experiments, args.out, quick=args.quick, only=only,
-                       progress=not args.quiet, arch=args.arch, dims=dims):
+                       progress=not args.quiet, arch=args.arch, dims=dims,
+                       batch_size=args.batch_size):
         _print_study(s)
     return 0
 
@@ -207,6 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", action="store_true", help="finish an interrupted results file")
     r.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"])
     r.add_argument("--seed", type=int, help="override run.seed")
+    r.add_argument("--batch-size", type=int, default=None, metavar="N",
+                   help="override run.batch_size (swimmers between checkpoints)")
     r.add_argument("--threads", type=int, default=None,
                    help="CPU threads (default: all cores; results do not depend on it)")
     r.add_argument("--rerun", nargs="?", const="spawn", default=None, metavar="FILE.rrd",
@@ -221,6 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--dims", default=None, help="override study.dims, e.g. 2 or 2,3")
         q.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"])
         q.add_argument("--threads", type=int, default=None)
+        q.add_argument("--batch-size", type=int, default=None, metavar="N",
+                       help="override run.batch_size (swimmers between checkpoints)")
         q.add_argument("--quiet", action="store_true", help="no progress bars")
 
     st = sub.add_parser("study", help="run one study config (experiments/*.toml) + figures")

@@ -249,6 +249,14 @@ class ExperimentConfig:
     def to_toml(self) -> str:
         return dump_toml(self.to_dict())
 
+    def results_identity(self) -> ExperimentConfig:
+        """The config with the keys that cannot change a swimmer's result reset: the batch
+        size (random numbers are keyed by scenario row, not batch) and the output path. Two
+        configs with the same identity make the same results file, so one may resume the
+        other's (with smaller batches on a machine that may stop, larger on a GPU)."""
+        return dataclasses.replace(self, run=dataclasses.replace(
+            self.run, batch_size=RunConfig.batch_size, output=RunConfig.output))
+
 
 _SECTIONS = {"wake": WakeConfig, "swimmer": SwimmerConfig, "controller": ControllerConfig,
              "scenarios": ScenarioConfig, "run": RunConfig, "study": StudyConfig}

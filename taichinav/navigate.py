@@ -240,6 +240,19 @@ def check_time_window(wake: Wake, sc: scen.Scenarios, cfg: ExperimentConfig, nam
                        "swimmer.max_time or use a longer wake")
 
 
+def same_results_config(stored: str | None, cfg: ExperimentConfig) -> bool:
+    """Whether a results file's stored config makes the same results as cfg."""
+    from .config import ConfigError, loads
+
+    if stored is None:
+        return False
+    try:
+        old = loads(stored)
+    except (ConfigError, ValueError):
+        return False
+    return old.results_identity().to_toml() == cfg.results_identity().to_toml()
+
+
 def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
                    resume: bool = False, progress: bool = True, arch: str | None = None,
                    threads: int | None = None, logger=None) -> Path:
@@ -265,7 +278,7 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     check_time_window(wake, sc, cfg, str(wake_path))
     if resume and out.exists():
         res = read_results(out)
-        if res.attrs.get("config") != cfg.to_toml():
+        if not same_results_config(res.attrs.get("config"), cfg):
             raise RunError(f"{out} was made by a different config; resume it with the same "
                            "config or choose --out")
         if res.attrs.get("wake_sha256") != wake_sha:

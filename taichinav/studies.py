@@ -289,7 +289,7 @@ def study_configs(folder="experiments") -> list[Path]:
 
 
 def reproduce(folder="experiments", out_root="results", quick=False, only=None,
-              progress=True, arch=None, dims=None) -> list[dict]:
+              progress=True, arch=None, dims=None, batch_size=None) -> list[dict]:
     """Every study of `folder` (or those named in `only`, by name or file stem)."""
     configs = [(p, load(p)) for p in study_configs(folder)]
     if only:
@@ -299,5 +299,7 @@ def reproduce(folder="experiments", out_root="results", quick=False, only=None,
             raise ValueError(f"no study named {', '.join(unknown)} in {folder}/ (there are: "
                              f"{', '.join(sorted(p.stem for p, _ in configs))})")
         configs = [(p, c) for p, c in configs if c.name in only or p.stem in only]
+    if batch_size is not None:
+        configs = [(p, c.replace(run={"batch_size": batch_size})) for p, c in configs]
     return [run_study(c, out_root, quick=quick, progress=progress, arch=arch, dims=dims)
             for _, c in configs]

@@ -119,12 +119,19 @@ def test_resume_after_sigkill_matches_uninterrupted_run(tmp_path, wake_file):
     q = taichinav("run", cfg, "--out", out, "--quiet", "--arch", "cpu")
     _, err = q.communicate(timeout=120)
     assert q.returncode == 2 and "--resume" in err
-    # finished by other code: the rows still match, and the file says who finished it
+    # a config that changes a result is refused; the batch size cannot change one
+    q = taichinav("run", cfg, "--out", out, "--quiet", "--arch", "cpu", "--resume",
+                  "--seed", "3")
+    _, err = q.communicate(timeout=120)
+    assert q.returncode == 2 and "different config" in err
+    # finished by other code, in other batches: the rows still match the uninterrupted
+    # run, and the file says who finished it
     import h5py
 
     with h5py.File(out, "r+") as f:
         f.attrs["taichinav_version"] = "0.0.1+gold"
-    run_ok("run", cfg, "--out", out, "--quiet", "--arch", "cpu", "--resume")
+    run_ok("run", cfg, "--out", out, "--quiet", "--arch", "cpu", "--resume",
+           "--batch-size", "5")
     done = read_results(out)
     assert_same(done, read_results(ref))
     assert done.attrs["taichinav_version"] == "0.0.1+gold"
