@@ -75,13 +75,15 @@ def format_summary(res: Results, title: str = "") -> str:
     lines.append(hdr)
 
     def row(name, g):
+        # a group none of whose swimmers has finished has no success fraction yet
+        success = f"{100 * g['success']:>7.1f}%" if g["finished"] else f"{'-':>8}"
         if "nav_time_median" in g:
-            r = (f"{name:>5} {g['n']:>6} {100 * g['success']:>7.1f}% "
+            r = (f"{name:>5} {g['n']:>6} {success} "
                  f"{g['nav_time_median']:>8.2f} {g['nav_time_mean']:>8.2f} "
                  f"{g['nav_time_min']:>8.2f} {g['nav_time_max']:>8.2f} "
                  f"{g['energy_mean']:>8.3f} {g['path_length_mean']:>7.2f}")
         else:
-            r = f"{name:>5} {g['n']:>6} {100 * g['success']:>7.1f}% " + " ".join(
+            r = f"{name:>5} {g['n']:>6} {success} " + " ".join(
                 f"{'-':>{w}}" for w in (8, 8, 8, 8, 8, 7))
         if "miss_distance_median" in g:
             r += (f" | {g['miss_distance_median']:>6.2f} {g['miss_energy_mean']:>8.3f} "
@@ -93,7 +95,8 @@ def format_summary(res: Results, title: str = "") -> str:
     lines.append(row("all", a))
     lines.append("N_T in D/U, energy (mean integral of |u|^2 dt) and path (D) over reached "
                  "swimmers; after |: the others' median final distance to the target (D), "
-                 "energy and path")
+                 "energy and path" + ("; success over the finished swimmers (the file is "
+                                      "still being run)" if a["finished"] < a["n"] else ""))
     return "\n".join(lines)
 
 

@@ -192,6 +192,14 @@ def test_miss_distance_uses_the_periodic_span():
     assert st["miss_energy_mean"] == 3.0 and st["miss_path_length_mean"] == 6.0
     assert st["energy_mean"] == 1.0  # reached swimmers only
     assert "0.35" in analysis.format_summary(res)
+    assert "still being run" not in analysis.format_summary(res)
+    # a partly run file: success over its finished swimmers, none for an unstarted group
+    res.status[2], res.group[2] = 0, 1
+    text = analysis.format_summary(res)
+    assert "still being run" in text
+    g1 = next(ln for ln in text.splitlines() if ln.split()[0] == "1")
+    assert g1.split()[:3] == ["1", "1", "-"]
+    res.status[2], res.group[2] = 2, 0
     res.attrs["wake_span"] = 0.0  # not periodic: the straight distance
     assert analysis.final_distance(res)[2] == pytest.approx(3.8, abs=1e-6)
 
