@@ -165,6 +165,13 @@ def _cmd_wake_info(args) -> int:
     solid = f"yes, {int(w.solid.sum())} solid nodes" if w.solid is not None else "no"
     print(f"  solid mask: {solid}")
     print(f"  source: {w.source}")
+    import h5py
+
+    from .wakefile import check_finite
+
+    with h5py.File(args.file, "r") as f:  # streamed, snapshot chunk by chunk
+        check_finite(str(args.file), f["velocity"])
+    print(f"  velocity finite in all {len(w.t)} snapshots")
     from .wakediag import file_diagnostics
 
     # reads only the snapshots it needs: fast on multi-GB 3D wakes

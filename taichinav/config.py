@@ -251,11 +251,19 @@ class ExperimentConfig:
 
     def results_identity(self) -> ExperimentConfig:
         """The config with the keys that cannot change a swimmer's result reset: the batch
-        size (random numbers are keyed by scenario row, not batch) and the output path. Two
-        configs with the same identity make the same results file, so one may resume the
-        other's (with smaller batches on a machine that may stop, larger on a GPU)."""
-        return dataclasses.replace(self, run=dataclasses.replace(
-            self.run, batch_size=RunConfig.batch_size, output=RunConfig.output))
+        size (random numbers are keyed by scenario row, not batch), the output path, the
+        name and the [study] section (a study passes what its variants change through the
+        other sections, so extending a sweep keeps its finished files), and the dimension of
+        a wake named by one file (the file fixes it; its hash is checked apart). Two configs
+        with the same identity make the same results file, so one may resume the other's
+        (with smaller batches on a machine that may stop, larger on a GPU)."""
+        wake = self.wake
+        if wake.source == "file" and "{dim}" not in wake.path:
+            wake = dataclasses.replace(wake, dim=WakeConfig.dim)
+        return dataclasses.replace(
+            self, name=ExperimentConfig.name, wake=wake, study=StudyConfig(),
+            run=dataclasses.replace(self.run, batch_size=RunConfig.batch_size,
+                                    output=RunConfig.output))
 
 
 _SECTIONS = {"wake": WakeConfig, "swimmer": SwimmerConfig, "controller": ControllerConfig,

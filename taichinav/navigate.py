@@ -31,7 +31,7 @@ def resolve_wake(cfg: ExperimentConfig, progress: bool = True) -> Path:
     w = cfg.wake
     if w.source == "file":
         # "{dim}" in the path lets one study config name its 2D and its 3D wake
-        p = Path(w.path.format(dim=w.dim))
+        p = Path(w.path.replace("{dim}", str(w.dim)))
         if not p.exists():
             raise RunError(f"wake file {p} does not exist")
         return p
@@ -271,9 +271,13 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     arch_used = runtime.init(arch or "auto", threads=threads)
     wake_path = resolve_wake(cfg, progress=progress)
     wake, wake_sha = load_wake_cached(wake_path)
-    if (cfg.wake.source != "file" or "{dim}" in cfg.wake.path) and wake.dim != cfg.wake.dim:
-        raise RunError(f"wake {wake_path} is {wake.dim}D but the config asks for "
-                       f"{cfg.wake.dim}D")
+    if wake.dim != cfg.wake.dim:
+        if cfg.wake.source == "file" and "{dim}" not in cfg.wake.path:
+            # one named file fixes the dimension: record the true one in the results
+            cfg = cfg.replace(wake={"dim": wake.dim})
+        else:
+            raise RunError(f"wake {wake_path} is {wake.dim}D but the config asks for "
+                           f"{cfg.wake.dim}D")
     sc = scen.build(cfg.scenarios, wake)
     check_time_window(wake, sc, cfg, str(wake_path))
     if resume and out.exists():

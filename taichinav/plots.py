@@ -140,7 +140,7 @@ def case_study(runs: dict, path, snapshots=(5.0, 10.0, 17.5, 25.0)) -> Path:
             im, _ = draw_vorticity(ax, wake, float(res.release_time[0]) + tsnap, z=z)
             if c:
                 ax.set_ylabel("")
-            upto = ok & (res.time <= tsnap + 1e-9) if c else ok
+            upto = ok & (sample_times(res, 0) <= tsnap + 1e-9) if c else ok
             ax.plot(tr[upto, 0], tr[upto, 1], color=COLORS[dim], lw=1.5)
             if c and upto.any():
                 last = np.flatnonzero(upto)[-1]
@@ -207,15 +207,27 @@ def bounds_map(eta_x, eta_y, success: np.ndarray, median: np.ndarray, path,
     return _save(fig, path)
 
 
+def sample_times(res, row: int) -> np.ndarray:
+    """The time since release of each saved sample of one row: `res.time`, except that a
+    swimmer stopping between two slots has its final position in the next slot, at its own
+    stop time (`end_time`), not the slot's."""
+    t = np.array(res.time, np.float64)
+    finite = np.flatnonzero(np.isfinite(res.trajectory[row, :, 0]))
+    if len(finite) and np.isfinite(res.end_time[row]):
+        t[finite[-1]] = min(t[finite[-1]], float(res.end_time[row]))
+    return t
+
+
 def spanwise_bound(runs: dict, path) -> Path:
     """The paper's appendix: x, y, z of the case study against time for each eta_3."""
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.2), layout="constrained")
     for (label, res) in runs.items():
         tr = res.trajectory[0]
         ok = np.isfinite(tr[:, 0])
+        t = sample_times(res, 0)
         for k, ax in enumerate(axes):
             nt = res.nav_time[0]
-            ax.plot(res.time[ok], tr[ok, k],
+            ax.plot(t[ok], tr[ok, k],
                     label=f"{label}: " + (f"N_T = {nt:.2f}" if np.isfinite(nt) else "not reached"))
     goal = next(iter(runs.values())).target[0]
     for k, ax in enumerate(axes):

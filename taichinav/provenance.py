@@ -19,7 +19,11 @@ def code_version() -> str:
                              capture_output=True, text=True, timeout=5)
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
                                cwd=here, capture_output=True, text=True, timeout=5)
-        if rev.returncode == 0:
+        top = subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=here,
+                             capture_output=True, text=True, timeout=5)
+        # only our own checkout: an installed copy inside someone else's repository (a venv
+        # in their project) must not record their commit
+        if rev.returncode == 0 and Path(top.stdout.strip()).resolve() == here.parent:
             return f"{__version__}+g{rev.stdout.strip()}" + ("-dirty" if dirty.stdout else "")
     except (OSError, subprocess.SubprocessError):
         pass

@@ -875,6 +875,12 @@ class LiveLogger:
         """
         import sys
 
+        if self.writer is None:
+            # no batch ran (the file was already complete): keep any earlier recording
+            self.abort()
+            print("taichinav: note: nothing was left to run, so no recording was made; "
+                  "`taichinav view RESULTS` records a finished file", file=sys.stderr)
+            return
         self._finish()
         try:
             _flush(self.rec, self.path is None)

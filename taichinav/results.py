@@ -142,4 +142,26 @@ def read_results(path: str | os.PathLike) -> Results:
             data["end_time"] = f["end_time"][()]
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
                  if k not in ("format", "version")}
+    _check_shapes(path, data)
     return Results(**data, attrs=attrs)
+
+
+def _check_shapes(path: Path, data: dict) -> None:
+    """One sentence naming the dataset whose shape breaks schema v1 (not an IndexError later)."""
+    start = data["start"]
+    if start.ndim != 2 or start.shape[1] not in (2, 3):
+        raise ResultsFormatError(f"{path}: dataset 'start' has shape {start.shape}, expected "
+                                 "(N, 2) or (N, 3)")
+    n, dim = start.shape
+    n_saved = data["time"].shape[0] if data["time"].ndim == 1 else -1
+    if n_saved < 0:
+        raise ResultsFormatError(f"{path}: dataset 'time' has shape {data['time'].shape}, "
+                                 "expected (n_saved,)")
+    want = {"target": (n, dim), "final_position": (n, dim), "trajectory": (n, n_saved, dim),
+            "control": (n, n_saved, dim), "end_time": (n,)}
+    want.update({k: (n,) for k in ("release_time", "group", "pair", "status", "nav_time",
+                                   "energy", "path_length")})
+    for name, shape in want.items():
+        if name in data and data[name].shape != shape:
+            raise ResultsFormatError(f"{path}: dataset '{name}' has shape {data[name].shape}, "
+                                     f"expected {shape} (N = {n} rows, dim {dim})")

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import analysis, plots
 from .config import ExperimentConfig, load
-from .navigate import resolve_wake, run_experiment
+from .navigate import RunError, resolve_wake, run_experiment
 from .provenance import code_version
 from .results import read_results
 from .scenarios import grid_points, shedding_period
@@ -47,6 +47,12 @@ class Study:
             self.cfg = cfg.replace(scenarios=QUICK["scenarios"])
         if phases is not None:
             self.cfg = self.cfg.replace(scenarios={"phases": int(phases)})
+        w = self.cfg.wake
+        if w.source == "file" and "{dim}" not in w.path and len(set(self.dims)) > 1:
+            # one file is one wake: its "2D" and "3D" runs would compare it with itself
+            raise RunError(f"wake.path = {w.path!r} names one wake file but the study runs "
+                           f"{' and '.join(f'{d}D' for d in self.dims)}: put {{dim}} in the "
+                           "path (one file per dimension) or pass --dims")
 
     # ---- helpers ----------------------------------------------------------------------
     def config(self, dim: int, **changes) -> ExperimentConfig:
@@ -291,7 +297,12 @@ def study_configs(folder="experiments") -> list[Path]:
 def reproduce(folder="experiments", out_root="results", quick=False, only=None,
               progress=True, arch=None, dims=None, batch_size=None) -> list[dict]:
     """Every study of `folder` (or those named in `only`, by name or file stem)."""
+    if not Path(folder).is_dir():
+        raise ValueError(f"{folder} is not a folder of study configs")
     configs = [(p, load(p)) for p in study_configs(folder)]
+    if not configs:
+        raise ValueError(f"{folder}/ holds no study config (a TOML file with a [study] "
+                         "section)")
     if only:
         known = {p.stem for p, _ in configs} | {c.name for _, c in configs}
         unknown = sorted(set(only) - known)

@@ -497,7 +497,7 @@ class _Run:
             stored = GenerateConfig.from_json(str(z["config"]))
             if stored != self.cfg:
                 raise ValueError(f"{self.ckpt}: checkpoint was made with a different "
-                                 f"configuration; delete {self.wdir} or run without --resume")
+                                 f"configuration; delete {self.wdir} to start over")
             self.solver.load_populations(z["f"], int(z["steps"]))
             self.k = int(z["k"])
             self.n_rec = int(z["n_rec"])
@@ -617,7 +617,8 @@ class _Run:
 
     def write_output(self) -> dict:
         cfg = self.cfg
-        t = cfg.spinup + cfg.out_interval * np.arange(cfg.n_record)
+        # snapshot k is recorded after n_spinup + k output intervals (spinup rounded to one)
+        t = cfg.out_interval * (cfg.n_spinup + np.arange(cfg.n_record))
         diag_t = np.asarray(self.diag_t)
         f = np.asarray(self.diag_f).reshape(-1, cfg.dim)
         diagnostics = {"time": diag_t, "cd": f[:, 0], "cl": f[:, 1]}
@@ -779,6 +780,15 @@ def run_generate(args) -> int:
     if args.resume and out.exists() and not work_dir(out).exists():
         print(f"{out} is already complete; nothing to resume")
         return 0
+    if not args.resume and not args.estimate:
+        # hours of a 3D run (or a wake that results files name by hash) are not thrown away
+        # by a repeated command
+        if (work_dir(out) / "checkpoint.npz").exists():
+            raise ValueError(f"{work_dir(out)} holds an unfinished run of {out}; pass --resume "
+                             "to continue it or delete that folder to start over")
+        if out.exists():
+            raise ValueError(f"{out} already exists; delete it to generate it again, or "
+                             "choose --out")
     arch = runtime.init(arch=args.arch, threads=args.threads)
     if args.estimate:
         est = estimate(cfg)

@@ -45,3 +45,24 @@ def test_errors_name_the_key(text, needle):
 def test_missing_file(tmp_path):
     with pytest.raises(ConfigError, match="no such config file"):
         config.load(tmp_path / "nope.toml")
+
+
+def test_results_identity_ignores_only_what_cannot_change_a_result():
+    from taichinav.navigate import same_results_config
+
+    base = config.ExperimentConfig(
+        name="a", wake=config.WakeConfig(source="file", path="w.h5")).validate()
+    stored = base.to_toml()
+    # batch size, output, name, the study section: a resumed file stays the same file
+    for same in (base.replace(run={"batch_size": 7, "output": "elsewhere.h5"}),
+                 base.replace(name="b", study={"kind": "horizon", "horizons": (1, 3)}),
+                 base.replace(wake={"dim": 3})):  # one named file fixes its own dimension
+        assert same_results_config(stored, same)
+    # anything that reaches the swimmers does not
+    for other in (base.replace(run={"seed": 1}), base.replace(controller={"horizon": 11}),
+                  base.replace(scenarios={"count": 61}), base.replace(wake={"path": "v.h5"})):
+        assert not same_results_config(stored, other)
+    # with "{dim}" in the path the dimension picks the file, so it is part of the identity
+    per_dim = base.replace(wake={"path": "w{dim}.h5"})
+    assert not same_results_config(per_dim.to_toml(), per_dim.replace(wake={"dim": 3}))
+    assert not same_results_config(None, base) and not same_results_config("[[", base)

@@ -8,6 +8,8 @@ import pytest
 from taichinav.field import to_device
 from taichinav.wakefile import Wake
 
+SPAN_TENT = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 3.0, 2.0, 1.0])  # at z = 0, 0.25, ..., 1.75
+
 
 def linear_wake(dim, time_periodic=False, span_periodic=False, nt=4):
     x = np.linspace(-1, 2, 13)
@@ -22,7 +24,9 @@ def linear_wake(dim, time_periodic=False, span_periodic=False, nt=4):
         vel[n, ..., 1] = grids[0] * grids[1] - tt * grids[1]  # multilinear: still exact
         if dim == 3:
             vel[n, ..., 1] += 0.0 if span_periodic else 4 * grids[2]
-            vel[n, ..., 2] = -grids[0] + (0.0 if span_periodic else grids[2] * tt)
+            # periodic in z: a tent over the nodes, so the wrap cell has a value of its own
+            vel[n, ..., 2] = -grids[0] + (SPAN_TENT[None, None, :]
+                                          if span_periodic else grids[2] * tt)
     period = nt * 0.5 if time_periodic else None
     return Wake(x=x, y=y, z=z, t=t, velocity=vel, time_periodic=time_periodic, period=period,
                 span_periodic=span_periodic)
@@ -36,13 +40,14 @@ def probe(field, pts, times):
     return out, flags
 
 
-def exact(dim, p, t, span_periodic=False):
+def exact(dim, p, t):
+    """The velocity of linear_wake (not span-periodic) at points p and times t."""
     u = 1 + 2 * p[:, 0] - 3 * p[:, 1] + 0.5 * t
     v = p[:, 0] * p[:, 1] - t * p[:, 1]
     out = [u, v]
     if dim == 3:
-        out[1] = v + (0 if span_periodic else 4 * p[:, 2])
-        out.append(-p[:, 0] + (0 if span_periodic else p[:, 2] * t))
+        out[1] = v + 4 * p[:, 2]
+        out.append(-p[:, 0] + p[:, 2] * t)
     return np.stack(out, 1)
 
 
@@ -90,11 +95,16 @@ def test_periodic_span_wraps():
     f = to_device(w)
     span = 8 * 0.25
     p = np.array([[0.3, 0.7, 0.6], [0.3, 0.7, 0.6 + span], [0.3, 0.7, 0.6 - 2 * span],
-                  [0.3, 0.7, 1.9]])
-    out, flags = probe(f, p, np.zeros(4))
+                  [0.3, 0.7, 1.9], [0.3, 0.7, -0.1], [0.3, 0.7, 1.9 + 3 * span]])
+    out, flags = probe(f, p, np.zeros(len(p)))
     assert np.all(flags == 0)
     np.testing.assert_allclose(out[0], out[1], atol=1e-5)
     np.testing.assert_allclose(out[0], out[2], atol=1e-5)
+    # w is the tent linearly interpolated, across the wrap cell (last node -> first node) too
+    nodes = np.append(np.arange(8) * 0.25, span)
+    tent = np.interp(p[:, 2] % span, nodes, np.append(SPAN_TENT, SPAN_TENT[0]))
+    np.testing.assert_allclose(out[:, 2], -p[:, 0] + tent, atol=1e-5)
+    assert out[3, 2] == pytest.approx(-0.3 + 0.4, abs=1e-5)  # 60% of the way from 1 to 0
 
 
 def test_float16_storage():

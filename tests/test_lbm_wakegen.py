@@ -113,6 +113,17 @@ def test_run_generate_on_a_complete_file_with_resume_is_a_no_op(tmp_path, capsys
     wakegen.add_generate_arguments(p)
     assert wakegen.run_generate(p.parse_args(["--dim", "2", "--out", str(out), "--resume"])) == 0
     assert "already complete" in capsys.readouterr().out
+    # without --resume neither a finished wake nor an unfinished run's checkpoint is replaced
+    with pytest.raises(ValueError, match="already exists"):
+        wakegen.run_generate(p.parse_args(["--dim", "2", "--out", str(out)]))
+    assert out.read_bytes() == b"x"
+    work = wakegen.work_dir(tmp_path / "half.h5")
+    work.mkdir()
+    (work / "checkpoint.npz").write_bytes(b"ckpt")
+    with pytest.raises(ValueError, match="pass --resume"):
+        wakegen.run_generate(p.parse_args(["--dim", "2", "--out", str(tmp_path / "half.h5")]))
+    assert (work / "checkpoint.npz").read_bytes() == b"ckpt"
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["done.h5", "half.h5.work"]
 
 
 def test_running_strouhal_from_zero_crossings():

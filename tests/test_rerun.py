@@ -288,6 +288,14 @@ def test_live_recording_with_several_batches(run2d, tmp_path):
     chunks = read_chunks(live)
     assert any(e.startswith("world/swimmers/") and e.endswith("_batch1") for e in chunks)
     assert _check_positions(chunks, res, exact=False) > 0
+    # resuming the finished file runs nothing, and must not replace the recording with an
+    # empty one
+    before = live.read_bytes()
+    logger = LiveLogger(cfg, target=str(live))
+    run_experiment(cfg, out, resume=True, progress=False, arch="cpu", logger=logger)
+    logger.close()
+    assert live.read_bytes() == before
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["batches.rrd", "res.h5"]
 
 
 def test_recording_of_3d_results_has_q_surfaces(run3d):

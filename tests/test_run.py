@@ -67,9 +67,15 @@ def test_results_file_records_provenance(tmp_path, wake_file):
     r = read_results(tmp_path / "r.h5")
     assert r.n == 6 and set(np.unique(r.group)) == {0, 1}
     assert np.all(r.status > 0)
-    for key in ("config", "wake_path", "wake_sha256", "taichinav_version", "seed", "arch"):
-        assert key in r.attrs
-    assert "[controller]" in r.attrs["config"] and len(r.attrs["wake_sha256"]) == 64
+    # the file names the config, the wake (by content) and the code that made it
+    from taichinav import config
+    from taichinav.provenance import code_version
+    from taichinav.wakefile import file_sha256
+
+    assert config.loads(r.attrs["config"]).to_toml() == config.load(cfg).to_toml()
+    assert r.attrs["wake_sha256"] == file_sha256(wake_file)
+    assert r.attrs["wake_path"] == str(wake_file) and r.attrs["arch"] == "cpu"
+    assert r.attrs["taichinav_version"] == code_version() and int(r.attrs["seed"]) == 0
     # every swimmer's stop time: N_T when it reached, max_time when it timed out; the
     # swimmer-steps reported are exactly the steps taken
     done = r.status == 1
@@ -114,7 +120,7 @@ def test_resume_after_sigkill_matches_uninterrupted_run(tmp_path, wake_file):
     os.killpg(p.pid, signal.SIGKILL)
     p.communicate()
     killed = read_results(out)
-    assert 0 < done < killed.n, "the run must be killed between batches"
+    assert 0 < int(np.sum(killed.status > 0)) < killed.n, "the run must be killed mid-run"
     # without --resume an existing file is refused
     q = taichinav("run", cfg, "--out", out, "--quiet", "--arch", "cpu")
     _, err = q.communicate(timeout=120)

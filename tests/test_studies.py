@@ -216,7 +216,14 @@ def test_forecast_study(tmp_path, small_wakes):
     c = s["forecast"][2]["still"]
     n = s["runs"]["forecast_exact_2d"]["swimmers"]
     assert c["reached_ref"] == s["runs"]["forecast_exact_2d"]["reached"]
-    assert c["both"] <= n
+    # the row-by-row comparison with the exact forecast, recounted from the two files
+    from taichinav.results import read_results
+
+    ex = read_results(tmp_path / "forecast" / "forecast_exact_2d.h5").status == 1
+    st = read_results(tmp_path / "forecast" / "forecast_still_2d.h5").status == 1
+    assert (c["both"], c["only_ref"], c["only_other"]) == (
+        int((ex & st).sum()), int((ex & ~st).sum()), int((st & ~ex).sum()))
+    assert c["reached"] == int(st.sum()) and n == len(ex)
     assert (tmp_path / "forecast" / "forecast.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -249,4 +256,58 @@ def test_reproduce_refuses_an_unknown_study_name(tmp_path):
     (tmp_path / "one.toml").write_text('name = "one"\n[study]\nkind = "crossing"\n')
     with pytest.raises(ValueError, match="no study named nosuch .*there are: one"):
         reproduce(tmp_path, tmp_path / "out", only=["nosuch"], progress=False)
+    # a folder that is not there, or holds no study, is an error too, not "nothing to do"
+    with pytest.raises(ValueError, match="is not a folder"):
+        reproduce(tmp_path / "nosuch", tmp_path / "out", progress=False)
+    (tmp_path / "one.toml").write_text('name = "one"\n')
+    with pytest.raises(ValueError, match="holds no study config"):
+        reproduce(tmp_path, tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists()
+
+
+def test_a_study_refuses_one_wake_file_for_two_dimensions(tmp_path, small_wakes):
+    from taichinav.navigate import RunError
+
+    cfg = study_cfg(small_wakes, "crossing").replace(wake={"path": str(small_wakes / "k2d.h5")})
+    with pytest.raises(RunError, match="names one wake file but the study runs 2D and 3D"):
+        run_study(cfg, tmp_path, progress=False)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_malformed_results_file_is_one_sentence(tmp_path):
+    import h5py
+
+    from taichinav.cli import main
+    from taichinav.results import Results, ResultsFormatError, read_results, write_results
+
+    n = 4
+    good = Results(start=np.zeros((n, 2)), target=np.ones((n, 2)), release_time=np.zeros(n),
+                   group=np.zeros(n, np.int32), pair=np.arange(n), time=np.arange(3.0))
+    path = write_results(tmp_path / "r.h5", good)
+    assert read_results(path).trajectory.shape == (n, 3, 2)
+    # a dataset one row short, or a start without its dim axis: named, not an IndexError later
+    for name, data, msg in (("status", np.zeros(n - 1, np.uint8), r"'status' has shape \(3,\), "
+                             r"expected \(4,\)"),
+                            ("start", np.zeros(n), r"'start' has shape \(4,\)")):
+        write_results(path, good)
+        with h5py.File(path, "r+") as f:
+            del f[name]
+            f[name] = data
+        with pytest.raises(ResultsFormatError, match=msg):
+            read_results(path)
+    assert main(["summary", str(path)]) == 2
+
+
+def test_the_last_sample_sits_at_the_swimmers_own_stop_time():
+    from taichinav.plots import sample_times
+    from taichinav.results import Results
+
+    n = 3
+    traj = np.zeros((n, 4, 2), np.float32)
+    traj[0, 3:] = np.nan  # stopped at 0.8 D/U: final position in slot 2 (t = 1.0)
+    res = Results(start=np.zeros((n, 2)), target=np.ones((n, 2)), release_time=np.zeros(n),
+                  group=np.zeros(n, np.int32), pair=np.arange(n), time=np.arange(4) * 0.5,
+                  trajectory=traj, end_time=np.array([0.8, 1.5, np.nan]))
+    np.testing.assert_allclose(sample_times(res, 0), [0.0, 0.5, 0.8, 1.5])
+    np.testing.assert_allclose(sample_times(res, 1), [0.0, 0.5, 1.0, 1.5])  # on a slot
+    np.testing.assert_allclose(sample_times(res, 2), [0.0, 0.5, 1.0, 1.5])  # not recorded

@@ -121,3 +121,13 @@ def test_cli_info_good_file(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "3D wake" in r.stdout and "span periodic: True" in r.stdout
+    assert "velocity finite in all" in r.stdout
+    # a NaN that slipped into the file (not through write_wake) fails the validation
+    import h5py
+
+    with h5py.File(p, "r+") as f:
+        f["velocity"][-1, 0, 0, 0, 1] = np.nan
+    r = subprocess.run([sys.executable, "-m", "taichinav", "wake", "info", str(p)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert f"contains NaN or Inf (first in snapshot {len(small_wake(3).t) - 1})" in r.stderr
