@@ -170,7 +170,7 @@ def _cmd_wake_info(args) -> int:
     from .wakefile import check_finite
 
     with h5py.File(args.file, "r") as f:  # streamed, snapshot chunk by chunk
-        check_finite(str(args.file), f["velocity"])
+        check_finite(str(args.file), f["velocity"], progress=True)
     print(f"  velocity finite in all {len(w.t)} snapshots")
     from .wakediag import file_diagnostics
 

@@ -152,9 +152,18 @@ def validate_arrays(name, axes, t, velocity, solid, time_periodic, period) -> No
                        f"{covered + step:.6g}]")
 
 
-def check_finite(name: str, velocity, chunk: int = 16) -> None:
-    """Raise if any velocity value is NaN/Inf (checked snapshot-chunk by chunk)."""
-    for i in range(0, velocity.shape[0], chunk):
+def check_finite(name: str, velocity, chunk: int = 16, progress: bool = False) -> None:
+    """Raise if any velocity value is NaN/Inf (checked snapshot-chunk by chunk; a progress
+    bar on stderr with `progress`: a 3D wake file is gigabytes)."""
+    starts = range(0, velocity.shape[0], chunk)
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        starts = tqdm(starts, desc="checking the velocity", unit="chunk", file=sys.stderr,
+                      leave=False)
+    for i in starts:
         block = np.asarray(velocity[i:i + chunk])
         if not np.all(np.isfinite(block)):
             bad = i + int(np.argmax(~np.isfinite(block).reshape(block.shape[0], -1).all(axis=1)))
