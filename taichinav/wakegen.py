@@ -344,6 +344,11 @@ def work_dir(out: Path) -> Path:
     return out.with_name(out.name + ".work")
 
 
+def checkpoint_path(out: Path) -> Path:
+    """The resumable state of an unfinished run of ``out``."""
+    return work_dir(out) / "checkpoint.npz"
+
+
 def _solver(cfg: GenerateConfig):
     """The (cached) LBM solver of a configuration, its parameters set; and its SolverConfig."""
     from .kernels.lbm.solver import LBMSolver, SolverConfig
@@ -431,7 +436,7 @@ class _Run:
         self.checkpoint_every = checkpoint_every
         self.wdir = work_dir(out)
         self.wdir.mkdir(parents=True, exist_ok=True)
-        self.ckpt = self.wdir / "checkpoint.npz"
+        self.ckpt = checkpoint_path(out)
         n = cfg.resolution
         shape = cfg.shape
         self.solver, scfg = _solver(cfg)
@@ -783,7 +788,7 @@ def run_generate(args) -> int:
     if not args.resume and not args.estimate:
         # hours of a 3D run (or a wake that results files name by hash) are not thrown away
         # by a repeated command
-        if (work_dir(out) / "checkpoint.npz").exists():
+        if checkpoint_path(out).exists():
             raise ValueError(f"{work_dir(out)} holds an unfinished run of {out}; pass --resume "
                              "to continue it or delete that folder to start over")
         if out.exists():
