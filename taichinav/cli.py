@@ -13,6 +13,9 @@ from pathlib import Path
 
 from . import __version__
 
+ARCH_HELP = ("where Taichi runs: auto takes CUDA, then Vulkan, then the CPU, whichever "
+             "starts first (default auto)")
+
 
 def _cmd_run(args) -> int:
     from . import analysis, config
@@ -220,96 +223,138 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="navigate the scenarios of an experiment config")
     r.add_argument("config", nargs="?", help="experiment TOML (default: the built-in wake "
                    "crossing in the default 2D wake)")
-    r.add_argument("--out", help="results file (default: the config's run.output)")
-    r.add_argument("--resume", action="store_true", help="finish an interrupted results file")
-    r.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"])
-    r.add_argument("--seed", type=int, help="override run.seed")
+    r.add_argument("--out", metavar="FILE",
+                   help="results file (default: the config's run.output)")
+    r.add_argument("--resume", action="store_true",
+                   help="finish an interrupted results file: run only the swimmers it lacks "
+                   "(the built-in job always resumes)")
+    r.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"],
+                   help=ARCH_HELP)
+    r.add_argument("--seed", type=int, help="override run.seed, the seed of the controller's "
+                   "sampling noise (a seed gives the same results whatever the thread count)")
     r.add_argument("--batch-size", type=int, default=None, metavar="N",
-                   help="override run.batch_size (swimmers between checkpoints)")
-    r.add_argument("--threads", type=int, default=None,
+                   help="override run.batch_size: swimmers per batch, the results file is "
+                   "written after each (results do not depend on it)")
+    r.add_argument("--threads", type=int, default=None, metavar="N",
                    help="CPU threads (default: all cores; results do not depend on it)")
     r.add_argument("--rerun", nargs="?", const="spawn", default=None, metavar="FILE.rrd",
                    help="log to Rerun while running: a .rrd file, or spawn a viewer")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--quiet", action="store_true",
+                   help="no progress bar (the summary is still printed)")
     r.set_defaults(func=_cmd_run)
 
     def study_flags(q):
-        q.add_argument("--out", default="results", help="results folder (default results/)")
+        q.add_argument("--out", default="results", metavar="FOLDER",
+                       help="results folder: each study writes FOLDER/<name>/ (its results "
+                       "files, figures and summary.json; default results/)")
         q.add_argument("--quick", action="store_true",
-                       help="fewer scenarios and a coarser sweep (minutes on a CPU)")
-        q.add_argument("--dims", default=None, help="override study.dims, e.g. 2 or 2,3")
-        q.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"])
-        q.add_argument("--threads", type=int, default=None)
+                       help="fewer scenarios and a coarser sweep (minutes on a CPU); written "
+                       "to <name>-quick/, apart from the full run")
+        q.add_argument("--dims", default=None, metavar="LIST",
+                       help="wake dimensions to run, overriding study.dims: 2, 3 or 2,3")
+        q.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"],
+                       help=ARCH_HELP)
+        q.add_argument("--threads", type=int, default=None, metavar="N",
+                       help="CPU threads (default: all cores; results do not depend on it)")
         q.add_argument("--batch-size", type=int, default=None, metavar="N",
-                       help="override run.batch_size (swimmers between checkpoints)")
+                       help="override run.batch_size: swimmers per batch, the results file is "
+                       "written after each (results do not depend on it)")
         q.add_argument("--quiet", action="store_true", help="no progress bars")
 
     st = sub.add_parser("study", help="run one study config (experiments/*.toml) + figures")
-    st.add_argument("config")
+    st.add_argument("config", help="study config, a TOML file with a [study] section "
+                    "(experiments/*.toml)")
     study_flags(st)
     st.set_defaults(func=_cmd_study)
     rc = sub.add_parser("reach", help="reachability maps of a config (N_T over a grid)")
-    rc.add_argument("config")
-    rc.add_argument("--phases", type=int, default=None,
-                    help="shedding phases to release at (default: the config's)")
+    rc.add_argument("config", help="reachability config, a TOML file whose scenarios are "
+                    "a reach_grid (experiments/reach_start.toml, reach_target.toml)")
+    rc.add_argument("--phases", type=int, default=None, metavar="N",
+                    help="release at N shedding phases instead of the config's; the results "
+                    "go to their own folder, <name>-<N>phases/")
     study_flags(rc)
     rc.set_defaults(func=_cmd_reach)
     rp = sub.add_parser("reproduce", help="every study of experiments/: the paper's figures "
                         "and ours, into results/")
-    rp.add_argument("--experiments", default="experiments", help="folder of study configs")
-    rp.add_argument("--only", default=None, help="comma-separated study names")
+    rp.add_argument("--experiments", default="experiments", metavar="FOLDER",
+                    help="folder of study configs (default experiments/)")
+    rp.add_argument("--only", default=None, metavar="NAMES",
+                    help="run only these studies: comma-separated config names, e.g. "
+                    "horizon,bounds (default: every config of the folder)")
     study_flags(rp)
     rp.set_defaults(func=_cmd_reproduce)
 
     s = sub.add_parser("summary", help="success fraction and N_T statistics of a results file")
-    s.add_argument("results")
+    s.add_argument("results", help="a results file (HDF5) written by run, study or reach")
     s.set_defaults(func=_cmd_summary)
 
     v = sub.add_parser("view", help="a Rerun recording of a results file (and its wake)")
-    v.add_argument("results")
-    v.add_argument("--rrd", help="write the recording here (default: RESULTS with .rrd)")
-    v.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
-    v.add_argument("--wake", help="the wake file, if it moved from the path in the results")
-    v.add_argument("--no-wake", action="store_true", help="swimmers and plots only")
-    v.add_argument("--wake-every", type=float, default=0.25, help="D/U between vorticity frames")
-    v.add_argument("--mesh-every", type=float, default=0.5,
-                   help="D/U between Q iso-surface frames (3D)")
-    v.add_argument("--mesh-step", type=int, default=1,
-                   help="marching-cubes step in grid nodes (2: ~4x smaller meshes)")
-    v.add_argument("--slice-z", type=float, default=None, help="z of the vorticity slice (3D)")
-    v.add_argument("--max-swimmers", type=int, default=5000, help="draw at most this many")
+    v.add_argument("results", help="a results file (HDF5) written by run, study or reach")
+    v.add_argument("--rrd", metavar="FILE",
+                   help="write the recording here (default: RESULTS with .rrd)")
+    v.add_argument("--spawn", action="store_true",
+                   help="open a Rerun viewer and stream the recording to it")
+    v.add_argument("--wake", metavar="FILE",
+                   help="the wake file, if it moved from the path in the results")
+    v.add_argument("--no-wake", action="store_true",
+                   help="swimmers and plots only: no vorticity or Q frames (small and fast)")
+    v.add_argument("--wake-every", type=float, default=0.25, metavar="DT",
+                   help="D/U between vorticity frames (default 0.25)")
+    v.add_argument("--mesh-every", type=float, default=0.5, metavar="DT",
+                   help="D/U between Q iso-surface frames, 3D only (default 0.5)")
+    v.add_argument("--mesh-step", type=int, default=1, metavar="N",
+                   help="marching-cubes step in grid nodes (default 1; 2: ~4x smaller meshes)")
+    v.add_argument("--slice-z", type=float, default=None, metavar="Z",
+                   help="z of the vorticity slice, D, 3D only (default: mid-span)")
+    v.add_argument("--max-swimmers", type=int, default=5000, metavar="N",
+                   help="draw at most this many swimmers (default 5000)")
     v.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"],
-                   help="where vorticity and Q are computed")
+                   help="where vorticity and Q are computed (default auto: CUDA, then "
+                   "Vulkan, then the CPU)")
     v.set_defaults(func=_cmd_view)
 
     w = sub.add_parser("wake", help="wake files: info, generate, import, analytic")
     wsub = w.add_subparsers(dest="wake_command", required=True)
     wi = wsub.add_parser("info", help="describe and validate a wake file")
-    wi.add_argument("file")
+    wi.add_argument("file", help="a wake file (HDF5, the format of docs/file-formats.md)")
     wi.set_defaults(func=_cmd_wake_info)
     wa = wsub.add_parser("analytic", help="write an analytic wake file")
     wa.add_argument("name", choices=["uniform", "rotation", "double_gyre", "abc", "karman",
-                                     "karman3d"])
-    wa.add_argument("--out", required=True)
+                                     "karman3d"],
+                    help="uniform stream, solid-body rotation, double gyre (time periodic), "
+                    "ABC flow (3D), kinematic Karman street behind a cylinder (2D), or that "
+                    "street extruded along a periodic span with a spanwise mode (3D)")
+    wa.add_argument("--out", required=True, metavar="FILE", help="wake file to write")
     wa.set_defaults(func=_cmd_wake_analytic)
     wm = wsub.add_parser("import", help="turn a user's DNS (HDF5 or .npz) into a wake file")
-    wm.add_argument("source")
-    wm.add_argument("--out", required=True)
-    wm.add_argument("--re", type=float, required=True, help="Reynolds number")
+    wm.add_argument("source", help="the user's DNS: an HDF5 file or a NumPy .npz")
+    wm.add_argument("--out", required=True, metavar="FILE", help="wake file to write")
+    wm.add_argument("--re", type=float, required=True,
+                    help="Reynolds number U D / nu of the source flow")
     for name in ("x", "y", "t"):
         wm.add_argument(f"--{name}", default=name, help=f"array holding {name} (default {name})")
     wm.add_argument("--z", default=None, help="array holding z (3D)")
-    wm.add_argument("--u", default="u")
-    wm.add_argument("--v", default="v")
+    wm.add_argument("--u", default="u", help="array holding u (default u)")
+    wm.add_argument("--v", default="v", help="array holding v (default v)")
     wm.add_argument("--w", default=None, help="array holding w (3D)")
-    wm.add_argument("--velocity", default=None, help="one array (..., dim) instead of u, v, w")
+    wm.add_argument("--velocity", default=None, metavar="NAME",
+                    help="one array (..., dim) holding the velocity, instead of u, v, w")
     wm.add_argument("--solid", default=None, help="array holding the solid mask")
-    wm.add_argument("--layout", default=None, help="axis order of the arrays, e.g. txy, tzyx")
-    wm.add_argument("--period", type=float, default=None, help="mark time periodic")
-    wm.add_argument("--span-periodic", action="store_true")
-    wm.add_argument("--length-scale", type=float, default=1.0, help="input length unit in D")
-    wm.add_argument("--velocity-scale", type=float, default=1.0, help="input speed unit in U")
-    wm.add_argument("--dtype", default="float32", choices=["float32", "float16"])
+    wm.add_argument("--layout", default=None,
+                    help="axis order of the velocity arrays, e.g. txy, tzyx (default txy in "
+                    "2D, txyz in 3D)")
+    wm.add_argument("--period", type=float, default=None, metavar="T",
+                    help="mark the wake time periodic with period T, in the source's time "
+                    "unit (scaled like t)")
+    wm.add_argument("--span-periodic", action="store_true",
+                    help="mark a 3D wake periodic in z (the span)")
+    wm.add_argument("--length-scale", type=float, default=1.0, metavar="D",
+                    help="the source's length unit in cylinder diameters (default 1)")
+    wm.add_argument("--velocity-scale", type=float, default=1.0, metavar="U",
+                    help="the source's speed unit in free-stream speeds (default 1)")
+    wm.add_argument("--dtype", default="float32", choices=["float32", "float16"],
+                    help="stored velocity precision (default float32; float16 halves the "
+                    "file)")
     wm.set_defaults(func=_cmd_wake_import)
     try:
         from . import wakegen

@@ -729,7 +729,8 @@ def _generate_locked(cfg, out, resume, progress, checkpoint_every, keep_work, st
 def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags of ``taichinav wake generate``."""
     p = parser
-    p.add_argument("--dim", type=int, choices=(2, 3), required=True, help="2 or 3")
+    p.add_argument("--dim", type=int, choices=(2, 3), required=True,
+                   help="2 (a plane) or 3 (a periodic span)")
     p.add_argument("--re", type=float, default=300.0, help="Reynolds number (default 300)")
     p.add_argument("--resolution", type=int, default=None, metavar="CELLS_PER_D",
                    help="lattice cells per diameter (default 20 in 2D, 12 in 3D)")
@@ -738,21 +739,35 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
                    "data/wakes/cylinder<dim>d_re<re>.h5)")
     p.add_argument("--resume", action="store_true",
                    help="continue from the checkpoint in <out>.work/ if there is one")
-    p.add_argument("--arch", default="auto", choices=("auto", "cpu", "cuda", "vulkan"))
+    p.add_argument("--arch", default="auto", choices=("auto", "cpu", "cuda", "vulkan"),
+                   help="where the solver runs: auto takes CUDA, then Vulkan, then the CPU, "
+                   "whichever starts first (default auto)")
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
-    p.add_argument("--mach", type=float, default=None, help="max lattice Mach number (0.15)")
-    p.add_argument("--spinup", type=float, default=None, help="spin-up time, D/U")
+    p.add_argument("--mach", type=float, default=None,
+                   help="largest lattice Mach number, which sets the lattice time step "
+                   "(default 0.15)")
+    p.add_argument("--spinup", type=float, default=None, help="simulated time before recording "
+                   "starts, D/U (default 40 in 2D, 50 in 3D)")
     p.add_argument("--record", type=float, default=None, help="recorded window, D/U (60)")
-    p.add_argument("--out-interval", type=float, default=None, help="snapshot interval, D/U")
+    p.add_argument("--out-interval", type=float, default=None, help="time between "
+                   "snapshots, D/U (default 0.05)")
     p.add_argument("--out-spacing", type=float, default=None,
                    help="output grid spacing, D (0.05 in 2D, 0.1 in 3D)")
     p.add_argument("--region", type=float, nargs=4, default=None,
-                   metavar=("X0", "X1", "Y0", "Y1"), help="output region, D")
+                   metavar=("X0", "X1", "Y0", "Y1"),
+                   help="region written to the file, D (default -2 12 -4 4; in 3D "
+                   "over the whole span)")
     p.add_argument("--domain", type=float, nargs=3, default=None,
-                   metavar=("XMIN", "XMAX", "YHALF"), help="lattice extent, D")
+                   metavar=("XMIN", "XMAX", "YHALF"),
+                   help="lattice extent, D: x in [XMIN, XMAX], y in [-YHALF, YHALF] (default "
+                   "-10 20 12 in 2D, -10 17 10 in 3D)")
     p.add_argument("--span", type=float, default=None, help="3D spanwise period, D (4)")
-    p.add_argument("--collision", default=None, choices=("rr", "bgk"))
-    p.add_argument("--dtype", default=None, choices=("float32", "float16"))
+    p.add_argument("--collision", default=None, choices=("rr", "bgk"),
+                   help="collision model: rr, recursive regularized (default; stable with "
+                   "tau close to 0.5, so at coarse resolution), or bgk, single relaxation time")
+    p.add_argument("--dtype", default=None, choices=("float32", "float16"),
+                   help="stored velocity precision (default float32 in 2D, float16 in 3D, "
+                   "which halves the file)")
     p.add_argument("--seed", type=int, default=None, help="seed of the 3D perturbation")
     p.add_argument("--checkpoint-every", type=float, default=180.0,
                    help="seconds between checkpoints (180)")
