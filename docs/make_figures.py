@@ -23,7 +23,9 @@ Only the 2D wake is used by default: the default 3D wake takes 1.5 to 2 hours of
 the crossing study), generating the 3D wake first if it is not cached.
 
 Results go to results/docs/ (ignored by git; finished files are reused, delete the folder to
-recompute); the figures to docs/figures/, each under 300 KB. Not run in CI.
+recompute); the figures to docs/figures/, each under 300 KB. Not run in CI. From scratch, with
+the 2D wake cached, it takes about 4 minutes on a 2-core CPU (251 s on a 2-core AMD EPYC at
+nice 19 with another job on the second core); the wake adds about 4 minutes the first time.
 """
 
 from __future__ import annotations

@@ -69,7 +69,7 @@ class ControllerConfig:
     kind: str = "mppi"  # mppi | gradient | none (passive drifters)
     horizon: int = 10  # steps of dt: T_H = horizon * dt
     samples: int = 256  # MPPI K
-    # MPPI defaults tuned against gradient MPC on the 2D wake crossing (README, "Controllers")
+    # MPPI defaults tuned against gradient MPC on the 2D wake crossing (docs/controllers.md)
     temperature: float = 0.1  # relative to each swimmer's cost spread (mean - min)
     noise_scale: float = 0.5  # sampling std as a fraction of the bound, per axis
     noise_correlation: float = 0.8  # share of the noise held over the horizon (0 = white)

@@ -1,4 +1,4 @@
-"""Results files: HDF5, schema version 1 (see README "File formats").
+"""Results files: HDF5, schema version 1 (see docs/file-formats.md).
 
 The run loop owns the file. Rows (one per scenario) start with status 0 (running, i.e. not
 yet computed); after each finished batch the whole file is rewritten atomically (temporary

@@ -1,4 +1,4 @@
-"""Wake files: HDF5, schema version 1 (see README "File formats").
+"""Wake files: HDF5, schema version 1 (see docs/file-formats.md).
 
 A wake is a time series of velocity snapshots on a uniform grid, in units of D (lengths),
 U (velocities) and D/U (time). This module writes, reads and validates them; it never imports

@@ -193,7 +193,7 @@ class GenerateConfig:
 
 
 def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
-    """Default configuration for a dimension (see README for the measured accuracy).
+    """Default configuration for a dimension (docs/wake.md gives the measured accuracy).
 
     2D: 20 cells per D, lattice x in [-10, 20], y in [-12, 12] (blockage 4.2%), 40 D/U of
     spin-up, 60 D/U recorded, output 0.05 D every 0.05 D/U, float32.
