@@ -1,0 +1,323 @@
+"""Hamilton-Jacobi level sets of the time-optimal swimmer, on the field the swimmers sample.
+
+Swimmer x' = v(x, t) + u with |u_i| <= eta_i. Two problems, one scheme:
+
+* forward, from a start: a level set phi of the set reached at time t,
+      phi_t + sum_i h_i(d_i phi) = 0,   h_i(p) = v_i p + eta_i |p|,
+  and the first time each node's phi drops to 0 is its arrival time;
+* backward, to a target: the time to go tau(x, s) = W(x, s) - s of a swimmer leaving x at
+  time s, marched in sigma = s_end - s,
+      tau_sigma + sum_i h_i(d_i tau) - 1 = 0,   h_i(p) = -v_i p + eta_i |p|,
+  with tau = 0 on the target disk and tau capped at the time allowed (a cap that is itself a
+  value function: min(arrival time, T_max)).
+
+Both Hamiltonians are separable and convex in each p_i, so the exact Godunov flux of each term
+is a closed form (no tuned Lax-Friedrichs dissipation); d_i^-/d_i^+ come from fifth-order
+HJ-WENO (Jiang & Peng 2000) or first-order differences, time from TVD Runge-Kutta 3.
+
+Ghost layers outside the field and the body's nodes hold a constant "never reached" value:
+a path through the body or out of the field does not count, as for the swimmers (who stop
+there). A periodic span wraps.
+"""
+
+import taichi as ti
+
+GHOST = 3  # ghost layers for the 7-point WENO stencil
+
+WENO5 = 0
+UPWIND1 = 1
+SCHEMES = {"weno5": WENO5, "upwind1": UPWIND1}
+
+
+@ti.func
+def weno5(v1, v2, v3, v4, v5):
+    """HJ-WENO5 one-sided derivative from five consecutive differences (upwind side first)."""
+    p1 = v1 / 3.0 - 7.0 * v2 / 6.0 + 11.0 * v3 / 6.0
+    p2 = -v2 / 6.0 + 5.0 * v3 / 6.0 + v4 / 3.0
+    p3 = v3 / 3.0 + 5.0 * v4 / 6.0 - v5 / 6.0
+    s1 = 13.0 / 12.0 * (v1 - 2.0 * v2 + v3) ** 2 + 0.25 * (v1 - 4.0 * v2 + 3.0 * v3) ** 2
+    s2 = 13.0 / 12.0 * (v2 - 2.0 * v3 + v4) ** 2 + 0.25 * (v2 - v4) ** 2
+    s3 = 13.0 / 12.0 * (v3 - 2.0 * v4 + v5) ** 2 + 0.25 * (3.0 * v3 - 4.0 * v4 + v5) ** 2
+    vmax = ti.max(ti.max(ti.max(v1 * v1, v2 * v2), ti.max(v3 * v3, v4 * v4)), v5 * v5)
+    eps = 1e-6 * vmax + 1e-10  # scale-aware (Fedkiw et al.); the floor keeps f32 finite
+    a1 = 0.1 / (s1 + eps) ** 2
+    a2 = 0.6 / (s2 + eps) ** 2
+    a3 = 0.3 / (s3 + eps) ** 2
+    return (a1 * p1 + a2 * p2 + a3 * p3) / (a1 + a2 + a3)
+
+
+@ti.func
+def godunov(a: ti.f32, eta: ti.f32, pm: ti.f32, pp: ti.f32) -> ti.f32:
+    """Exact Godunov flux of h(p) = a p + eta |p| (convex) between the one-sided slopes.
+
+    pm <= pp: the minimum of h over [pm, pp], at h's minimiser clamped into the interval;
+    pm > pp: the maximum over [pp, pm], at an end (h is convex)."""
+    out = ti.max(a * pm + eta * ti.abs(pm), a * pp + eta * ti.abs(pp))
+    if pm <= pp:
+        p = ti.min(ti.max(0.0, pm), pp)  # |a| <= eta: h is smallest at p = 0
+        if a > eta:
+            p = pm  # h increasing
+        elif a < -eta:
+            p = pp  # h decreasing
+        out = a * p + eta * ti.abs(p)
+    return out
+
+
+@ti.data_oriented
+class LevelSet:
+    """One HJ grid on a GridField: the value arrays and the kernels of both problems.
+
+    Compile-time: the grid (shape, origin, spacing, periodic span), the scheme, the bounds
+    and the direction (forward or backward). The start, the target, times and the cap are
+    kernel arguments, so one LevelSet serves every start or target on its grid.
+
+    Fields
+    ------
+    phi, stage_a, stage_b : padded (n_i + 2 GHOST per non-periodic axis) f32: the value (the
+        forward level set, D, or the backward time to go, D/U) and two Runge-Kutta stages
+    blocked : (shape) u8, 1 on the body's nodes (the swimmers' own body test)
+    arrival : (shape) f32, forward: first time phi <= 0 (D/U after release; inf: never)
+    slices : (n_slices, shape) f32, backward: saved tau at the saved departure times
+    """
+
+    def __init__(self, field, shape, origin, spacing, bounds, backward=False,
+                 scheme="weno5", n_slices=1):
+        self.field = field
+        self.dim = len(shape)
+        assert self.dim == field.dim
+        self.shape = tuple(int(n) for n in shape)
+        self.origin = tuple(float(o) for o in origin)
+        self.spacing = tuple(float(h) for h in spacing)
+        self.inv_spacing = tuple(1.0 / h for h in self.spacing)
+        self.bounds = tuple(float(b) for b in bounds[: self.dim])
+        self.backward = bool(backward)
+        self.scheme = SCHEMES[scheme]
+        self.periodic = tuple(d == 2 and field.span_periodic for d in range(self.dim))
+        self.pad = tuple(0 if self.periodic[d] else GHOST for d in range(self.dim))
+        padded = tuple(n + 2 * p for n, p in zip(self.shape, self.pad))
+        self.phi = ti.field(ti.f32, padded)
+        self.stage_a = ti.field(ti.f32, padded)
+        self.stage_b = ti.field(ti.f32, padded)
+        self.blocked = ti.field(ti.u8, self.shape)
+        self.arrival = ti.field(ti.f32, self.shape)
+        self.n_slices = max(int(n_slices), 1)
+        self.slices = ti.field(ti.f32, (self.n_slices, *self.shape)) if backward else None
+        self.vmax = ti.field(ti.f32, self.dim)
+
+    # ---- geometry -------------------------------------------------------------------
+    @ti.func
+    def node(self, I):
+        p = ti.Vector([0.0] * self.dim, ti.f32)
+        for d in ti.static(range(self.dim)):
+            p[d] = self.origin[d] + I[d] * self.spacing[d]
+        return p
+
+    @ti.func
+    def padded(self, I):
+        J = I
+        for d in ti.static(range(self.dim)):
+            if ti.static(self.periodic[d]):
+                J[d] = (I[d] + self.shape[d]) % self.shape[d]
+            else:
+                J[d] = I[d] + self.pad[d]
+        return J
+
+    @ti.func
+    def slopes(self, f: ti.template(), I, d: ti.template()):
+        """(d^- f, d^+ f) along axis d at node I (the scheme's one-sided derivatives)."""
+        e = ti.Vector.unit(self.dim, d, ti.i32)
+        ih = self.inv_spacing[d]
+        pm = 0.0
+        pp = 0.0
+        if ti.static(self.scheme == UPWIND1):
+            f0 = f[self.padded(I)]
+            pm = (f0 - f[self.padded(I - e)]) * ih
+            pp = (f[self.padded(I + e)] - f0) * ih
+        else:
+            g = ti.Vector([0.0] * 7, ti.f32)  # f at I - 3e .. I + 3e
+            for k in ti.static(range(7)):
+                g[k] = f[self.padded(I + (k - 3) * e)]
+            dd = ti.Vector([0.0] * 6, ti.f32)  # dd[k] = (g[k+1] - g[k]) / h
+            for k in ti.static(range(6)):
+                dd[k] = (g[k + 1] - g[k]) * ih
+            pm = weno5(dd[0], dd[1], dd[2], dd[3], dd[4])
+            pp = weno5(dd[5], dd[4], dd[3], dd[2], dd[1])
+        return pm, pp
+
+    @ti.func
+    def node_velocity(self, I, t: ti.f32):
+        """The field's velocity at its own node I and wake time t: what field.sample returns
+        there (its spatial weights are 0 or 1 at a node), without the cell search."""
+        i0, i1, w, flag = self.field.time_weights(t)
+        v = ti.Vector([0.0] * self.dim, ti.f32)
+        if ti.static(self.dim == 2):
+            v = ti.cast(self.field.velocity[i0, I[0], I[1]], ti.f32)
+            if ti.static(self.field.nt > 1):
+                v = v * (1.0 - w) + ti.cast(self.field.velocity[i1, I[0], I[1]], ti.f32) * w
+        else:
+            v = ti.cast(self.field.velocity[i0, I[0], I[1], I[2]], ti.f32)
+            if ti.static(self.field.nt > 1):
+                v = v * (1.0 - w) + ti.cast(self.field.velocity[i1, I[0], I[1], I[2]],
+                                            ti.f32) * w
+        return v
+
+    @ti.func
+    def flat(self, f: ti.template(), I, c: ti.f32) -> ti.i32:
+        """1 if the whole stencil of node I holds the value c (every slope is then 0)."""
+        same = 1
+        reach = 3
+        if ti.static(self.scheme == UPWIND1):
+            reach = 1
+        for d in ti.static(range(self.dim)):
+            e = ti.Vector.unit(self.dim, d, ti.i32)
+            for k in range(1, reach + 1):
+                if f[self.padded(I + k * e)] != c or f[self.padded(I - k * e)] != c:
+                    same = 0
+        return same
+
+    @ti.func
+    def rate(self, f: ti.template(), I, t: ti.f32) -> ti.f32:
+        """d(value)/d(marching time) at node I, flow sampled at wake time t."""
+        v = self.node_velocity(I, t)
+        ham = 0.0
+        for d in ti.static(range(self.dim)):
+            pm, pp = self.slopes(f, I, d)
+            a = v[d]
+            if ti.static(self.backward):
+                a = -v[d]
+            ham += godunov(a, self.bounds[d], pm, pp)
+        r = -ham
+        if ti.static(self.backward):
+            r += 1.0
+        return r
+
+    # ---- set-up ---------------------------------------------------------------------
+    @ti.kernel
+    def mark_body(self):
+        for I in ti.grouped(self.blocked):
+            self.blocked[I] = ti.cast(self.field.in_body(self.node(I)), ti.u8)
+
+    @ti.kernel
+    def max_speed(self):
+        """Per-axis max |v| over every snapshot of the field (for the CFL step)."""
+        for d in ti.static(range(self.dim)):
+            self.vmax[d] = 0.0
+        for I in ti.grouped(self.field.velocity):
+            v = ti.cast(self.field.velocity[I], ti.f32)
+            for d in ti.static(range(self.dim)):
+                ti.atomic_max(self.vmax[d], ti.abs(v[d]))
+
+    @ti.kernel
+    def init_forward(self, start: ti.types.ndarray(), radius: ti.f32, cap: ti.f32):
+        """phi = |x - start| - radius (clamped to +-cap), ghosts and body at +cap."""
+        for I in ti.grouped(self.phi):  # the stages' ghosts too: they are read as src
+            self.phi[I] = cap
+            self.stage_a[I] = cap
+            self.stage_b[I] = cap
+        x0 = ti.Vector([0.0] * self.dim, ti.f32)
+        for d in ti.static(range(self.dim)):
+            x0[d] = start[d]
+        for I in ti.grouped(self.blocked):
+            val = self.field.separation(self.node(I), x0).norm() - radius
+            val = ti.min(ti.max(val, -cap), cap)
+            if self.blocked[I] != 0:
+                val = cap
+            self.phi[self.padded(I)] = val
+            self.arrival[I] = ti.math.inf
+            if val <= 0.0:
+                self.arrival[I] = 0.0
+
+    @ti.kernel
+    def init_value(self, values: ti.types.ndarray(), cap: ti.f32):
+        """Forward level set from given node values (clamped to +-cap; ghosts at +cap)."""
+        for I in ti.grouped(self.phi):
+            self.phi[I] = cap
+            self.stage_a[I] = cap
+            self.stage_b[I] = cap
+        for I in ti.grouped(self.blocked):
+            val = ti.min(ti.max(values[I], -cap), cap)
+            if self.blocked[I] != 0:
+                val = cap
+            self.phi[self.padded(I)] = val
+            self.arrival[I] = ti.math.inf
+            if val <= 0.0:
+                self.arrival[I] = 0.0
+
+    @ti.kernel
+    def init_backward(self, target: ti.types.ndarray(), radius: ti.f32, cap: ti.f32):
+        """tau = cap (never reached) everywhere but the target disk, where it is 0."""
+        for I in ti.grouped(self.phi):
+            self.phi[I] = cap
+            self.stage_a[I] = cap
+            self.stage_b[I] = cap
+        xt = ti.Vector([0.0] * self.dim, ti.f32)
+        for d in ti.static(range(self.dim)):
+            xt[d] = target[d]
+        for I in ti.grouped(self.blocked):
+            if (self.blocked[I] == 0
+                    and self.field.separation(self.node(I), xt).norm() <= radius):
+                self.phi[self.padded(I)] = 0.0
+                self.arrival[I] = 0.0  # marks the target's nodes
+            else:
+                self.arrival[I] = ti.math.inf
+
+    # ---- marching -------------------------------------------------------------------
+    @ti.kernel
+    def stage(self, src: ti.template(), dst: ti.template(), t: ti.f32, dt: ti.f32,
+              a: ti.f32, b: ti.f32, cap: ti.f32):
+        """dst = a phi + b (src + dt rate(src, t)) on the interior; body nodes stay at +cap,
+        the target's nodes at 0 (backward); values are clamped to [-cap, cap] forward and
+        [0, cap] backward."""
+        for I in ti.grouped(self.blocked):
+            J = self.padded(I)
+            c = src[J]
+            step = 0.0
+            if not (ti.abs(c) == cap and self.flat(src, I, c)):  # a plateau does not move
+                step = dt * self.rate(src, I, t)
+            val = a * self.phi[J] + b * (c + step)
+            lo = -cap
+            if ti.static(self.backward):
+                lo = 0.0
+            val = ti.min(ti.max(val, lo), cap)
+            if self.blocked[I] != 0:
+                val = cap
+            if ti.static(self.backward):
+                if self.arrival[I] == 0.0:
+                    val = 0.0
+            dst[J] = val
+
+    @ti.kernel
+    def commit(self, new: ti.template(), t_new: ti.f32, dt: ti.f32):
+        """phi <- new; forward: record each node's first crossing of 0 (linear in time)."""
+        for I in ti.grouped(self.blocked):
+            J = self.padded(I)
+            old = self.phi[J]
+            cur = new[J]
+            if ti.static(not self.backward):
+                if cur <= 0.0 and self.arrival[I] == ti.math.inf:
+                    frac = 1.0
+                    if old > 0.0:
+                        frac = old / (old - cur)
+                    self.arrival[I] = t_new - dt + frac * dt
+            self.phi[J] = cur
+
+    @ti.kernel
+    def save_slice(self, k: ti.i32):
+        for I in ti.grouped(self.blocked):
+            if ti.static(self.dim == 2):
+                self.slices[k, I[0], I[1]] = self.phi[self.padded(I)]
+            else:
+                self.slices[k, I[0], I[1], I[2]] = self.phi[self.padded(I)]
+
+    @ti.kernel
+    def copy_value(self, out: ti.types.ndarray()):
+        for I in ti.grouped(self.blocked):
+            out[I] = self.phi[self.padded(I)]
+
+    @ti.kernel
+    def count_unreached(self) -> ti.i32:
+        c = 0
+        for I in ti.grouped(self.blocked):
+            if self.arrival[I] == ti.math.inf and self.blocked[I] == 0:
+                c += 1
+        return c
