@@ -80,7 +80,9 @@ def _cmd_study(args, kind: str | None = None) -> int:
     runtime.init(args.arch, threads=args.threads)
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
     _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
-                           arch=args.arch, dims=dims, phases=getattr(args, "phases", None)))
+                           arch=args.arch, dims=dims, phases=getattr(args, "phases", None),
+                           limit=not getattr(args, "no_limit", False),
+                           prune=not getattr(args, "no_prune", False)))
     return 0
 
 
@@ -272,6 +274,12 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--phases", type=int, default=None, metavar="N",
                     help="release at N shedding phases instead of the config's; the results "
                     "go to their own folder, <name>-<N>phases/")
+    rc.add_argument("--no-limit", action="store_true",
+                    help="skip the time-optimal limit (the HJ solve of the earliest arrival "
+                    "at every node) that is otherwise computed beside the MPC map")
+    rc.add_argument("--no-prune", action="store_true",
+                    help="roll out every node, also those the limit certifies unreachable "
+                    "(T* beyond max_time plus the solver's error margin; status 5 otherwise)")
     study_flags(rc)
     rc.set_defaults(func=_cmd_reach)
     rp = sub.add_parser("reproduce", help="every study of experiments/: the paper's figures "

@@ -18,7 +18,7 @@ from .config import ExperimentConfig
 from .field import time_window, to_device
 from .paths import data_dir
 from .provenance import code_version
-from .results import Results, read_results, write_results
+from .results import CERTIFIED_UNREACHABLE, RUNNING, Results, read_results, write_results
 from .wakefile import Wake, file_sha256, read_wake, write_wake
 
 
@@ -255,11 +255,14 @@ def same_results_config(stored: str | None, cfg: ExperimentConfig) -> bool:
 
 def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
                    resume: bool = False, progress: bool = True, arch: str | None = None,
-                   threads: int | None = None, logger=None) -> Path:
+                   threads: int | None = None, logger=None,
+                   prune: np.ndarray | None = None) -> Path:
     """Run a whole experiment into a results file; return its path.
 
     With resume=True an existing results file of the same config is completed (only rows
     still at status 0 are computed); without it an existing file is refused.
+    prune : (N,) bool, rows the time-optimal limit certifies unreachable: they get status 5
+    and are never rolled out. Without it (--no-prune) a resumed file's status-5 rows run.
     """
     from tqdm import tqdm
 
@@ -296,8 +299,16 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     else:
         res = new_results(cfg, sc, wake_path, wake, arch_used, wake_sha)
         write_results(out, res)
+    if prune is not None:
+        if len(prune) != res.n:
+            raise RunError(f"prune mask has {len(prune)} rows, the scenarios {res.n}")
+        res.status[np.asarray(prune, bool) & (res.status == RUNNING)] = CERTIFIED_UNREACHABLE
+    else:
+        res.status[res.status == CERTIFIED_UNREACHABLE] = RUNNING
+    res.attrs["pruned"] = int((res.status == CERTIFIED_UNREACHABLE).sum())
     todo = res.pending()
     if len(todo) == 0:
+        write_results(out, res)
         return out
     nav = Navigator(cfg, wake, batch_size=min(int(cfg.run.batch_size), len(todo)))
     n_batches = (len(todo) + nav.batch - 1) // nav.batch

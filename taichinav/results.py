@@ -20,8 +20,11 @@ from .paths import atomic_output
 FORMAT = "taichinav.results"
 VERSION = 1
 
-STATUS_NAMES = {0: "running", 1: "reached", 2: "timed out", 3: "left the field", 4: "hit the body"}
+STATUS_NAMES = {0: "running", 1: "reached", 2: "timed out", 3: "left the field", 4: "hit the body",
+                5: "unreachable (certified)"}
 RUNNING, REACHED, TIMED_OUT, LEFT_FIELD, HIT_BODY = 0, 1, 2, 3, 4
+# not rolled out: the time-optimal limit puts the target beyond max_time + its error margin
+CERTIFIED_UNREACHABLE = 5
 
 ROW_DATASETS = ("start", "target", "release_time", "group", "pair", "status", "nav_time",
                 "energy", "path_length", "final_position", "trajectory", "control")
@@ -41,7 +44,8 @@ class Results:
     release_time : (N,) float64, D/U (wake time at which the swimmer starts)
     group : (N,) int32 (shedding-phase index)
     pair : (N,) int32 (start/target pair index, shared across phases and across 2D/3D)
-    status : (N,) uint8: 0 running, 1 reached, 2 timed out, 3 left the field, 4 hit the body
+    status : (N,) uint8: 0 running, 1 reached, 2 timed out, 3 left the field, 4 hit the body,
+        5 unreachable as certified by the time-optimal limit (not rolled out)
     nav_time : (N,) float64, D/U (inf where not reached)
     energy : (N,) float64, integral of |u|^2 dt (U^2 D/U)
     path_length : (N,) float64, D

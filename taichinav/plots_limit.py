@@ -1,0 +1,60 @@
+"""Figures of the time-optimal limit beside the MPC maps (matplotlib; never Taichi)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+
+from .limit import CLASS_NAMES
+from .plots import _reach_axes, _save, plt
+
+CLASS_COLORS = ("white", "tab:green", "tab:orange", "0.35")  # running, reached, missed, out
+
+
+def limit_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target",
+               phase: int | None = None, n_phases: int = 1, max_time: float = 40.0) -> Path:
+    """Per wake (rows): the limit T*, MPC's N_T on the same colour scale, the classes
+    (reached by MPC, reachable but missed, unreachable) and N_T / T* where MPC arrives.
+
+    maps : {dim: {"t_star": (nx, ny), "nav_time": (nx, ny), "classes": (nx, ny)}}."""
+    dims = sorted(maps)
+    fig, axes = plt.subplots(len(dims), 4, figsize=(19, 3.7 * len(dims)), squeeze=False,
+                             layout="constrained")
+    what = "starts" if mode == "to_target" else "targets"
+    when = f", phase {phase + 1} of {n_phases}" if phase is not None and n_phases > 1 else ""
+    cmap_cls = ListedColormap(CLASS_COLORS)
+    for row, dim in zip(axes, dims):
+        m = maps[dim]
+        ts, nt, cls = m["t_star"], m["nav_time"], m["classes"]
+        reach = ts <= max_time
+        for ax, data, title in (
+                (row[0], ts, f"{dim}D{when}: time-optimal limit T*\n"
+                 f"{100 * reach.mean():.0f}% of {what} reachable in {max_time:g} D/U"),
+                (row[1], nt, f"{dim}D: MPC N_T\n{100 * np.isfinite(nt).mean():.0f}% of "
+                 f"{what} reached")):
+            shown = np.where(np.isfinite(data) & (data <= max_time), data, np.nan)
+            im = ax.pcolormesh(gx, gy, shown.T, cmap="viridis", vmin=0, vmax=max_time,
+                               shading="nearest")
+            fig.colorbar(im, ax=ax, label="D/U")
+            ax.set_title(title, fontsize=9)
+        ax = row[2]
+        ax.pcolormesh(gx, gy, cls.T, cmap=cmap_cls, vmin=-0.5, vmax=3.5, shading="nearest")
+        share = (cls == 1).sum() / max(reach.sum(), 1)
+        ax.set_title(f"{dim}D: MPC reaches {100 * share:.0f}% of the reachable", fontsize=9)
+        handles = [plt.Rectangle((0, 0), 1, 1, color=CLASS_COLORS[k]) for k in (1, 2, 3)]
+        ax.legend(handles, [CLASS_NAMES[k] for k in (1, 2, 3)], fontsize=7, loc="lower left",
+                  framealpha=0.85)
+        ax = row[3]
+        ok = np.isfinite(nt) & np.isfinite(ts) & (ts > 0)
+        ratio = np.where(ok, nt / np.where(ok, ts, 1.0), np.nan)
+        im = ax.pcolormesh(gx, gy, ratio.T, cmap="magma_r", vmin=1.0,
+                           vmax=max(2.0, float(np.nanpercentile(ratio, 95))) if ok.any()
+                           else 2.0, shading="nearest")
+        fig.colorbar(im, ax=ax, label="N_T / T*")
+        med = f"median {np.nanmedian(ratio):.2f}" if ok.any() else "none reached"
+        ax.set_title(f"{dim}D: MPC's time over the limit's ({med})", fontsize=9)
+        for ax in row:
+            _reach_axes(ax, anchor)
+    return _save(fig, path)
