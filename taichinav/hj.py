@@ -319,7 +319,7 @@ class Limit:
         n_total = int(math.ceil((s_end - s_lo) / ds - 1e-9)) + 1
         s_end = s_lo + (n_total - 1) * ds
         keep_until = s_hi if keep_until is None else min(float(keep_until), s_end)
-        n_keep = int(math.floor((keep_until - s_lo) / ds + 1e-9)) + 1
+        n_keep = min(int(math.ceil((keep_until - s_lo) / ds - 1e-9)) + 1, n_total)
         ls = self._solver(True, n_keep)
         target = np.asarray(target, np.float32)[: self.dim]
         cap = float(max_time)

@@ -1,0 +1,59 @@
+"""The limit beside a reachability map: classes, the file, pruning and what --no-prune finds."""
+
+import numpy as np
+
+from taichinav import analytic, config
+from taichinav import limit as limit_mod
+from taichinav.results import CERTIFIED_UNREACHABLE, read_results
+from taichinav.studies import run_study
+from taichinav.wakefile import write_wake
+
+
+def reach_cfg(wake, mode, anchor):
+    return config.from_dict({
+        "name": "reach",
+        "wake": {"source": "file", "path": str(wake)},
+        "swimmer": {"max_time": 6.0},
+        "controller": {"samples": 32},
+        "scenarios": {"kind": "reach_grid", "grid_shape": [9, 5], "grid_x": [-1.0, 7.0],
+                      "grid_y": [-2.5, 2.5], "anchor": anchor, "mode": mode, "phases": 2},
+        "study": {"kind": "reach"},
+    })
+
+
+def test_limit_classes_pruning_and_no_prune(tmp_path):
+    wake = tmp_path / "k2d.h5"
+    write_wake(wake, analytic.karman(extent=((-2, 8), (-3, 3)), spacing=0.1))
+    for mode, anchor in (("to_target", [3.0, 0.5, 1.0]), ("from_start", [2.0, -1.5, 1.0])):
+        out = tmp_path / mode
+        cfg = reach_cfg(wake, mode, anchor)
+        s = run_study(cfg, out, progress=False, dims=[2])
+        res = read_results(out / "reach" / "reach_2d.h5")
+        lim = limit_mod.read_limit(out / "reach" / "limit_2d.h5")
+        # the classes stored in the limit file are those of the statuses and T*
+        import h5py
+
+        with h5py.File(out / "reach" / "limit_2d.h5") as f:
+            cls = f["class"][()]
+        np.testing.assert_array_equal(cls, limit_mod.classes(res.status, lim.t_star, 6.0))
+        # MPC never beats the limit by more than its margin
+        ok = res.status == 1
+        assert ok.any()
+        assert np.all(res.nav_time[ok] >= lim.t_star[ok] - lim.margin)
+        # pruned rows are exactly those certified unreachable, and were not rolled out
+        pruned = res.status == CERTIFIED_UNREACHABLE
+        assert pruned.any() and not pruned.all()
+        np.testing.assert_array_equal(pruned, ~np.isfinite(lim.t_star))
+        assert not np.any(res.end_time[pruned] > 0)  # (NaN: never run)
+        for g, by_dim in s["limit"].items():
+            c = by_dim[2]
+            assert c["violations"] == 0
+            assert c["reachable_limit"] >= c["reached_mpc"]
+        # --no-prune: the same study rolls the certified rows out; none of them reaches
+        run_study(cfg, out, progress=False, dims=[2], prune=False)
+        again = read_results(out / "reach" / "reach_2d.h5")
+        assert not np.any(again.status == CERTIFIED_UNREACHABLE)
+        assert np.all(np.isin(again.status[pruned], (2, 3, 4)))  # ran, and none reached
+        np.testing.assert_array_equal(again.status[~pruned], res.status[~pruned])
+        # the limit file is reused, not recomputed, for the same identity
+        assert limit_mod.cached(out / "reach" / "limit_2d.h5", lim.identity) is not None
