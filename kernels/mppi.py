@@ -61,6 +61,7 @@ def rollout_cost(sw: ti.template(), i: ti.i32, k: ti.i32, step: ti.i32, seed: ti
     r = sw.r_diag[None]
     eta = sw.bounds[None]
     s = 0.0
+    alive = 1
     for h in range(sw.horizon):
         u = clip(perturbed(sw, i, k, h, kk, held), eta)
         p, flag, t = integrate.model_step(sw.field, p, t, u, sw.dt, sw.rollout_method,
@@ -68,9 +69,14 @@ def rollout_cost(sw: ti.template(), i: ti.i32, k: ti.i32, step: ti.i32, seed: ti
         if flag != 0 or sw.field.in_body(p) != 0:
             # leaving the field or hitting the body ends the plan: charge every remaining step
             s += sw.penalty[None] * (sw.horizon - h)
+            alive = 0
             break
         e = sw.field.separation(p, goal)
         s += ((q * e * e).sum() + (r * u * u).sum()) * sw.dt
+    if ti.static(sw.terminal):
+        if alive:  # the cost to go from where the plan ends, at the wake time it ends
+            t_end = sw.release_time[i] + (step + sw.horizon) * sw.dt
+            s += sw.terminal_weight[None] * sw.time_to_go.value(p, t_end)
     return s
 
 

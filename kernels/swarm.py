@@ -19,6 +19,7 @@ UNUSED = 255  # padding rows of a partial batch
 CONTROLLER_NONE = 0  # passive drifters
 CONTROLLER_MPPI = 1
 CONTROLLER_EXTERNAL = 2  # nominal sequence supplied by another optimiser (gradient MPC)
+CONTROLLER_TIME_OPTIMAL = 3  # bang-bang feedback down the time to go: u_i = -eta_i sgn(d_i W)
 
 
 @ti.data_oriented
@@ -44,8 +45,13 @@ class Swarm:
 
     def __init__(self, field, n, horizon=10, samples=256, dt=0.05, integrator="rk4",
                  rollout_integrator="rk4", controller=CONTROLLER_MPPI, save_every=10,
-                 n_saved=2, forecast="exact"):
+                 n_saved=2, forecast="exact", time_to_go=None, terminal=False):
         self.field = field
+        # the time-optimal time to go to the batch's target (kernels.timetogo.TimeToGo): the
+        # time-optimal controller descends it, MPPI adds it at the end of each rollout
+        self.time_to_go = time_to_go
+        self.terminal = bool(terminal)
+        assert time_to_go is not None or not (terminal or controller == CONTROLLER_TIME_OPTIMAL)
         self.dim = field.dim
         self.n = int(n)
         self.horizon = int(horizon)
@@ -82,10 +88,12 @@ class Swarm:
         self.noise_correlation = ti.field(ti.f32, shape=())
         self.radius = ti.field(ti.f32, shape=())
         self.penalty = ti.field(ti.f32, shape=())
+        self.terminal_weight = ti.field(ti.f32, shape=())
 
     # ---- setup --------------------------------------------------------------------------
     def set_params(self, q_diag, r_diag, bounds, noise_std, temperature, radius, penalty,
-                   noise_correlation=0.0):
+                   noise_correlation=0.0, terminal_weight=0.0):
+        self.terminal_weight[None] = float(terminal_weight)
         self.q_diag[None] = list(q_diag)
         self.r_diag[None] = list(r_diag)
         self.bounds[None] = list(bounds)
@@ -160,7 +168,9 @@ class Swarm:
                 u = ti.Vector([0.0] * self.dim, ti.f32)
                 if ti.static(self.controller == CONTROLLER_MPPI):
                     mppi.update_nominal(self, i, step, seed)
-                if ti.static(self.controller != CONTROLLER_NONE):
+                if ti.static(self.controller == CONTROLLER_TIME_OPTIMAL):
+                    u = self.time_optimal_control(i, step)
+                elif ti.static(self.controller != CONTROLLER_NONE):
                     u = mppi.clip(self.nominal[i, 0], self.bounds[None])
                 self.advance(i, u, step, max_steps)
                 if ti.static(self.controller == CONTROLLER_MPPI):
@@ -177,6 +187,24 @@ class Swarm:
                     self.advance(i, zero, step + s, max_steps)
                     if self.status[i] != ACTIVE:
                         break
+
+    @ti.func
+    def time_optimal_control(self, i: ti.i32, step: ti.i32):
+        """The bang-bang optimum u_i = -eta_i sgn(d_i tau) at the swimmer; where the target is
+        out of reach in the time allowed (tau at its cap: no gradient) head straight for it."""
+        p = self.position[i]
+        s = self.release_time[i] + step * self.dt
+        eta = self.bounds[None]
+        g = -self.field.separation(self.target[i], p)  # d|e|/dx direction: the fallback
+        if self.time_to_go.value(p, s) < self.time_to_go.cap[None] - 1e-3:
+            g = self.time_to_go.gradient(p, s)
+        u = ti.Vector([0.0] * self.dim, ti.f32)
+        for d in ti.static(range(self.dim)):
+            if g[d] > 0.0:
+                u[d] = -eta[d]
+            elif g[d] < 0.0:
+                u[d] = eta[d]
+        return u
 
     @ti.func
     def advance(self, i: ti.i32, u, step: ti.i32, max_steps: ti.i32):

@@ -66,7 +66,7 @@ class SwimmerConfig:
 class ControllerConfig:
     """MPC settings. Q, R, bounds are per axis (x, y, z); 2D uses the first two."""
 
-    kind: str = "mppi"  # mppi | gradient | none (passive drifters)
+    kind: str = "mppi"  # mppi | gradient | time_optimal (feedback on the limit) | none
     horizon: int = 10  # steps of dt: T_H = horizon * dt
     samples: int = 256  # MPPI K
     # MPPI defaults tuned against gradient MPC on the 2D wake crossing (docs/controllers.md)
@@ -86,9 +86,20 @@ class ControllerConfig:
     # horizon: it senses the flow but cannot forecast it), "still" (no flow: it plans its own
     # motion only, knowing where the body and the field's edges are)
     forecast: str = "exact"
+    # "time_to_go": MPPI adds terminal_weight x the time-optimal time to go (D/U, from the
+    # backward HJ solve to each target) at the end of every rollout: a cost-to-go that knows
+    # the way home beyond the horizon
+    terminal: str = "none"
+    terminal_weight: float = 10.0
 
     def validate(self):
-        _choice("controller.kind", self.kind, ("mppi", "gradient", "none"))
+        _choice("controller.kind", self.kind, ("mppi", "gradient", "time_optimal", "none"))
+        _choice("controller.terminal", self.terminal, ("none", "time_to_go"))
+        if float(self.terminal_weight) < 0:
+            raise ConfigError("controller.terminal_weight must be non-negative")
+        if self.terminal != "none" and self.kind != "mppi":
+            raise ConfigError(f"controller.terminal = {self.terminal!r} is an MPPI option "
+                              f"(controller.kind = {self.kind!r})")
         _choice("controller.forecast", self.forecast, ("exact", "frozen", "still"))
         if int(self.iterations) < 1:
             raise ConfigError("controller.iterations must be at least 1")

@@ -116,7 +116,10 @@ def _device_field(wake: Wake, dtype: str):
 class Navigator:
     """Kernels for one (wake, config) pair, compiled once and reused over batches."""
 
-    def __init__(self, cfg: ExperimentConfig, wake: Wake, batch_size: int | None = None):
+    def __init__(self, cfg: ExperimentConfig, wake: Wake, batch_size: int | None = None,
+                 window: tuple[float, float] | None = None):
+        """window : (first, last) release time of the scenarios (the time to go is solved
+        for departures from the first release to the last one plus max_time)."""
         from . import runtime
         from .kernels import swarm as ksw
 
@@ -126,23 +129,60 @@ class Navigator:
         self.dim = wake.dim
         c = cfg.controller
         kind = {"mppi": ksw.CONTROLLER_MPPI, "none": ksw.CONTROLLER_NONE,
-                "gradient": ksw.CONTROLLER_EXTERNAL}[c.kind]
+                "gradient": ksw.CONTROLLER_EXTERNAL,
+                "time_optimal": ksw.CONTROLLER_TIME_OPTIMAL}[c.kind]
         self.batch = int(batch_size or cfg.run.batch_size)
         self.field = _device_field(wake, cfg.wake.dtype)
+        # the time-optimal controller and MPPI's terminal cost descend the time to go to
+        # each batch's target (one backward HJ solve per target, load_time_to_go)
+        self.needs_time_to_go = c.kind == "time_optimal" or c.terminal == "time_to_go"
+        self.time_to_go = None
+        self.window = window
+        if self.needs_time_to_go:
+            from .hj import Limit
+            from .kernels.timetogo import TimeToGo
+
+            if window is None:
+                raise ValueError("a controller on the time to go needs the release window")
+            self.limit = Limit(self.field, c.bounds[:self.dim])
+            probe = self._solve_time_to_go(np.zeros(self.dim), dry=True)
+            self.time_to_go = TimeToGo(self.dim, self.field.grid_shape, self.field.origin,
+                                       self.field.spacing, probe,
+                                       span_periodic=self.field.span_periodic)
         self.swarm = ksw.Swarm(self.field, self.batch, horizon=c.horizon, samples=c.samples,
                                dt=cfg.swimmer.dt, integrator=cfg.swimmer.integrator,
                                rollout_integrator=c.rollout_integrator, controller=kind,
                                save_every=cfg.swimmer.save_every, n_saved=_n_saved(cfg),
-                               forecast=c.forecast)
+                               forecast=c.forecast, time_to_go=self.time_to_go,
+                               terminal=c.terminal == "time_to_go")
         d = self.dim
         bounds = np.asarray(c.bounds[:d], np.float64)
         self.swarm.set_params(c.q[:d], c.r[:d], bounds, c.noise_scale * bounds, c.temperature,
-                              cfg.swimmer.success_radius, c.penalty, c.noise_correlation)
+                              cfg.swimmer.success_radius, c.penalty, c.noise_correlation,
+                              c.terminal_weight)
         self.gradient = None
         if c.kind == "gradient":
             from .kernels.gradient_mpc import GradientMPC
 
             self.gradient = GradientMPC(self.swarm, iterations=c.iterations)
+
+    def _solve_time_to_go(self, target, dry=False, progress=False):
+        """The backward solve to `target` over the window (dry: only its slice count)."""
+        lo, hi = self.window
+        t_max = self.cfg.swimmer.max_time
+        ds = self.limit.settings.save_interval
+        if dry:
+            n_total = int(np.ceil((hi + t_max - lo) / ds - 1e-9)) + 1
+            return n_total
+        return self.limit.to_target(np.asarray(target, float)[:self.dim], lo, hi, t_max,
+                                    self.cfg.swimmer.success_radius, keep_until=hi + t_max,
+                                    progress=progress)
+
+    def load_time_to_go(self, target, progress=False) -> float:
+        """Solve and load the time to go to `target` for the next batches; its wall time."""
+        ttg = self._solve_time_to_go(target, progress=progress)
+        self.time_to_go.load(ttg.tau, ttg.s[0], ttg.s[1] - ttg.s[0], ttg.cap)
+        return ttg.wall_seconds
 
     def run_batch(self, rows: np.ndarray, sc: scen.Scenarios | Results, progress=None,
                   on_step=None) -> dict:
@@ -310,11 +350,23 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     if len(todo) == 0:
         write_results(out, res)
         return out
-    nav = Navigator(cfg, wake, batch_size=min(int(cfg.run.batch_size), len(todo)))
-    n_batches = (len(todo) + nav.batch - 1) // nav.batch
+    window = (float(np.min(sc.release_time)), float(np.max(sc.release_time)))
+    nav = Navigator(cfg, wake, batch_size=min(int(cfg.run.batch_size), len(todo)),
+                    window=window)
+    batches = []  # (target to load the time to go of, or None; rows)
+    if nav.needs_time_to_go:  # the batches of one target share its time to go
+        targets, which = np.unique(np.round(res.target[todo], 6), axis=0, return_inverse=True)
+        for j, tgt in enumerate(targets):
+            rows_t = todo[which.ravel() == j]
+            batches += [(tgt if k == 0 else None, rows_t[k:k + nav.batch])
+                        for k in range(0, len(rows_t), nav.batch)]
+    else:
+        batches = [(None, todo[k:k + nav.batch]) for k in range(0, len(todo), nav.batch)]
+    n_batches = len(batches)
     t_start = time.perf_counter()
-    for b in range(n_batches):
-        rows = todo[b * nav.batch:(b + 1) * nav.batch]
+    for b, (tgt, rows) in enumerate(batches):
+        if tgt is not None:
+            nav.load_time_to_go(tgt, progress=progress)
         desc = f"{cfg.name} batch {b + 1}/{n_batches} ({len(rows)} swimmers)"
         bar = tqdm(total=cfg.swimmer.max_steps, desc=desc, unit="step", disable=not progress,
                    file=sys.stderr, dynamic_ncols=True, leave=True)

@@ -45,7 +45,7 @@ def test_limit_classes_pruning_and_no_prune(tmp_path):
         assert pruned.any() and not pruned.all()
         np.testing.assert_array_equal(pruned, ~np.isfinite(lim.t_star))
         assert not np.any(res.end_time[pruned] > 0)  # (NaN: never run)
-        for g, by_dim in s["limit"].items():
+        for by_dim in s["limit"].values():
             c = by_dim[2]
             assert c["violations"] == 0
             assert c["reachable_limit"] >= c["reached_mpc"]

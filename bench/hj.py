@@ -1,0 +1,135 @@
+"""Time-optimal limit (HJ level sets): wall time and node-updates/s of a forward map.
+
+    python bench/hj.py [--threads N] [--arch cpu] [--quick] [--max-time 40]
+
+Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
+start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
+over one shedding period of departures; a 3D forward map on a 141 x 81 x 40 grid (0.1 D):
+the default 3D wake when it is cached, else the analytic karman3d street on that grid (the
+JSON says which). A node-update is one node advanced by one TVD-RK3 step (three stages).
+The 2D case also reports how far the forward and backward solves disagree on five pairs.
+Prints one JSON object per case and writes them all to bench/results/hj.json.
+"""
+
+import argparse
+import json
+import platform
+from pathlib import Path
+
+import numpy as np
+
+CASE_START = (4.34, -2.65, 1.0)
+CASE_TARGET = (3.36, 0.29, 1.0)
+PAIRS = ((3.36, 0.29), (8.0, 2.0), (1.0, -1.0), (10.0, -3.0), (6.0, 0.5))
+
+
+def _cpu() -> str:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _wake(dim: int, allow_generate: bool):
+    from taichinav import analytic
+    from taichinav.defaults import default_wake
+    from taichinav.navigate import load_wake_cached
+    from taichinav.paths import data_dir
+
+    cached = data_dir() / "wakes" / f"cylinder{dim}d_re300.h5"
+    if cached.exists() or (dim == 2 and allow_generate):
+        path = default_wake(dim, 300.0, progress=True)
+        return load_wake_cached(path)[0], f"default LBM {dim}D wake ({path.name})"
+    return analytic.karman3d(), "analytic karman3d street (no default 3D wake cached)"
+
+
+def forward_case(dim, wake, label, max_time, threads, arch):
+    from taichinav.field import to_device
+    from taichinav.hj import Limit
+    from taichinav.scenarios import phase_origin
+
+    field = to_device(wake)
+    lim = Limit(field, (0.9, 0.2, 0.5)[:dim])
+    t0 = phase_origin(wake) if len(wake.t) > 1 else 0.0
+    start = np.asarray(CASE_START[:dim])
+    lim.from_start(start, t0, 0.5, 1 / 3)  # compile
+    am = lim.from_start(start, t0, max_time, 1 / 3)
+    nodes = int(np.prod(am.arrival.shape))
+    reached = np.isfinite(am.arrival)
+    out = {"what": f"HJ forward map ({dim}D), HJ-WENO5 + TVD-RK3, cfl {lim.settings.cfl}",
+           "wake": label, "grid": list(am.arrival.shape), "spacing": list(lim.spacing),
+           "max_time": max_time, "steps": am.steps, "nodes": nodes,
+           "wall_seconds": am.wall_seconds,
+           "node_updates_per_s": nodes * am.steps / am.wall_seconds,
+           "reached_node_fraction": float(reached.mean()),
+           "median_arrival": float(np.median(am.arrival[reached])) if reached.any() else None,
+           "margin": lim.margin, "arch": arch, "threads": threads, "cpu": _cpu()}
+    return out, lim, am, t0
+
+
+def backward_case(lim, wake, t0, max_time, threads, arch, am):
+    from taichinav.scenarios import shedding_period
+
+    period = shedding_period(wake)
+    ttg = lim.to_target(np.asarray(CASE_TARGET[:2]), t0, t0 + period, max_time, 1 / 3)
+    nodes = int(np.prod(ttg.tau.shape[1:]))
+    fwd = am.at(np.asarray(PAIRS, float))
+    bwd = []
+    for p in PAIRS:
+        bwd.append(float(lim.to_target(np.asarray(p), t0, t0, max_time, 1 / 3)
+                         .at(np.asarray([CASE_START[:2]]), t0)[0]))
+    bwd = np.asarray(bwd)
+    both = np.isfinite(fwd) & np.isfinite(bwd)
+    return {"what": "HJ backward time to go (2D), one period of departures",
+            "grid": list(ttg.tau.shape[1:]), "departures": [float(ttg.s[0]), float(ttg.s[-1])],
+            "slices": int(ttg.tau.shape[0]), "steps": ttg.steps,
+            "wall_seconds": ttg.wall_seconds,
+            "node_updates_per_s": nodes * ttg.steps / ttg.wall_seconds,
+            "time_to_go_bytes_per_target": int(ttg.tau.nbytes),
+            "bytes_per_slice": int(ttg.tau[0].nbytes),
+            "pairs": [list(p) for p in PAIRS], "t_star_forward": fwd.tolist(),
+            "t_star_backward": bwd.tolist(),
+            "max_abs_difference": float(np.abs(fwd[both] - bwd[both]).max()) if both.any()
+            else None, "arch": arch, "threads": threads, "cpu": _cpu()}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--arch", default="cpu", help="Taichi backend (default cpu)")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
+    p.add_argument("--max-time", type=float, default=40.0, help="D/U to solve (default 40)")
+    p.add_argument("--quick", action="store_true", help="10 D/U and no 3D case")
+    p.add_argument("--no-generate", action="store_true",
+                   help="do not make the default 2D wake if it is missing (skip the 2D cases)")
+    p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
+    a = p.parse_args(argv)
+    from taichinav import runtime
+
+    arch = runtime.init(a.arch, threads=a.threads)
+    max_time = 10.0 if a.quick else a.max_time
+    results = []
+    from taichinav.paths import data_dir
+
+    if not a.no_generate or (data_dir() / "wakes" / "cylinder2d_re300.h5").exists():
+        wake2, label2 = _wake(2, not a.no_generate)
+        r, lim, am, t0 = forward_case(2, wake2, label2, max_time, a.threads, arch)
+        results.append(r)
+        print(json.dumps(r), flush=True)
+        r = backward_case(lim, wake2, t0, max_time, a.threads, arch, am)
+        results.append(r)
+        print(json.dumps(r), flush=True)
+    if not a.quick:
+        wake3, label3 = _wake(3, False)
+        r, *_ = forward_case(3, wake3, label3, max_time, a.threads, arch)
+        results.append(r)
+        print(json.dumps(r), flush=True)
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
