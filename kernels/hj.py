@@ -81,8 +81,11 @@ class LevelSet:
     """
 
     def __init__(self, field, shape, origin, spacing, bounds, backward=False,
-                 scheme="weno5", n_slices=1):
+                 scheme="weno5", n_slices=1, on_field_nodes=True):
         self.field = field
+        # on the field's own nodes the velocity is read there; a finer grid samples it as the
+        # swimmers do (bi/trilinear in space)
+        self.on_field_nodes = bool(on_field_nodes)
         self.dim = len(shape)
         assert self.dim == field.dim
         self.shape = tuple(int(n) for n in shape)
@@ -178,7 +181,11 @@ class LevelSet:
     @ti.func
     def rate(self, f: ti.template(), I, t: ti.f32) -> ti.f32:
         """d(value)/d(marching time) at node I, flow sampled at wake time t."""
-        v = self.node_velocity(I, t)
+        v = ti.Vector([0.0] * self.dim, ti.f32)
+        if ti.static(self.on_field_nodes):
+            v = self.node_velocity(I, t)
+        else:
+            v, flag = self.field.sample(self.node(I), t)
         ham = 0.0
         for d in ti.static(range(self.dim)):
             pm, pp = self.slopes(f, I, d)

@@ -35,6 +35,9 @@ class LimitSettings:
         the success radius is reduced by as much, which is exact in a uniform flow
     band_cells : the forward level set is clamped to +-band_cells grid steps; the flat
         plateaus beyond are not updated (they cannot move), which is most of the grid
+    refine : HJ grid steps per step of the wake's grid (1: its nodes). A reachable set
+        thinner than about three grid steps is lost by the scheme (docs/reachability.md);
+        refine 2 halves that width at 2^(dim+1) times the cost
     """
 
     scheme: str = "weno5"
@@ -42,6 +45,7 @@ class LimitSettings:
     save_interval: float = 0.1
     start_cells: float = 2.0
     band_cells: float = 6.0
+    refine: int = 1
 
     def __post_init__(self):
         if self.scheme not in ("weno5", "upwind1"):
@@ -50,14 +54,21 @@ class LimitSettings:
             raise ValueError(f"limit cfl must be in (0, 1], got {self.cfl}")
         if self.save_interval <= 0:
             raise ValueError("limit save_interval must be positive")
+        if int(self.refine) < 1:
+            raise ValueError("limit refine must be a positive integer")
 
 
-def error_margin(spacing, bounds) -> float:
-    """The solver's stated error on an arrival time, D/U: the time the slowest axis takes
-    to cross two grid cells, 2 max(h) / min(eta). Measured errors against closed forms and
-    between the forward and the backward solve stay inside it (tests/test_hj.py, bench/hj.py);
-    a target is certified unreachable only when T* exceeds max_time by more."""
-    return 2.0 * max(spacing) / min(bounds)
+RELATIVE_ERROR = 0.1  # the part of the stated error that grows with the arrival time
+
+
+def error_margin(spacing, bounds, t: float = 0.0) -> float:
+    """The solver's stated error on an arrival time t (D/U): the time the slowest axis takes
+    to cross two grid cells, 2 max(h) / min(eta), plus 10% of t. The second part covers the
+    backward time to go, which smears the jumps it has where the swimmer cannot out-run the
+    flow and so drifts above the forward solve and the time-optimal feedback (by up to 5% on
+    the analytic street at 0.05 D, tests/test_time_optimal.py, tests/test_hj.py). A target is
+    certified unreachable only when T* exceeds max_time by more than its margin."""
+    return 2.0 * max(spacing) / min(bounds) + RELATIVE_ERROR * t
 
 
 @dataclass
@@ -206,17 +217,24 @@ class Limit:
         if min(self.bounds) <= 0:
             raise ValueError("the time-optimal limit needs positive bounds on every axis")
         self.settings = settings or LimitSettings()
-        self.shape = field.grid_shape
+        k = int(self.settings.refine)
+        periodic = [d == 2 and field.span_periodic for d in range(self.dim)]
+        self.shape = tuple(n * k if per else (n - 1) * k + 1
+                           for n, per in zip(field.grid_shape, periodic))
         self.origin = field.origin
-        self.spacing = field.spacing
+        self.spacing = tuple(h / k for h in field.spacing)
         self.span = field.span if field.span_periodic else 0.0
         self._solvers: dict = {}
         self._vmax = None
 
     @property
     def margin(self) -> float:
-        """The stated error of an arrival time, D/U (:func:`error_margin`)."""
+        """The stated error of an arrival time near 0, D/U (:func:`error_margin`)."""
         return error_margin(self.spacing, self.bounds)
+
+    def margin_at(self, t) -> float:
+        """The stated error of an arrival time t, D/U."""
+        return error_margin(self.spacing, self.bounds, t)
 
     def _solver(self, backward: bool, n_slices: int = 1):
         from .kernels.hj import LevelSet
@@ -224,7 +242,8 @@ class Limit:
         key = (backward, n_slices)
         if key not in self._solvers:
             ls = LevelSet(self.field, self.shape, self.origin, self.spacing, self.bounds,
-                          backward=backward, scheme=self.settings.scheme, n_slices=n_slices)
+                          backward=backward, scheme=self.settings.scheme, n_slices=n_slices,
+                          on_field_nodes=self.settings.refine == 1)
             ls.mark_body()
             self._solvers[key] = ls
         return self._solvers[key]

@@ -41,7 +41,8 @@ class LimitResult:
     """T* (D/U, inf: not within max_time + margin) of each scenario row, and provenance.
 
     t_star : (N,) float64; group : (N,) int32 (release phase); margin : the solver's stated
-    error (D/U); solve_horizon : max_time + margin, how far the solves looked (D/U)
+    error at max_time (D/U, hj.error_margin); solve_horizon : max_time + margin, how far the
+    solves looked (D/U)
     """
 
     t_star: np.ndarray
@@ -53,6 +54,10 @@ class LimitResult:
     solve_horizon: float
     identity: str
     attrs: dict = field(default_factory=dict)
+
+    def margin_at(self, t) -> np.ndarray:
+        """The stated error (D/U) of arrival times t (hj.error_margin)."""
+        return error_margin(self.attrs["grid_spacing"], self.attrs["bounds"], np.asarray(t))
 
     def certified_unreachable(self) -> np.ndarray:
         """(N,) bool: rows whose target the limit rules out beyond doubt (T* > max_time +
@@ -81,7 +86,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
     mode = cfg.scenarios.mode
     dim = wake.dim
     bounds = tuple(cfg.controller.bounds[:dim])
-    margin = error_margin(wake.spacing, bounds)
+    margin = error_margin(wake.spacing, bounds, float(cfg.swimmer.max_time))
     max_time = float(cfg.swimmer.max_time)
     radius = float(cfg.swimmer.success_radius)
     rel = np.asarray(sc.release_time, float)
@@ -142,7 +147,7 @@ def compare(status, nav_time, lim: LimitResult, mask=None) -> dict:
            "mpc_share_of_reachable": float((reached & reachable).sum() / max(reachable.sum(),
                                                                              1)),
            "missed_by_mpc": float((reachable & ~reached).mean()),
-           "violations": int((reached & (nt < ts - lim.margin)).sum()),
+           "violations": int((reached & (nt < ts - lim.margin_at(ts))).sum()),
            "margin": lim.margin}
     if ratio.size:
         out.update(ratio_median=float(np.median(ratio)),

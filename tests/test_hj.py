@@ -189,7 +189,7 @@ def test_no_mpc_beats_the_limit(karman_limit, tmp_path):
     t_star = lim.to_target(target, 0.7, 0.7, 16.0, RADIUS).at(start, 0.7)
     reached = out["status"] == 1
     assert reached.sum() >= 5
-    assert np.all(out["nav_time"][reached] >= t_star[reached] - lim.margin)
+    assert np.all(out["nav_time"][reached] >= t_star[reached] - lim.margin_at(t_star[reached]))
     # and the limit is not vacuous: where MPPI arrives, T* is finite and not far below
     assert np.isfinite(t_star[reached]).all()
     moved = reached & (t_star > 0)

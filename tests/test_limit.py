@@ -39,7 +39,7 @@ def test_limit_classes_pruning_and_no_prune(tmp_path):
         # MPC never beats the limit by more than its margin
         ok = res.status == 1
         assert ok.any()
-        assert np.all(res.nav_time[ok] >= lim.t_star[ok] - lim.margin)
+        assert np.all(res.nav_time[ok] >= lim.t_star[ok] - lim.margin_at(lim.t_star[ok]))
         # pruned rows are exactly those certified unreachable, and were not rolled out
         pruned = res.status == CERTIFIED_UNREACHABLE
         assert pruned.any() and not pruned.all()

@@ -1,0 +1,79 @@
+"""Controllers on the limit: the time-optimal feedback and MPPI with the time to go."""
+
+import numpy as np
+import pytest
+
+from taichinav import analytic, config
+from taichinav.config import ConfigError
+from taichinav.field import to_device
+from taichinav.hj import Limit
+from taichinav.navigate import load_wake_cached, run_experiment
+from taichinav.results import read_results
+from taichinav.wakefile import write_wake
+
+TARGET = [5.0, 0.5, 1.0]
+
+
+@pytest.fixture(scope="module")
+def wake_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("wake") / "karman.h5"
+    # the default 2D wake's spacing: at 0.1 D the reachable sets of this street get thinner
+    # than the scheme resolves (docs/reachability.md)
+    write_wake(p, analytic.karman(extent=((-2, 9), (-3.5, 3.5)), spacing=0.05))
+    return p
+
+
+def cfg_for(wake, **controller):
+    starts = [[x, y, 1.0] for x in (2.0, 3.5, 5.0, 6.5, 8.0) for y in (-2.5, -1.2)]
+    return config.from_dict({
+        "name": "t", "wake": {"source": "file", "path": str(wake)},
+        "swimmer": {"max_time": 14.0},
+        "controller": {"samples": 64, **controller},
+        "scenarios": {"kind": "list", "starts": starts, "targets": [TARGET] * len(starts),
+                      "phases": 2},
+    })
+
+
+def run(tmp_path, wake, name, **controller):
+    out = tmp_path / f"{name}.h5"
+    run_experiment(cfg_for(wake, **controller), out, progress=False)
+    return read_results(out)
+
+
+def test_time_optimal_feedback_attains_the_limit(tmp_path, wake_file):
+    res = run(tmp_path, wake_file, "to", kind="time_optimal")
+    wake, _ = load_wake_cached(wake_file)
+    lim = Limit(to_device(wake, "float32"), (0.9, 0.2))
+    rel = res.release_time
+    t_star = lim.to_target(np.array(TARGET[:2]), rel.min(), rel.max(), 14.0,
+                           1 / 3).at(res.start, rel)
+    reached = res.status == 1
+    easy = t_star < 0.8 * 14.0
+    assert easy.sum() >= 6
+    assert reached[easy].all()  # the feedback finds every clearly reachable target
+    ok = reached & np.isfinite(t_star)
+    # it never beats the limit, and it is the limit up to the solver's error
+    assert np.all(res.nav_time[ok] >= t_star[ok] - lim.margin_at(t_star[ok]))
+    assert np.all(res.nav_time[ok] <= t_star[ok] + lim.margin_at(t_star[ok]))
+    assert np.median(res.nav_time[ok] / t_star[ok]) < 1.03
+    # bang-bang: every applied control component sits on its bound
+    ctrl = res.control[ok][..., :2]
+    ctrl = ctrl[np.isfinite(ctrl).all(-1)]
+    assert np.allclose(np.abs(ctrl), [0.9, 0.2], atol=1e-6)
+
+
+def test_mppi_with_the_time_to_go_beats_myopic_mppi(tmp_path, wake_file):
+    plain = run(tmp_path, wake_file, "plain")
+    term = run(tmp_path, wake_file, "term", terminal="time_to_go")
+    both = (plain.status == 1) & (term.status == 1)
+    assert (term.status == 1).sum() >= (plain.status == 1).sum()
+    assert (term.status == 1).sum() > 0
+    if both.any():
+        assert np.median(term.nav_time[both]) <= np.median(plain.nav_time[both])
+
+
+def test_terminal_is_an_mppi_option():
+    with pytest.raises(ConfigError, match="MPPI option"):
+        config.from_dict({"controller": {"kind": "gradient", "terminal": "time_to_go"}})
+    with pytest.raises(ConfigError, match="terminal"):
+        config.from_dict({"controller": {"terminal": "cost_to_come"}})
