@@ -82,7 +82,8 @@ def _cmd_study(args, kind: str | None = None) -> int:
     _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
                            arch=args.arch, dims=dims, phases=getattr(args, "phases", None),
                            limit=not getattr(args, "no_limit", False),
-                           prune=not getattr(args, "no_prune", False)))
+                           prune=not getattr(args, "no_prune", False),
+                           limit_only=getattr(args, "limit_only", False)))
     return 0
 
 
@@ -277,6 +278,9 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--no-limit", action="store_true",
                     help="skip the time-optimal limit (the HJ solve of the earliest arrival "
                     "at every node) that is otherwise computed beside the MPC map")
+    rc.add_argument("--limit-only", action="store_true",
+                    help="compute only the time-optimal limit's maps (seconds to minutes), "
+                    "no MPC swimmer (limit_only_phase<k>.png)")
     rc.add_argument("--no-prune", action="store_true",
                     help="roll out every node, also those the limit certifies unreachable "
                     "(T* beyond max_time plus the solver's error margin; status 5 otherwise)")

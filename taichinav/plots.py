@@ -249,9 +249,10 @@ def _reach_axes(ax, anchor):
 
 
 def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target",
-               phase: int | None = None, n_phases: int = 1) -> Path:
+               phase: int | None = None, n_phases: int = 1, quantity: str = "N_T") -> Path:
     """N_T maps over the start (or target) grid per wake, the reachable boundary, and the
-    3D-minus-2D difference where both reach; `phase` (of `n_phases`) names the release."""
+    3D-minus-2D difference where both reach; `phase` (of `n_phases`) names the release;
+    `quantity` names what the maps hold (N_T of MPC, or T* of the time-optimal limit)."""
     dims = sorted(maps)
     ncol = len(dims) + (1 if len(dims) == 2 else 0)
     fig, axes = plt.subplots(1, ncol, figsize=(5.2 * ncol, 3.6), squeeze=False,
@@ -265,9 +266,9 @@ def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target",
                            vmin=0, vmax=vmax, shading="nearest")
         ax.contour(gx, gy, np.isfinite(m).T.astype(float), levels=[0.5], colors="r",
                    linewidths=1)
-        fig.colorbar(im, ax=ax, label="N_T (D/U)")
+        fig.colorbar(im, ax=ax, label=f"{quantity} (D/U)")
         when = f", phase {phase + 1} of {n_phases}" if phase is not None and n_phases > 1 else ""
-        ax.set_title(f"{dim}D{when}: {100 * np.isfinite(m).mean():.0f}% of "
+        ax.set_title(f"{dim}D{when}, {quantity}: {100 * np.isfinite(m).mean():.0f}% of "
                      f"{'starts' if mode == 'to_target' else 'targets'} reachable\n"
                      "(red: the reachable boundary)", fontsize=9)
     if len(dims) == 2:
@@ -281,7 +282,7 @@ def reach_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target",
         only3 = np.isfinite(maps[3]) & ~np.isfinite(maps[2])
         ax.contourf(gx, gy, only3.T.astype(float), levels=[0.5, 1.5], colors="none",
                     hatches=["///"])
-        fig.colorbar(im, ax=ax, label="N_T(3D) - N_T(2D) (D/U)")
+        fig.colorbar(im, ax=ax, label=f"{quantity}(3D) - {quantity}(2D) (D/U)")
         ax.set_title("3D minus 2D\n(blue: 3D faster; hatched: only 3D reaches)", fontsize=9)
     for ax in axes:
         _reach_axes(ax, anchor)

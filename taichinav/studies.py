@@ -13,28 +13,28 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis, plots, plots_limit
-from . import limit as limit_mod
+from . import analysis, plots
 from .config import ExperimentConfig, load
 from .navigate import RunError, resolve_wake, run_experiment
 from .provenance import code_version
 from .results import read_results
-from .scenarios import build as build_scenarios
-from .scenarios import grid_points, shedding_period
+from .scenarios import shedding_period
 
 QUICK = {
     "scenarios": {"count": 12, "phases": 2},
     "horizons": (1, 2, 5, 10, 20),
     "eta_x": (0.85, 0.95),
     "eta_y": (0.1, 0.3),
-    "grid_shape": (40, 20),
+    "grid_shape": (40, 20),  # (also taichinav.reach.QUICK_GRID)
 }
 
 
 class Study:
     def __init__(self, cfg: ExperimentConfig, out_root: Path, quick=False, progress=True,
-                 arch=None, dims=None, phases=None, limit=True, prune=True):
+                 arch=None, dims=None, phases=None, limit=True, prune=True,
+                 limit_only=False):
         self.cfg = cfg
+        self.limit_only = limit_only  # reach: the limit's maps alone, no MPC swimmer
         self.limit = limit  # the time-optimal limit beside reachability maps (--no-limit)
         self.prune = prune and limit  # skip rows it certifies unreachable (--no-prune)
         self.quick = quick
@@ -249,94 +249,18 @@ class Study:
                                         "T_H / T_p"))
 
     def reach(self):
-        """Reachability maps: N_T from every start on a grid (or to every target)."""
-        sc = self.cfg.scenarios
-        shape = tuple(QUICK["grid_shape"] if self.quick else sc.grid_shape)
-        gx, gy = grid_points(self.cfg.replace(scenarios={"grid_shape": shape}).scenarios)
-        maps_by_phase, limit_maps = {}, {}
-        for d in self.dims:
-            c = self.config(d, scenarios={"kind": "reach_grid", "grid_shape": shape,
-                                          "phases": 1 if self.quick and self.phases is None
-                                          else sc.phases})
-            lim = self.time_optimal_limit(d, c) if self.limit else None
-            r = self.run(f"reach_{d}d", c,
-                         prune=lim.certified_unreachable() if lim is not None and self.prune
-                         else None)
-            if lim is not None:
-                limit_mod.add_classes(self.out / f"limit_{d}d.h5", r.status)
-            for g in np.unique(r.group):
-                g = int(g)
-                maps_by_phase.setdefault(g, {})[d] = analysis.reach_map(r, shape, g)
-                if lim is not None:
-                    rows = np.flatnonzero(r.group == g)
-                    rows = rows[np.argsort(r.pair[rows])]
-                    limit_maps.setdefault(g, {})[d] = {
-                        "t_star": lim.t_star[rows].reshape(shape),
-                        "nav_time": r.nav_time[rows].reshape(shape),
-                        "classes": limit_mod.classes(r.status[rows], lim.t_star[rows],
-                                                     lim.max_time).reshape(shape)}
-                    self.summary.setdefault("limit", {}).setdefault(g, {})[d] = \
-                        limit_mod.compare(r.status, r.nav_time, lim, r.group == g)
-        for g, maps in maps_by_phase.items():
-            self.figures.append(plots.reach_maps(gx, gy, maps, sc.anchor,
-                                                 self.out / f"reach_phase{g}.png", sc.mode,
-                                                 phase=g, n_phases=len(maps_by_phase)))
-            self.summary.setdefault("reachable_fraction", {})[g] = {
-                d: float(np.isfinite(m).mean()) for d, m in maps.items()}
-            if 2 in maps and 3 in maps:
-                self.summary.setdefault("compare_2d_3d", {})[g] = analysis.compare_reach(
-                    maps[2], maps[3])
-        for g, maps in limit_maps.items():
-            self.figures.append(plots_limit.limit_maps(
-                gx, gy, maps, sc.anchor, self.out / f"limit_phase{g}.png", sc.mode, phase=g,
-                n_phases=len(limit_maps), max_time=self.cfg.swimmer.max_time))
-            if 2 in maps and 3 in maps:  # the 2D-against-3D comparison, on the limit
-                tmax = self.cfg.swimmer.max_time
-                m2, m3 = (np.where(maps[k]["t_star"] <= tmax, maps[k]["t_star"], np.inf)
-                          for k in (2, 3))
-                self.summary.setdefault("limit_compare_2d_3d", {})[g] = \
-                    analysis.compare_reach(m2, m3)
-        if len(maps_by_phase) > 1:
-            robust = {d: analysis.phase_robustness({g: m[d] for g, m in maps_by_phase.items()})
-                      for d in self.dims}
-            self.summary["phase_robustness"] = {
-                d: {k: v for k, v in r.items() if k != "phases_reached"}
-                for d, r in robust.items()}
-            self.figures.append(plots.reach_phases(gx, gy, robust, sc.anchor,
-                                                   self.out / "reach_phases.png", sc.mode))
+        """Reachability maps with the time-optimal limit beside them (taichinav.reach)."""
+        from .reach import reach_study
 
-
-    def time_optimal_limit(self, dim: int, cfg: ExperimentConfig):
-        """T* of every row of a reach config in the wake of `dim` (limit_<dim>d.h5, reused
-        while the wake, the grid, the bounds and the times are the same)."""
-        from . import runtime
-        from .hj import LimitSettings
-        from .navigate import _device_field, load_wake_cached
-
-        runtime.require_init()
-        wake, sha = load_wake_cached(self.wake_path(dim))
-        sc = build_scenarios(cfg.scenarios, wake)
-        settings = LimitSettings()
-        path = self.out / f"limit_{dim}d.h5"
-        ident = limit_mod.identity(cfg, sha, settings)
-        lim = limit_mod.cached(path, ident)
-        if lim is None:
-            lim = limit_mod.compute(cfg, sc, _device_field(wake, cfg.wake.dtype), wake, sha,
-                                    settings, progress=self.progress)
-            self.out.mkdir(parents=True, exist_ok=True)
-            limit_mod.write_limit(path, lim)
-        self.summary.setdefault("limit_files", {})[f"{dim}D"] = {
-            "path": str(path), "wall_seconds": float(lim.attrs.get("wall_seconds", 0.0)),
-            "margin": lim.margin, "certified_unreachable":
-            int(lim.certified_unreachable().sum())}
-        return lim
+        reach_study(self)
 
 
 def run_study(cfg: ExperimentConfig, out_root="results", quick=False, progress=True,
-              arch=None, dims=None, phases=None, limit=True, prune=True) -> dict:
+              arch=None, dims=None, phases=None, limit=True, prune=True,
+              limit_only=False) -> dict:
     """Run one study config; return its summary (also written to summary.json)."""
     st = Study(cfg, Path(out_root), quick=quick, progress=progress, arch=arch, dims=dims,
-               phases=phases, limit=limit, prune=prune)
+               phases=phases, limit=limit, prune=prune, limit_only=limit_only)
     getattr(st, cfg.study.kind)()
     return st.finish()
 
