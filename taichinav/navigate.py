@@ -113,6 +113,9 @@ def _device_field(wake: Wake, dtype: str):
     return to_device(wake, dtype)
 
 
+_TIME_TO_GO_CACHE: dict = {}  # the last backward solve (one target's tau, tens of MB)
+
+
 class Navigator:
     """Kernels for one (wake, config) pair, compiled once and reused over batches."""
 
@@ -179,8 +182,18 @@ class Navigator:
                                     progress=progress)
 
     def load_time_to_go(self, target, progress=False) -> float:
-        """Solve and load the time to go to `target` for the next batches; its wall time."""
-        ttg = self._solve_time_to_go(target, progress=progress)
+        """Solve and load the time to go to `target` for the next batches; its wall time.
+        The last solve is kept per process: a sweep (horizons, weights) on one target and
+        wake solves once."""
+        c = self.cfg
+        key = (id(self.field), tuple(np.round(np.asarray(target, float)[:self.dim], 6)),
+               self.window, c.swimmer.max_time, c.swimmer.success_radius,
+               tuple(c.controller.bounds[:self.dim]))
+        ttg = _TIME_TO_GO_CACHE.get(key)
+        if ttg is None:
+            ttg = self._solve_time_to_go(target, progress=progress)
+            _TIME_TO_GO_CACHE.clear()
+            _TIME_TO_GO_CACHE[key] = ttg
         self.time_to_go.load(ttg.tau, ttg.s[0], ttg.s[1] - ttg.s[0], ttg.cap)
         return ttg.wall_seconds
 
