@@ -147,7 +147,9 @@ def compare(status, nav_time, lim: LimitResult, mask=None) -> dict:
            "mpc_share_of_reachable": float((reached & reachable).sum() / max(reachable.sum(),
                                                                              1)),
            "missed_by_mpc": float((reachable & ~reached).mean()),
-           "violations": int((reached & (nt < ts - lim.margin_at(ts))).sum()),
+           "violations": int((reached & np.isfinite(ts)
+                              & (nt < np.where(np.isfinite(ts), ts - lim.margin_at(
+                                  np.where(np.isfinite(ts), ts, 0.0)), -np.inf))).sum()),
            "margin": lim.margin}
     if ratio.size:
         out.update(ratio_median=float(np.median(ratio)),
