@@ -69,7 +69,7 @@ def _print_study(summary: dict) -> None:
         print(f"  figure: {f}")
 
 
-def _cmd_study(args, kind: str | None = None) -> int:
+def _cmd_study(args, kind: str | None = None, after=None) -> int:
     from . import config, runtime
     from .studies import run_study
 
@@ -79,16 +79,30 @@ def _cmd_study(args, kind: str | None = None) -> int:
     cfg = _batch_override(_phases_override(cfg, args), args)
     runtime.init(args.arch, threads=args.threads)
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
-    _print_study(run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
-                           arch=args.arch, dims=dims, phases=getattr(args, "phases", None),
-                           limit=not getattr(args, "no_limit", False),
-                           prune=not getattr(args, "no_prune", False),
-                           limit_only=getattr(args, "limit_only", False)))
+    summary = run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
+                        arch=args.arch, dims=dims, phases=getattr(args, "phases", None),
+                        limit=not getattr(args, "no_limit", False),
+                        prune=not getattr(args, "no_prune", False),
+                        limit_only=getattr(args, "limit_only", False))
+    _print_study(summary)
+    if after is not None:
+        after(args, summary)
     return 0
 
 
 def _cmd_reach(args) -> int:
-    return _cmd_study(args, kind="reach")
+    return _cmd_study(args, kind="reach", after=_record_maps if args.rerun else None)
+
+
+def _record_maps(args, summary) -> None:
+    """reach --rerun: a Rerun recording of each map beside its results (reach_<dim>d.rrd)."""
+    from .rerun_log import record_results
+
+    folder = Path(args.out) / summary["name"]
+    for run in summary.get("runs", {}):
+        path = folder / f"{run}.h5"
+        if run.startswith("reach_") and path.exists():
+            print(f"  recording: {record_results(path)['rrd']}")
 
 
 def _batch_override(cfg, args):
@@ -142,11 +156,18 @@ def _cmd_view(args) -> int:
     runtime.init(args.arch)
     opt = RecordingOptions(wake=not args.no_wake, wake_every=args.wake_every,
                            mesh_every=args.mesh_every, mesh_step=args.mesh_step,
-                           slice_z=args.slice_z,
-                           max_swimmers=args.max_swimmers)
+                           slice_z=args.slice_z, max_swimmers=args.max_swimmers,
+                           trail_time=args.trail_time,
+                           **({} if args.max_trails is None else
+                              {"max_trails": args.max_trails, "map_trails": args.max_trails}))
     info = record_results(args.results, rrd=args.rrd, spawn=args.spawn, wake_path=args.wake,
                           options=opt)
-    if info["rrd"]:
+    if info["rrd"] and "classes" in info:  # a reachability map
+        print(f"wrote {info['rrd']}: {info['bytes'] / 1e6:.1f} MB, a reachability map of "
+              f"{info['groups']} phase(s), {info['trails']} trajectories, "
+              + ("the limit's classes" if info["classes"] else "no limit file beside it")
+              + f", {info['seconds']:.1f} s")
+    elif info["rrd"]:
         print(f"wrote {info['rrd']}: {info['bytes'] / 1e6:.1f} MB, {info['swimmers']} swimmers, "
               f"{info['wake_frames']} wake frames"
               + (f", {info['mesh_frames']} Q-mesh frames (marching-cubes step "
@@ -284,6 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--no-prune", action="store_true",
                     help="roll out every node, also those the limit certifies unreachable "
                     "(T* beyond max_time plus the solver's error margin; status 5 otherwise)")
+    rc.add_argument("--rerun", action="store_true",
+                    help="also write a Rerun recording of each map beside its results "
+                    "(reach_<dim>d.rrd: N_T per phase, the limit's classes, some paths)")
     study_flags(rc)
     rc.set_defaults(func=_cmd_reach)
     rp = sub.add_parser("reproduce", help="every study of experiments/: the paper's figures "
@@ -320,6 +344,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="z of the vorticity slice, D, 3D only (default: mid-span)")
     v.add_argument("--max-swimmers", type=int, default=5000, metavar="N",
                    help="draw at most this many swimmers (default 5000)")
+    v.add_argument("--max-trails", type=int, default=None, metavar="N",
+                   help="of the drawn swimmers, at most N leave a trail, the others are "
+                   "points (default 500; a reachability map draws N paths per phase, "
+                   "default 60)")
+    v.add_argument("--trail-time", type=float, default=3.0, metavar="DT",
+                   help="a trail shows the last DT D/U of its swimmer's path (default 3; 0: "
+                   "the whole path so far)")
     v.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"],
                    help="where vorticity and Q are computed (default auto: CUDA, then "
                    "Vulkan, then the CPU)")

@@ -1,5 +1,7 @@
 """Rerun recordings read back: verified by `rerun rrd verify`, the expected entities over the
-expected time range, and swimmer positions equal to the results file's trajectories."""
+expected time range, swimmer positions equal to the results file's trajectories, and what a
+person sees first: the legend (annotation context) and class ids, labels hidden, the slice in
+D, the timelines, the layout per dim, and the reachability map view."""
 
 import shutil
 import subprocess
@@ -12,14 +14,17 @@ import pytest
 from taichinav import analytic, config
 from taichinav.navigate import run_experiment
 from taichinav.rerun_log import (
+    STATUS_COLORS,
     TIMELINE,
+    WAKE_TIMELINE,
     LiveLogger,
     RecordingOptions,
-    _end_index,
+    build_blueprint,
     q_entity,
     record_results,
     release_groups,
 )
+from taichinav.rerun_log import end_index as _end_index
 from taichinav.results import read_results
 from taichinav.wakefile import write_wake
 
@@ -48,14 +53,16 @@ def _list_values(col, width):
     return [flat[off[i]:off[i + 1]] for i in range(len(col))]
 
 
-def timed_rows(chunks, entity, component):
-    """[(sim_time in D/U, value)] of an entity's temporal rows, sorted by time."""
+def timed_rows(chunks, entity, component, timeline=WAKE_TIMELINE):
+    """[(time in D/U, value)] of an entity's temporal rows, sorted by time (default: wake
+    time, the results' clock)."""
     rows = []
     for static, rb in chunks.get(entity, []):
         if static or component not in rb.schema.names:
             continue
-        t = rb.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9
-        width = 1 if component.endswith("class_ids") else 3 if "3D" in component else 2
+        t = rb.column(timeline).cast(pa.int64()).to_numpy() / 1e9
+        width = (1 if component.endswith("class_ids") or component.startswith("Scalars")
+                 else 3 if "3D" in component else 2)
         vals = _list_values(rb.column(component), width)
         rows += list(zip(t, vals))
     return sorted(rows, key=lambda r: r[0])
@@ -165,13 +172,14 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
     timelines = set()
     for chunk in rr.chunk.RrdReader(str(rrd)).stream():
         timelines |= set(chunk.timeline_names)
-    assert timelines == {TIMELINE}
+    assert timelines == {TIMELINE, WAKE_TIMELINE}
     chunks = read_chunks(rrd)
     expected = {"world/starts", "world/targets", "world/targets/success_radius", "world/body",
-                "world/wake/vorticity", "slice/vorticity", "slice/starts", "slice/targets",
-                "plots/fraction_reached", "plots/mean_distance", "plots/active",
-                "plots/nav_time", "world/swimmers/phase_0", "world/swimmers/phase_1",
-                "world/trajectories/phase_0", "slice/swimmers/phase_1"}
+                "world/wake/vorticity", "slice/xy/vorticity", "slice/xy/starts",
+                "slice/xy/targets", "plots/fraction_reached", "plots/mean_distance",
+                "plots/status/running", "plots/nav_time", "world/swimmers/phase_0",
+                "world/swimmers/phase_1", "world/trajectories/phase_0",
+                "slice/xy/swimmers/phase_1", "slice/xy/trajectories/phase_0"}
     assert expected <= set(chunks)
     assert not any(e.startswith("world/wake/q_") for e in chunks)  # 2D: no iso-surfaces
     # time range: swimmers span [first release, last end]; the wake frames cover it
@@ -180,8 +188,9 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
                                                       "Points3D:positions")]
     assert min(ts) == pytest.approx(lo, abs=1e-6) and max(ts) == pytest.approx(hi, abs=1e-6)
     frames = []
-    for _static, rb in chunks["slice/vorticity"]:
-        frames += list(rb.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9)
+    for static, rb in chunks["slice/xy/vorticity"]:
+        if not static:
+            frames += list(rb.column(WAKE_TIMELINE).cast(pa.int64()).to_numpy() / 1e9)
     assert min(frames) == pytest.approx(lo, abs=1e-6)
     assert hi - 0.25 - 1e-6 <= max(frames) <= hi + 1e-6
     assert _check_positions(chunks, res) > 0
@@ -193,19 +202,25 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
     assert bar["shape"] == [res.n]
     np.testing.assert_allclose(bar["buffer"], np.where(np.isfinite(res.nav_time), res.nav_time, 0))
     series = {}
-    for name in ("fraction_reached", "mean_distance", "active"):
+    for name in ("fraction_reached", "mean_distance", "status/running"):
         rows = []
-        for _static, rb in chunks[f"plots/{name}"]:
-            t = rb.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9
+        for static, rb in chunks[f"plots/{name}"]:
+            if static:
+                continue
+            t = rb.column(WAKE_TIMELINE).cast(pa.int64()).to_numpy() / 1e9
             rows += list(zip(t, [v[0] for v in rb.column("Scalars:scalars").to_pylist()]))
         series[name] = np.array(sorted(rows))
-    frac, dist, active = series["fraction_reached"], series["mean_distance"], series["active"]
+    frac, dist = series["fraction_reached"], series["mean_distance"]
+    active = series["status/running"]
     assert np.all(np.diff(frac[:, 1]) >= 0)
     assert frac[-1, 1] == pytest.approx(np.mean(res.status == 1))
     assert frac[0, 0] == pytest.approx(lo, abs=1e-6) and frac[-1, 0] == pytest.approx(hi, abs=1e-6)
     first = res.release_time == res.release_time.min()
     assert active[0, 1] == first.sum()
     assert active[-1, 1] == 0
+    # the status counts add up to the released swimmers; reached ends at the results' count
+    reached = dict(timed_rows(chunks, "plots/status/reached", "Scalars:scalars"))
+    assert reached[max(reached)][0] == np.sum(res.status == 1)
     expect = np.linalg.norm(res.start[first] - res.target[first], axis=1).mean()
     assert dist[0, 1] == pytest.approx(expect, rel=1e-5)
 
@@ -224,10 +239,10 @@ def test_dataframe_query_gives_the_trajectories(run2d):
     dt_save = float(res.time[1] - res.time[0])
     for k, r in enumerate(releases):
         entity = f"/world/swimmers/phase_{k}"
-        table = store.reader(index=TIMELINE, contents=entity).to_arrow_table()
+        table = store.reader(index=WAKE_TIMELINE, contents=entity).to_arrow_table()
         rows = np.asarray(table.column(f"{entity}:row")[0].as_py())
         end = _end_index(res.trajectory[rows])
-        times = table.column(TIMELINE).cast(pa.int64()).to_numpy() / 1e9
+        times = table.column(WAKE_TIMELINE).cast(pa.int64()).to_numpy() / 1e9
         n = 0
         for t, pos in zip(times, table.column(f"{entity}:Points3D:positions").to_pylist()):
             if pos is None:
@@ -244,11 +259,13 @@ def test_trajectory_segments_join_up_to_the_trajectory(run2d):
     rrd = run2d["dir"] / "view_seg.rrd"
     record_results(run2d["results"], rrd, options=RecordingOptions(wake=False))
     chunks = read_chunks(rrd)
-    assert "slice/vorticity" not in chunks
+    assert "slice/xy/vorticity" not in chunks
     releases, group_of = release_groups(res.release_time)
     n_seg = 0
     for k in range(len(releases)):
         for _static, rb in chunks.get(f"world/trajectories/phase_{k}", []):
+            if "LineStrips3D:strips" not in rb.schema.names:
+                continue  # the static sizes
             for strips in rb.column("LineStrips3D:strips").to_pylist():
                 for s in strips:
                     s = np.asarray(s)[:, :2]
@@ -272,7 +289,7 @@ def test_live_recording_matches_the_results(run2d):
     v = rerun_verify(live)
     assert v.returncode == 0, v.stderr
     chunks = read_chunks(live)
-    assert {"world/swimmers/phase_0", "world/trajectories/phase_0", "slice/vorticity",
+    assert {"world/swimmers/phase_0", "world/trajectories/phase_0", "slice/xy/vorticity",
             "plots/fraction_reached", "plots/nav_time"} <= set(chunks)
     # live logging every save_every steps sees the same samples as the results file
     assert _check_positions(chunks, res, exact=False) > 0
@@ -348,7 +365,7 @@ def test_view_cli(run2d, tmp_path, capsys):
     assert "SHA-256 differs" in capsys.readouterr().err
     # swimmers and plots only
     assert main(["view", str(run2d["results"]), "--rrd", str(out), "--no-wake"]) == 0
-    assert "slice/vorticity" not in read_chunks(out)
+    assert "slice/xy/vorticity" not in read_chunks(out)
 
 
 def test_run_cli_with_rerun_file(run2d, tmp_path):
@@ -383,3 +400,208 @@ def test_wake_frames_are_capped(run2d, tmp_path):
                             options=RecordingOptions(max_wake_frames=5))
     assert free["wake_frames"] > 5 >= capped["wake_frames"] >= 2
     assert capped["bytes"] < free["bytes"]
+
+
+# ---- what a person sees first -----------------------------------------------------------------
+
+def _static_component(chunks, entity, component):
+    """A static component's values (the whole column, first row) or None."""
+    for static, rb in chunks.get(entity, []):
+        if static and component in rb.schema.names:
+            return rb.column(component)[0].as_py()
+    return None
+
+
+@pytest.fixture(scope="module")
+def view2d(run2d):
+    rrd = run2d["dir"] / "first_sight.rrd"
+    record_results(run2d["results"], rrd)
+    return read_chunks(rrd)
+
+
+def test_status_legend_class_ids_and_hidden_labels(run2d, view2d):
+    """One annotation context names and colours the statuses; swimmers and trails carry them
+    as class ids and hide their labels; the legend shows its labels."""
+    res = read_results(run2d["results"])
+    for space in ("world", "slice"):
+        ctx = _static_component(view2d, space, "AnnotationContext:context")
+        assert ctx is not None, space
+        infos = {c["class_id"]: c["class_description"]["info"] for c in ctx[0]}
+        assert set(infos) == set(STATUS_COLORS)
+        assert infos[1]["label"] == "reached" and infos[0]["label"] == "navigating"
+        r, g, b, a = STATUS_COLORS[1]
+        assert infos[1]["color"] == (r << 24) | (g << 16) | (b << 8) | a
+    swimmers = [e for e in view2d if "/swimmers/" in e]
+    trails = [e for e in view2d if "/trajectories/" in e]
+    assert swimmers and trails
+    for e in swimmers + trails:
+        kind = ("Points3D" if e.startswith("world/swimmers") else "Points2D" if "swimmers" in e
+                else "LineStrips3D" if e.startswith("world") else "LineStrips2D")
+        assert _static_component(view2d, e, f"{kind}:show_labels") == [False], e
+    ids = [v for _t, v in timed_rows(view2d, "slice/xy/swimmers/phase_0", "Points2D:class_ids")]
+    assert set(np.concatenate(ids)[:, 0]) <= set(STATUS_COLORS)
+    final = set(np.unique(res.status[res.release_time == res.release_time.min()]))
+    assert final <= set(ids[-1][:, 0])  # the last sample holds the final statuses
+    legend = _static_component(view2d, "slice/xy/legend", "Points2D:class_ids")
+    assert set(legend) == {0} | set(np.unique(res.status))
+    assert _static_component(view2d, "slice/xy/legend", "Points2D:show_labels") == [True]
+
+
+def test_slice_is_in_diameters(run2d, view2d):
+    """The slice's space is D (y flipped on screen): points are wake coordinates, and the
+    vorticity image's transform puts its pixels on the wake nodes."""
+    from taichinav.wakefile import read_wake
+
+    res = read_results(run2d["results"])
+    wake = read_wake(run2d["wake"], load_velocity=False)
+    assert _static_component(view2d, "slice/xy", "Transform3D:scale") == [[1.0, -1.0, 1.0]]
+    tr = np.asarray(_static_component(view2d, "slice/xy/vorticity",
+                                      "Transform3D:translation")[0])
+    sc = np.asarray(_static_component(view2d, "slice/xy/vorticity", "Transform3D:scale")[0])
+    dx, dy = wake.spacing[:2]
+    f = round(dx / sc[0])
+    assert f >= 1 and sc[0] * f == pytest.approx(dx) and sc[1] * f == pytest.approx(dy)
+    # the centre of the first f x f block of pixels is the first wake node
+    assert tr[0] + sc[0] * f / 2 == pytest.approx(wake.x[0])
+    assert tr[1] + sc[1] * f / 2 == pytest.approx(wake.y[0])
+    fmt = None
+    for static, rb in view2d["slice/xy/vorticity"]:
+        if not static and "EncodedImage:blob" in rb.schema.names:
+            fmt = rb.column("EncodedImage:blob")[0].as_py()
+            break
+    from io import BytesIO
+
+    from PIL import Image
+
+    w, h = Image.open(BytesIO(bytes(fmt[0] if isinstance(fmt, list) else fmt))).size
+    assert (w, h) == (len(wake.x) * f, len(wake.y) * f)
+    np.testing.assert_allclose(
+        np.asarray(_static_component(view2d, "slice/xy/starts", "Points2D:positions")),
+        res.start[res.status != 0], atol=1e-6)
+    for t, pos in timed_rows(view2d, "slice/xy/swimmers/phase_0", "Points2D:positions")[:3]:
+        rows = np.asarray(static_value(view2d, "world/swimmers/phase_0", "row"))
+        j = int(np.rint((t - res.release_time[rows[0]]) / (res.time[1] - res.time[0])))
+        np.testing.assert_allclose(pos, res.trajectory[rows, j], atol=1e-6)
+
+
+def test_timelines_start_at_the_first_release(run2d, view2d):
+    """time_since_release is 0 at the first release and runs with wake_time."""
+    res = read_results(run2d["results"])
+    t0 = float(res.release_time.min())
+    for k in (0, 1):
+        e = f"world/swimmers/phase_{k}"
+        since = [t for t, _ in timed_rows(view2d, e, "Points3D:positions", TIMELINE)]
+        wake = [t for t, _ in timed_rows(view2d, e, "Points3D:positions", WAKE_TIMELINE)]
+        np.testing.assert_allclose(np.array(wake) - t0, since, atol=1e-6)
+        if k == 0:
+            assert since[0] == pytest.approx(0.0, abs=1e-9)
+    plot = [t for t, _ in timed_rows(view2d, "plots/fraction_reached", "Scalars:scalars",
+                                     TIMELINE)]
+    assert min(plot) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_blueprint_opens_on_the_slice_in_2d_and_on_3d_in_3d():
+    region = ((-1.0, 9.0), (-3.5, 3.0))
+    bp2 = build_blueprint(2, 3, region=region, z_range=(0.0, 0.0))
+    first2 = bp2.root_container.contents[0]
+    assert first2.class_identifier == "2D" and first2.origin == "slice"
+    bounds = first2.properties["VisualBounds2D"].range.as_arrow_array().to_pylist()[0]
+    assert bounds == {"x_range": [-1.0, 9.0], "y_range": [-3.0, 3.5]}  # slice/xy's y flip
+    views2 = _views(bp2.root_container)
+    assert not any(v.class_identifier == "3D" for v in views2)  # no strip of a 3D view
+    bp3 = build_blueprint(3, 3, region=region, z_range=(0.0, 2.0))
+    first3 = bp3.root_container.contents[0]
+    assert first3.class_identifier == "3D" and first3.origin == "world"
+    eye = first3.properties["EyeControls3D"]
+    look = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
+    pos = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
+    np.testing.assert_allclose(look, [4.0, -0.25, 1.0])  # the navigation region at mid-span
+    assert pos[1] > look[1] and pos[2] > 2.0  # above the wake, in front of the span
+    assert any(v.class_identifier == "2D" and v.origin == "slice"
+               for v in _views(bp3.root_container))
+    # trails: the last trail_time before the cursor, on both timelines
+    over = first3.visualizer_overrides
+    assert set(over) == {f"world/trajectories/phase_{k}" for k in range(3)}
+
+
+def _views(container):
+    out = []
+    for c in container.contents:
+        out += _views(c) if hasattr(c, "contents") and not hasattr(c, "class_identifier") else [c]
+    return out
+
+
+# ---- reachability maps ---------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def reach2d(run2d, tmp_path_factory):
+    """A 4 x 3 reach_grid run to one target (the name a reach study gives it)."""
+    d = tmp_path_factory.mktemp("reach")
+    cfg = config.from_dict({
+        "name": "reach_test",
+        "wake": {"source": "file", "path": str(run2d["wake"])},
+        "swimmer": {"max_time": 2.0, "save_every": 5},
+        "controller": {"samples": 8},
+        "scenarios": {"kind": "reach_grid", "grid_shape": [4, 3], "grid_x": [1.0, 4.0],
+                      "grid_y": [-1.0, 1.0], "anchor": [2.5, 0.2, 1.0], "mode": "to_target",
+                      "phases": 1},
+        "run": {"output": str(d / "reach_2d.h5")},
+    })
+    live = d / "live.rrd"
+    logger = LiveLogger(cfg, target=str(live))
+    out = run_experiment(cfg, d / "reach_2d.h5", progress=False, arch="cpu", logger=logger)
+    logger.close()
+    return {"dir": d, "results": out, "live": live}
+
+
+def test_reach_map_view_without_and_with_the_limit(reach2d):
+    import h5py
+
+    res = read_results(reach2d["results"])
+    rrd = reach2d["dir"] / "map.rrd"
+    info = record_results(reach2d["results"], rrd)
+    assert info["classes"] is False and rerun_verify(rrd).returncode == 0
+    chunks = read_chunks(rrd)
+    base = "map/phase_0/xy"
+    assert {f"{base}/nav_time/image", f"{base}/trajectories", f"{base}/anchor"} <= set(chunks)
+    assert not any("classes" in e for e in chunks)  # no limit file: skipped quietly
+    img = _static_component(chunks, f"{base}/nav_time/image", "Image:format")[0]
+    assert (img["width"], img["height"]) == (4, 3)  # x across, y up the rows
+    assert rr_blueprint_origins(rrd) >= {"map/phase_0"}
+    # a limit file beside it: its classes become a segmentation image with their names
+    cls = np.array([1, 2, 3] * 4, np.uint8)
+    with h5py.File(reach2d["dir"] / "limit_2d.h5", "w") as f:
+        f["t_star"] = np.where(cls == 3, np.inf, 1.0)
+        f["class"] = cls
+    info = record_results(reach2d["results"], rrd)
+    assert info["classes"] is True
+    chunks = read_chunks(rrd)
+    ctx = _static_component(chunks, f"{base}/classes", "AnnotationContext:context")[0]
+    assert {c["class_id"]: c["class_description"]["info"]["label"] for c in ctx} == {
+        1: "reached by MPC", 2: "reachable, missed by MPC", 3: "unreachable in the time allowed"}
+    seg = _static_component(chunks, f"{base}/classes/image", "SegmentationImage:buffer")[0]
+    rows = np.argsort(res.pair[res.group == 0])
+    np.testing.assert_array_equal(np.asarray(seg, np.uint8).reshape(3, 4),
+                                  cls[rows].reshape(4, 3).T)
+    labels = _static_component(chunks, f"{base}/trajectories", "LineStrips2D:labels")
+    assert labels and all(lab.startswith("row ") for lab in labels)
+    assert _static_component(chunks, f"{base}/trajectories", "LineStrips2D:show_labels") == [False]
+
+
+def test_live_recording_of_a_reach_run_has_the_map(reach2d):
+    chunks = read_chunks(reach2d["live"])
+    assert "map/phase_0/xy/nav_time/image" in chunks
+    assert "world/swimmers/phase_0" in chunks
+
+
+def rr_blueprint_origins(rrd) -> set:
+    """The space origins of the views of a recording's (last) blueprint."""
+    import rerun as rr
+
+    reader = rr.chunk.RrdReader(str(rrd))
+    out = set()
+    for chunk in reader.stream(store=reader.blueprints()[-1]):
+        rb = chunk.to_record_batch()
+        if "ViewBlueprint:space_origin" in rb.schema.names:
+            out |= {v[0] for v in rb.column("ViewBlueprint:space_origin").to_pylist() if v}
+    return out
