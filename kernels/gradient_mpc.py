@@ -55,6 +55,9 @@ class GradientMPC:
             s += alive * ((q * e * e).sum() + (r * u * u).sum()) * sw.dt \
                 + (1.0 - alive) * sw.penalty[None]
             p = p_new
+        if ti.static(sw.terminal):  # the time-optimal time to go where the plan ends
+            t_end = sw.release_time[i] + (step + self.horizon) * sw.dt
+            s += alive * sw.terminal_weight[None] * sw.time_to_go.value(p, t_end)
         return s
 
     @ti.kernel

@@ -86,9 +86,9 @@ class ControllerConfig:
     # horizon: it senses the flow but cannot forecast it), "still" (no flow: it plans its own
     # motion only, knowing where the body and the field's edges are)
     forecast: str = "exact"
-    # "time_to_go": MPPI adds terminal_weight x the time-optimal time to go (D/U, from the
-    # backward HJ solve to each target) at the end of every rollout: a cost-to-go that knows
-    # the way home beyond the horizon
+    # "time_to_go": MPPI and gradient MPC add terminal_weight x the time-optimal time to go
+    # (D/U, from the backward HJ solve to each target) at the end of every rollout / plan: a
+    # cost-to-go that knows the way home beyond the horizon
     terminal: str = "none"
     terminal_weight: float = 10.0
 
@@ -97,9 +97,10 @@ class ControllerConfig:
         _choice("controller.terminal", self.terminal, ("none", "time_to_go"))
         if float(self.terminal_weight) < 0:
             raise ConfigError("controller.terminal_weight must be non-negative")
-        if self.terminal != "none" and self.kind != "mppi":
-            raise ConfigError(f"controller.terminal = {self.terminal!r} is an MPPI option "
-                              f"(controller.kind = {self.kind!r})")
+        if self.terminal != "none" and self.kind not in ("mppi", "gradient"):
+            raise ConfigError(f"controller.terminal = {self.terminal!r} is an MPC option "
+                              f"(mppi or gradient), not one of controller.kind = "
+                              f"{self.kind!r}")
         _choice("controller.forecast", self.forecast, ("exact", "frozen", "still"))
         if int(self.iterations) < 1:
             raise ConfigError("controller.iterations must be at least 1")

@@ -72,8 +72,20 @@ def test_mppi_with_the_time_to_go_beats_myopic_mppi(tmp_path, wake_file):
         assert np.median(term.nav_time[both]) <= np.median(plain.nav_time[both])
 
 
-def test_terminal_is_an_mppi_option():
-    with pytest.raises(ConfigError, match="MPPI option"):
-        config.from_dict({"controller": {"kind": "gradient", "terminal": "time_to_go"}})
+def test_gradient_mpc_with_the_time_to_go(tmp_path, wake_file):
+    """The paper's controller with the same cost-to-go (autodiff through the time to go)."""
+    plain = run(tmp_path, wake_file, "gplain", kind="gradient", iterations=10)
+    term = run(tmp_path, wake_file, "gterm", kind="gradient", iterations=10,
+               terminal="time_to_go")
+    assert (term.status == 1).sum() >= (plain.status == 1).sum()
+    assert (term.status == 1).sum() > 0
+    both = (plain.status == 1) & (term.status == 1)
+    if both.any():
+        assert np.median(term.nav_time[both]) <= np.median(plain.nav_time[both])
+
+
+def test_terminal_is_an_mpc_option():
+    with pytest.raises(ConfigError, match="MPC option"):
+        config.from_dict({"controller": {"kind": "time_optimal", "terminal": "time_to_go"}})
     with pytest.raises(ConfigError, match="terminal"):
         config.from_dict({"controller": {"terminal": "cost_to_come"}})
