@@ -181,6 +181,11 @@ class Navigator:
                                     self.cfg.swimmer.success_radius, keep_until=hi + t_max,
                                     progress=progress)
 
+    def t_star(self, rows, sc) -> np.ndarray:
+        """The loaded time to go's T* (D/U, inf: out of reach) of scenario rows."""
+        ttg = next(iter(_TIME_TO_GO_CACHE.values()))
+        return ttg.at(np.asarray(sc.start[rows], float), np.asarray(sc.release_time[rows]))
+
     def load_time_to_go(self, target, progress=False) -> float:
         """Solve and load the time to go to `target` for the next batches; its wall time.
         The last solve is kept per process: a sweep (horizons, weights) on one target and
@@ -380,6 +385,10 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     for b, (tgt, rows) in enumerate(batches):
         if tgt is not None:
             nav.load_time_to_go(tgt, progress=progress)
+        if nav.needs_time_to_go:  # the limit of these rows comes free with their time to go
+            if res.t_star is None:
+                res.t_star = np.full(res.n, np.nan)
+            res.t_star[rows] = nav.t_star(rows, res)
         desc = f"{cfg.name} batch {b + 1}/{n_batches} ({len(rows)} swimmers)"
         bar = tqdm(total=cfg.swimmer.max_steps, desc=desc, unit="step", disable=not progress,
                    file=sys.stderr, dynamic_ncols=True, leave=True)

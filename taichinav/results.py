@@ -54,6 +54,8 @@ class Results:
     final_position : (N, dim) float32, D
     trajectory, control : (N, n_saved, dim) float32, every `time` entry (NaN after the end)
     time : (n_saved,) float64, D/U since release
+    t_star : (N,) float64 or None, D/U: the time-optimal limit of each row where the run
+        solved it (controllers on the time to go), inf where out of reach, NaN where not solved
     attrs : dict of root attributes (config TOML, wake path and hash, versions, seed, arch)
     """
 
@@ -71,6 +73,7 @@ class Results:
     final_position: np.ndarray = None
     trajectory: np.ndarray = None
     control: np.ndarray = None
+    t_star: np.ndarray = None
     attrs: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -118,6 +121,8 @@ def write_results(path: str | os.PathLike, res: Results) -> Path:
             f.create_dataset(name, data=arr, compression="gzip" if big else None,
                              compression_opts=1 if big else None)
         f.create_dataset("end_time", data=res.end_time)
+        if res.t_star is not None:
+            f.create_dataset("t_star", data=res.t_star)
         f.create_dataset("time", data=res.time)
     return path
 
@@ -144,6 +149,8 @@ def read_results(path: str | os.PathLike) -> Results:
         data = {name: f[name][()] for name in (*ROW_DATASETS, "time")}
         if "end_time" in f:  # optional: files before it have none
             data["end_time"] = f["end_time"][()]
+        if "t_star" in f:  # optional: only runs whose controller solved the limit
+            data["t_star"] = f["t_star"][()]
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
                  if k not in ("format", "version")}
     _check_shapes(path, data)
@@ -162,7 +169,7 @@ def _check_shapes(path: Path, data: dict) -> None:
         raise ResultsFormatError(f"{path}: dataset 'time' has shape {data['time'].shape}, "
                                  "expected (n_saved,)")
     want = {"target": (n, dim), "final_position": (n, dim), "trajectory": (n, n_saved, dim),
-            "control": (n, n_saved, dim), "end_time": (n,)}
+            "control": (n, n_saved, dim), "end_time": (n,), "t_star": (n,)}
     want.update({k: (n,) for k in ("release_time", "group", "pair", "status", "nav_time",
                                    "energy", "path_length")})
     for name, shape in want.items():

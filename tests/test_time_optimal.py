@@ -47,6 +47,8 @@ def test_time_optimal_feedback_attains_the_limit(tmp_path, wake_file):
     rel = res.release_time
     t_star = lim.to_target(np.array(TARGET[:2]), rel.min(), rel.max(), 14.0,
                            1 / 3).at(res.start, rel)
+    # the run stores the limit of each row, from the same solve its controller descended
+    np.testing.assert_allclose(res.t_star, t_star, rtol=1e-6)
     reached = res.status == 1
     easy = t_star < 0.8 * 14.0
     assert easy.sum() >= 6
