@@ -198,9 +198,16 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
     rows0 = static_value(chunks, "world/swimmers/phase_0", "row")
     np.testing.assert_array_equal(nav, res.nav_time[rows0])
     # per-swimmer N_T and the fraction reached end at the results' success fraction
+    # the N_T histogram of the reached swimmers, bars at their bins' centres (D/U)
     bar = static_value(chunks, "plots/nav_time", "BarChart:values")[0]
-    assert bar["shape"] == [res.n]
-    np.testing.assert_allclose(bar["buffer"], np.where(np.isfinite(res.nav_time), res.nav_time, 0))
+    counts = np.asarray(bar["buffer"])
+    reached_nt = res.nav_time[res.status == 1]
+    assert counts.sum() == len(reached_nt) > 0
+    centres = np.asarray(static_value(chunks, "plots/nav_time", "BarChart:abscissa")[0]["buffer"])
+    widths = np.asarray(static_value(chunks, "plots/nav_time", "BarChart:widths"))
+    assert len(centres) == len(counts) == len(widths)
+    first = np.argmax(counts > 0)
+    assert centres[first] - widths[first] / 2 <= reached_nt.min() + 1e-9
     series = {}
     for name in ("fraction_reached", "mean_distance", "status/running"):
         rows = []

@@ -11,12 +11,14 @@ optionally hover a point), and saves a PNG of the default layout per time::
     python tools/rerun_screenshots.py --rrd mine.rrd --times 5,20 --name mine --out /tmp/shots
 
 The cases (``--cases``) make their recordings first: ``2d`` is ``taichinav view
-results/default.h5`` (run ``taichinav run`` first), ``3d`` runs a small crossing in the
-analytic 3D wake (``taichinav wake analytic karman3d``), ``reach`` views a reachability map
-(``--reach RESULTS``, default the quick 2D map of ``taichinav reach
-experiments/reach_target.toml --quick --dims 2``). PNGs go to ``--out`` (default
-docs/figures) as ``rerun_<case>_t<time>.png``, scaled to ``--width`` and palette-quantized so
-that each stays under 300 KB.
+results/default.h5`` (made by ``taichinav run`` if missing), ``3d`` runs a small crossing in
+the analytic 3D wake (``taichinav wake analytic karman3d``), ``swarm`` 30,000 swimmers in the
+default 2D wake (about 10 minutes), ``reach`` views a reachability map (``--reach RESULTS``,
+default the quick 2D map of ``taichinav reach experiments/reach_target.toml --quick --dims
+2``, made in ``--work`` if missing). Recordings and runs go to ``--work`` (a temporary
+folder by default; pass one to reuse them). PNGs go to ``--out`` (default docs/figures) as
+``rerun_<case>_t<time>.png``, scaled to ``--width`` and palette-quantized so that each stays
+under 300 KB.
 
 Needs Chromium (``apt-get install -y chromium``) and ``websocket-client`` (``pip install
 websocket-client``). Everything heavy runs at ``nice -n 19``.
@@ -287,7 +289,37 @@ def case_3d(work: Path) -> Path:
     return rrd
 
 
+CONFIG_SWARM = """name = "rerun_shots_swarm"
+[swimmer]
+max_time = 20.0
+[controller]
+samples = 32
+[scenarios]
+count = 6000
+phases = 5
+[run]
+output = "{out}"
+"""
+
+
+def case_swarm(work: Path) -> Path:
+    """30,000 swimmers in the default 2D wake (cheap controller settings: about 10 minutes on
+    2 cores), all of them drawn."""
+    results = work / "swarm30k.h5"
+    if not results.exists():
+        cfg = work / "swarm30k.toml"
+        cfg.write_text(CONFIG_SWARM.format(out=results))
+        _taichinav("run", cfg, "--quiet")
+    rrd = work / "swarm30k.rrd"
+    _taichinav("view", results, "--rrd", rrd, "--max-swimmers", "30000")
+    return rrd
+
+
 def case_reach(work: Path, results: Path) -> Path:
+    if not results.exists():
+        _taichinav("reach", ROOT / "experiments" / "reach_target.toml", "--quick", "--dims", "2",
+                   "--out", work, "--quiet")
+        results = work / "reach_target-quick" / "reach_2d.h5"
     rrd = work / "reach.rrd"
     _taichinav("view", results, "--rrd", rrd)
     return rrd
@@ -295,7 +327,8 @@ def case_reach(work: Path, results: Path) -> Path:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", default="2d,3d", help="comma-separated: 2d, 3d, reach")
+    ap.add_argument("--cases", default="2d,3d",
+                    help="comma-separated: 2d, 3d, swarm (30,000 swimmers), reach")
     ap.add_argument("--rrd", help="screenshot this recording instead of the cases")
     ap.add_argument("--name", default="custom", help="PNG name stem with --rrd")
     ap.add_argument("--times", default=None, help="comma-separated times, D/U (with --rrd)")
@@ -321,6 +354,7 @@ def main(argv=None) -> int:
         return 0
     cases = {"2d": (lambda: case_2d(work), [8.0, 30.0]),
              "3d": (lambda: case_3d(work), [4.0, 14.0]),
+             "swarm": (lambda: case_swarm(work), [6.0]),
              "reach": (lambda: case_reach(work, ROOT / args.reach), [0.0])}
     for name in args.cases.split(","):
         make, times = cases[name]

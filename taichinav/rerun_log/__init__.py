@@ -55,10 +55,7 @@ r is at r + t after navigating for t). Entity paths (2D results live in the z = 
 
 Rows still at status 0 (not computed: an interrupted run) are left out.
 
-Cost (2-core CPU, `python bench/rerun_cost.py`): the paper's 3D wake crossing (300 swimmers,
-max_time 40 D/U, analytic karman3d wake 141 x 81 x 40 nodes) records to 36 MB in about 7 s
-with the defaults (2D: 2.7 MB, 1.3 s). Live logging spends about 2.2 s of a 40 s run (5.6 %),
-0.4 s of it during the run and the rest (wake, plots) after the last batch.
+What a person sees when a recording opens, and what it costs: docs/rerun.md.
 """
 
 from __future__ import annotations

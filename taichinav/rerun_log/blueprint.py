@@ -67,7 +67,8 @@ def plot_views() -> list:
         rrb.TimeSeriesView(origin="plots", contents=["plots/mean_distance"],
                            name="mean distance to target (D)",
                            plot_legend=rrb.PlotLegend(visible=False)),
-        rrb.BarChartView(origin="plots/nav_time", name="N_T per results row (D/U, 0: not reached)"),
+        rrb.BarChartView(origin="plots/nav_time", name="N_T of the swimmers that reached (D/U)",
+                         plot_legend=rrb.PlotLegend(visible=False)),
     ]
 
 

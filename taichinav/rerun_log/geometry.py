@@ -53,6 +53,28 @@ SLICE = "slice"
 SLICE_XY = "slice/xy"
 
 
+#: point and line sizes in UI points (negative radii in Rerun): they stay readable at any zoom
+SWIMMER_RADIUS, START_RADIUS, TRAIL_RADIUS, RING_RADIUS = -2.5, -1.5, -0.6, -0.75
+
+
+def swimmer_radius(n_drawn: int) -> float:
+    """Point radius (UI points) for n drawn swimmers: smaller dots for larger swarms, so that
+    thousands of them leave the flow visible between them."""
+    return float(np.interp(np.log10(max(n_drawn, 1)), [2.5, 4.0], [SWIMMER_RADIUS, -1.0]))
+
+
+#: targets are small rings (D) in the slice, small points in 3D
+TARGET_RING, TARGET_RADIUS = 0.06, -2.0
+
+
+def trail_colors(status: np.ndarray) -> np.ndarray:
+    """(n,) statuses -> (n, 4) uint8 RGBA trail colours (the status colours, lightened)."""
+    lut = np.zeros((256, 4), np.uint8)
+    for s, c in STATUS_COLORS.items():
+        lut[s] = (*np.round(np.array(c[:3]) * (1 - TRAIL_LIGHTEN) + 255 * TRAIL_LIGHTEN), 255)
+    return lut[np.asarray(status, np.uint8)]
+
+
 def group_name(k: int) -> str:
     return f"phase_{k}"
 
@@ -193,8 +215,8 @@ def grid_lines(x_range, y_range, step: float = 1.0) -> tuple[np.ndarray, list, l
     """Coordinate lines at whole multiples of `step` (D) over a box: (n, 2, 2) segments, and
     the (positions, labels) of their tick labels along the bottom and left edges."""
     (x0, x1), (y0, y1) = x_range, y_range
-    xs = np.arange(np.ceil(x0 / step), np.floor(x1 / step) + 1) * step
-    ys = np.arange(np.ceil(y0 / step), np.floor(y1 / step) + 1) * step
+    xs = np.arange(np.ceil(x0 / step), np.floor(x1 / step) + 1) * step + 0.0  # no "-0"
+    ys = np.arange(np.ceil(y0 / step), np.floor(y1 / step) + 1) * step + 0.0
     seg = [[[x, y0], [x, y1]] for x in xs] + [[[x0, y], [x1, y]] for y in ys]
     pos = [[x, y0] for x in xs] + [[x0, y] for y in ys]
     lab = [f"x={x:g}" for x in xs] + [f"y={y:g}" for y in ys]

@@ -11,7 +11,7 @@ import numpy as np
 from ..paths import new_part, publish
 from ..results import RUNNING, Results
 from .blueprint import build_blueprint
-from .geometry import end_index, group_name, release_groups, strided
+from .geometry import end_index, group_name, release_groups, strided, swimmer_radius
 from .record import flush, open_stream
 from .wake import WakeFrames
 from .writer import RecordingOptions, ViewError, Writer
@@ -80,7 +80,9 @@ class LiveLogger:
         self.writer = Writer(self.rec, wake, wake.dim, self.opt,
                              t0=float(np.min(sc.release_time)) if n else 0.0)
         self.frames = WakeFrames(self.writer)
-        self.writer.log_static(sc.start, sc.target, self.cfg.swimmer.success_radius)
+        self.writer.radius = swimmer_radius(min(n, self.opt.max_swimmers))
+        self.writer.log_static(sc.start[self.trail], sc.target[self.trail],
+                               self.cfg.swimmer.success_radius)
         self.z_range = wake.bounds()[2] if wake.dim == 3 else (0.0, 0.0)
 
     def step_hook(self, nav, rows):

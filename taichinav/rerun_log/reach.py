@@ -34,17 +34,19 @@ from .geometry import (
     STATUS_COLORS,
     STATUS_LABELS,
     TARGET_COLOR,
+    TRAIL_RADIUS,
     end_index,
     grid_lines,
     group_name,
     strided,
+    trail_colors,
 )
-from .writer import TRAIL_RADIUS, RecordingOptions, trail_colors
+from .writer import RecordingOptions
 
 #: limit classes (taichinav.limit.CLASS_NAMES) and their colours
 CLASS_NAMES = {1: "reached by MPC", 2: "reachable, missed by MPC",
                3: "unreachable in the time allowed"}
-CLASS_COLORS = {1: (0, 175, 80, 255), 2: (230, 60, 60, 255), 3: (190, 190, 190, 255)}
+CLASS_COLORS = {1: (0, 175, 80, 255), 2: (230, 60, 60, 255), 3: (150, 150, 150, 255)}
 NOT_REACHED_COLOR = (225, 225, 225)
 LEGEND_ROW = 1.2  # D above the map for the classes' legend
 
@@ -185,8 +187,8 @@ def _colorbar(rec, entity, gx, gy, vmax):
 
     n = 64
     span_x, span_y = gx[-1] - gx[0], gy[-1] - gy[0]
-    width, height = 0.03 * span_x, 0.8 * span_y
-    x0, y0 = gx[-1] + 0.04 * span_x, gy[0] + 0.1 * span_y
+    width, height = 0.03 * span_x, 0.7 * span_y
+    x0, y0 = gx[-1] + 0.04 * span_x, gy[0] + 0.22 * span_y
     bar = _viridis(np.linspace(0.5 / n, 1 - 0.5 / n, n))[:, None, :3]  # (n, 1, 3), row 0 low
     rec.log(f"{entity}/colorbar", rr.Transform3D(translation=[x0, y0, 0.0],
                                                  scale=[width, height / n, 1.0]), static=True)
@@ -198,6 +200,14 @@ def _colorbar(rec, entity, gx, gy, vmax):
         radii=-0.01, colors=(60, 60, 60, 255),
         labels=[f"{t:.0f}" for t in ticks[:-1]] + [f"N_T {vmax:.0f} D/U"], show_labels=True,
         draw_order=2), static=True)
+    swatch = [x0 + width / 2, gy[0] + 0.12 * span_y]
+    rec.log(f"{entity}/not_reached", rr.Points2D([swatch], radii=-6.0,
+                                                 colors=[NOT_REACHED_COLOR], draw_order=2),
+            static=True)
+    # (a label takes its point's colour: a dark point carries it)
+    rec.log(f"{entity}/not_reached/label", rr.Points2D(
+        [[swatch[0], swatch[1] - 0.02 * span_y]], radii=-0.01, colors=(60, 60, 60, 255),
+        labels=["not reached"], show_labels=True, draw_order=2), static=True)
 
 
 def _trajectories(rec, entity, res: Results, rows: np.ndarray, max_trails: int, limit) -> int:

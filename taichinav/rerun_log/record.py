@@ -14,7 +14,15 @@ from ..paths import new_part, publish
 from ..results import RUNNING, STATUS_NAMES, Results
 from ..wakefile import Wake
 from .blueprint import build_blueprint
-from .geometry import APPLICATION_ID, end_index, pad3, release_groups, selected_rows, strided
+from .geometry import (
+    APPLICATION_ID,
+    end_index,
+    pad3,
+    release_groups,
+    selected_rows,
+    strided,
+    swimmer_radius,
+)
 from .wake import WakeFrames
 from .writer import RecordingOptions, ViewError, Writer
 
@@ -33,7 +41,9 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
     rows = selected_rows(res, opt.max_swimmers)
     trail_rows = rows[strided(len(rows), opt.max_trails)]
     finals = {RUNNING, *np.unique(res.status[rows]).tolist()}
-    w.log_static(res.start[rows] if len(rows) else res.start, res.target[rows]
+    w.radius = swimmer_radius(len(rows))
+    # the starts and targets of the trailing swimmers (all of them when they all trail)
+    w.log_static(res.start[trail_rows] if len(rows) else res.start, res.target[trail_rows]
                  if len(rows) else res.target, radius, statuses=finals)
     if blueprint:
         z = (wake.bounds()[2] if wake is not None and wake.dim == 3 else

@@ -13,14 +13,19 @@ from ..wakefile import Wake
 from .geometry import (
     BODY_COLOR,
     MAX_TARGET_RINGS,
+    RING_RADIUS,
     SLICE,
     SLICE_XY,
     START_COLOR,
+    START_RADIUS,
     STATUS_COLORS,
     STATUS_LABELS,
+    SWIMMER_RADIUS,
     TARGET_COLOR,
+    TARGET_RADIUS,
+    TARGET_RING,
     TIMELINE,
-    TRAIL_LIGHTEN,
+    TRAIL_RADIUS,
     WAKE_TIMELINE,
     SliceGeometry,
     end_index,
@@ -30,6 +35,7 @@ from .geometry import (
     pad3,
     release_groups,
     selected_rows,
+    trail_colors,
 )
 
 
@@ -102,20 +108,6 @@ def _rr():
     return rr
 
 
-#: point and line sizes in UI points (negative radii in Rerun): they stay readable at any zoom
-SWIMMER_RADIUS, START_RADIUS, TRAIL_RADIUS, RING_RADIUS = -2.5, -1.5, -0.6, -0.75
-#: targets are small rings (D) in the slice, small points in 3D
-TARGET_RING, TARGET_RADIUS = 0.06, -2.0
-
-
-def trail_colors(status: np.ndarray) -> np.ndarray:
-    """(n,) statuses -> (n, 4) uint8 RGBA trail colours (the status colours, lightened)."""
-    lut = np.zeros((256, 4), np.uint8)
-    for s, c in STATUS_COLORS.items():
-        lut[s] = (*np.round(np.array(c[:3]) * (1 - TRAIL_LIGHTEN) + 255 * TRAIL_LIGHTEN), 255)
-    return lut[np.asarray(status, np.uint8)]
-
-
 class Writer:
     """Logs one (results, wake) pair into a RecordingStream.
 
@@ -131,6 +123,7 @@ class Writer:
         self.t0 = float(t0)
         self.slice: SliceGeometry | None = None
         self.region = None  # ((x0, x1), (y0, y1)) framed by the views, D
+        self.radius = SWIMMER_RADIUS  # of the swimmer points (see swimmer_radius)
 
     # -- time --
     def indexes(self, wake_times: np.ndarray) -> list:
@@ -249,9 +242,9 @@ class Writer:
         idx = self.indexes(times)
         sw, sl = f"world/swimmers/{name}", f"{SLICE_XY}/swimmers/{name}"
         rec.log(sw, rr.AnyValues(row=np.asarray(rows, np.int64), **(extra or {})), static=True)
-        rec.log(sw, rr.Points3D.from_fields(radii=SWIMMER_RADIUS, show_labels=False),
+        rec.log(sw, rr.Points3D.from_fields(radii=self.radius, show_labels=False),
                 static=True)
-        rec.log(sl, rr.Points2D.from_fields(radii=SWIMMER_RADIUS, show_labels=False,
+        rec.log(sl, rr.Points2D.from_fields(radii=self.radius, show_labels=False,
                                             draw_order=30), static=True)
         rec.send_columns(sw, indexes=idx, columns=rr.Points3D.columns(
             positions=positions.reshape(-1, 3), class_ids=status.reshape(-1)).partition(
@@ -288,10 +281,10 @@ class Writer:
         rr = _rr()
         sw = f"world/swimmers/{name}"
         self.rec.log(sw, rr.AnyValues(row=np.asarray(rows, np.int64)), static=True)
-        self.rec.log(sw, rr.Points3D.from_fields(radii=SWIMMER_RADIUS, show_labels=False),
+        self.rec.log(sw, rr.Points3D.from_fields(radii=self.radius, show_labels=False),
                      static=True)
         self.rec.log(f"{SLICE_XY}/swimmers/{name}", rr.Points2D.from_fields(
-            radii=SWIMMER_RADIUS, show_labels=False, draw_order=30), static=True)
+            radii=self.radius, show_labels=False, draw_order=30), static=True)
         for entity, arch in ((f"world/trajectories/{name}", rr.LineStrips3D),
                              (f"{SLICE_XY}/trajectories/{name}", rr.LineStrips2D)):
             kw = {"draw_order": 20} if arch is rr.LineStrips2D else {}
@@ -378,6 +371,16 @@ class Writer:
         for entity, values, label, color in series:
             rec.log(entity, rr.SeriesLines(colors=color, names=label, widths=2.0), static=True)
             rec.send_columns(entity, indexes=idx, columns=rr.Scalars.columns(scalars=values))
-        nt = np.where(np.isfinite(res.nav_time), res.nav_time, 0.0)
-        rec.log("plots/nav_time", rr.BarChart(nt.astype(np.float64),
+        counts, edges = nav_time_histogram(res)
+        rec.log("plots/nav_time", rr.BarChart(counts, abscissa=(edges[:-1] + edges[1:]) / 2,
+                                              widths=np.diff(edges).astype(np.float32),
                                               color=STATUS_COLORS[REACHED]), static=True)
+
+
+def nav_time_histogram(res: Results, bins: int = 40) -> tuple[np.ndarray, np.ndarray]:
+    """How many reached swimmers took each N_T: (bins,) counts and (bins + 1,) edges in D/U,
+    from 0 to the largest N_T (or max_time)."""
+    nt = res.nav_time[(res.status == REACHED) & np.isfinite(res.nav_time)].astype(np.float64)
+    top = float(nt.max()) if len(nt) else 1.0
+    counts, edges = np.histogram(nt, bins=bins, range=(0.0, max(top, 1e-6)))
+    return counts.astype(np.float64), edges
