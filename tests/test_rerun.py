@@ -529,6 +529,12 @@ def test_blueprint_opens_on_the_slice_in_2d_and_on_3d_in_3d():
     # trails: the last trail_time before the cursor, on both timelines
     over = first3.visualizer_overrides
     assert set(over) == {f"world/trajectories/phase_{k}" for k in range(3)}
+    # a map with two phases and a limit: a tab per phase, the N_T map beside the classes
+    from taichinav.rerun_log import reach_blueprint
+
+    tabs = reach_blueprint([0, 1], True, region).root_container
+    assert len(tabs.contents) == 2
+    assert [v.origin for v in tabs.contents[1].contents] == ["map/phase_1", "map/phase_1"]
 
 
 def _views(container):
