@@ -368,3 +368,18 @@ class Limit:
                            spacing=self.spacing, target=target, radius=float(radius),
                            cap=cap, periodic_span=self.span,
                            wall_seconds=time.perf_counter() - t0, steps=steps)
+
+
+# Taichi fields are never freed before ti.reset and each LevelSet compiles its kernels: one
+# Limit per (field, bounds, settings) for the process, so a sweep of runs reuses them.
+_LIMITS: dict = {}
+
+
+def limit_for(field, bounds, settings: LimitSettings | None = None) -> Limit:
+    """The process's Limit on this device field with these bounds and settings."""
+    settings = settings or LimitSettings()
+    key = (id(field), tuple(float(b) for b in bounds[: field.dim]), settings)
+    if key not in _LIMITS:
+        _LIMITS[key] = Limit(field, bounds, settings)
+    return _LIMITS[key]
+

@@ -20,7 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .hj import Limit, LimitSettings, error_margin
+from .hj import LimitSettings, error_margin, limit_for
 from .paths import atomic_output
 from .provenance import code_version
 
@@ -94,7 +94,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
     if not (wake.time_periodic or len(wake.t) == 1):
         # a swimmer cannot outlive the record (it leaves the field there): neither can a path
         horizon = min(horizon, float(wake.t[-1]) - rel.max())
-    lim = Limit(field, bounds, settings)
+    lim = limit_for(field, bounds, settings)
     t_star = np.full(sc.n, np.inf)
     if mode == "to_target":
         target = np.asarray(sc.target[0], float)

@@ -114,6 +114,7 @@ def _device_field(wake: Wake, dtype: str):
 
 
 _TIME_TO_GO_CACHE: dict = {}  # the last backward solve (one target's tau, tens of MB)
+_TIME_TO_GO_FIELDS: dict = {}  # the device copies of tau, one per (field, slice count)
 
 
 class Navigator:
@@ -142,16 +143,19 @@ class Navigator:
         self.time_to_go = None
         self.window = window
         if self.needs_time_to_go:
-            from .hj import Limit
+            from .hj import limit_for
             from .kernels.timetogo import TimeToGo
 
             if window is None:
                 raise ValueError("a controller on the time to go needs the release window")
-            self.limit = Limit(self.field, c.bounds[:self.dim])
+            self.limit = limit_for(self.field, c.bounds[:self.dim])
             probe = self._solve_time_to_go(np.zeros(self.dim), dry=True)
-            self.time_to_go = TimeToGo(self.dim, self.field.grid_shape, self.field.origin,
-                                       self.field.spacing, probe,
-                                       span_periodic=self.field.span_periodic)
+            key = (id(self.field), probe)  # fields are never freed: one per field and size
+            if key not in _TIME_TO_GO_FIELDS:
+                _TIME_TO_GO_FIELDS[key] = TimeToGo(
+                    self.dim, self.field.grid_shape, self.field.origin, self.field.spacing,
+                    probe, span_periodic=self.field.span_periodic)
+            self.time_to_go = _TIME_TO_GO_FIELDS[key]
         self.swarm = ksw.Swarm(self.field, self.batch, horizon=c.horizon, samples=c.samples,
                                dt=cfg.swimmer.dt, integrator=cfg.swimmer.integrator,
                                rollout_integrator=c.rollout_integrator, controller=kind,
