@@ -54,30 +54,8 @@ def reach_study(study) -> None:
                                                  lim.max_time).reshape(shape)}
                 study.summary.setdefault("limit", {}).setdefault(g, {})[d] = \
                     limit_mod.compare(r.status, r.nav_time, lim, r.group == g)
-    for g, maps in maps_by_phase.items():
-        study.figures.append(plots.reach_maps(gx, gy, maps, sc.anchor,
-                                             study.out / f"reach_phase{g}.png", sc.mode,
-                                             phase=g, n_phases=len(maps_by_phase)))
-        study.summary.setdefault("reachable_fraction", {})[g] = {
-            d: float(np.isfinite(m).mean()) for d, m in maps.items()}
-        if 2 in maps and 3 in maps:
-            study.summary.setdefault("compare_2d_3d", {})[g] = analysis.compare_reach(
-                maps[2], maps[3])
-    for g, maps in limit_only.items():
-        study.figures.append(plots.reach_maps(
-            gx, gy, maps, sc.anchor, study.out / f"limit_only_phase{g}.png", sc.mode,
-            phase=g, n_phases=len(limit_only), quantity="T*"))
-        study.summary.setdefault("limit_reachable_fraction", {})[g] = {
-            d: float(np.isfinite(m).mean()) for d, m in maps.items()}
-        if 2 in maps and 3 in maps:
-            study.summary.setdefault("limit_compare_2d_3d", {})[g] = \
-                analysis.compare_reach(maps[2], maps[3])
-    if len(limit_only) > 1:
-        robust = {d: analysis.phase_robustness({g: m[d] for g, m in limit_only.items()})
-                  for d in study.dims}
-        study.summary["limit_phase_robustness"] = {
-            d: {k: v for k, v in r.items() if k != "phases_reached"}
-            for d, r in robust.items()}
+    _map_summaries(study, maps_by_phase, gx, gy, "reach", "", "N_T")
+    _map_summaries(study, limit_only, gx, gy, "limit_only", "limit_", "T*")
     for g, maps in limit_maps.items():
         study.figures.append(plots_limit.limit_maps(
             gx, gy, maps, sc.anchor, study.out / f"limit_phase{g}.png", sc.mode, phase=g,
@@ -88,14 +66,31 @@ def reach_study(study) -> None:
                       for k in (2, 3))
             study.summary.setdefault("limit_compare_2d_3d", {})[g] = \
                 analysis.compare_reach(m2, m3)
+
+
+def _map_summaries(study, maps_by_phase: dict, gx, gy, stem: str, prefix: str,
+                   quantity: str) -> None:
+    """Per phase the maps' figure (<stem>_phase<k>.png), reachable fraction and 3D minus 2D;
+    over several phases their robustness (<stem>_phases.png). maps_by_phase: {phase: {dim:
+    (nx, ny) map, inf = unreachable}} of MPC's N_T or of the limit's T*."""
+    sc = study.cfg.scenarios
+    for g, maps in maps_by_phase.items():
+        study.figures.append(plots.reach_maps(
+            gx, gy, maps, sc.anchor, study.out / f"{stem}_phase{g}.png", sc.mode, phase=g,
+            n_phases=len(maps_by_phase), quantity=quantity))
+        study.summary.setdefault(f"{prefix}reachable_fraction", {})[g] = {
+            d: float(np.isfinite(m).mean()) for d, m in maps.items()}
+        if 2 in maps and 3 in maps:
+            study.summary.setdefault(f"{prefix}compare_2d_3d", {})[g] = analysis.compare_reach(
+                maps[2], maps[3])
     if len(maps_by_phase) > 1:
         robust = {d: analysis.phase_robustness({g: m[d] for g, m in maps_by_phase.items()})
                   for d in study.dims}
-        study.summary["phase_robustness"] = {
+        study.summary[f"{prefix}phase_robustness"] = {
             d: {k: v for k, v in r.items() if k != "phases_reached"}
             for d, r in robust.items()}
         study.figures.append(plots.reach_phases(gx, gy, robust, sc.anchor,
-                                               study.out / "reach_phases.png", sc.mode))
+                                               study.out / f"{stem}_phases.png", sc.mode))
 
 
 def time_optimal_limit(study, dim: int, cfg: ExperimentConfig):

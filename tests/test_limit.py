@@ -57,3 +57,19 @@ def test_limit_classes_pruning_and_no_prune(tmp_path):
         np.testing.assert_array_equal(again.status[~pruned], res.status[~pruned])
         # the limit file is reused, not recomputed, for the same identity
         assert limit_mod.cached(out / "reach" / "limit_2d.h5", lim.identity) is not None
+
+
+def test_limit_only_map_is_the_limit_file(tmp_path):
+    """--limit-only: no MPC row runs; the reachable fractions are those of T* in the file."""
+    wake = tmp_path / "k2d.h5"
+    write_wake(wake, analytic.karman(extent=((-2, 8), (-3, 3)), spacing=0.1))
+    s = run_study(reach_cfg(wake, "to_target", [3.0, 0.5, 1.0]), tmp_path, progress=False,
+                  dims=[2], limit_only=True)
+    assert "runs" not in s and not (tmp_path / "reach" / "reach_2d.h5").exists()
+    lim = limit_mod.read_limit(tmp_path / "reach" / "limit_2d.h5")
+    for g in (0, 1):
+        reach = lim.t_star[lim.group == g] <= lim.max_time
+        assert s["limit_reachable_fraction"][g][2] == float(reach.mean())
+        assert 0 < reach.mean() < 1
+    assert (tmp_path / "reach" / "limit_only_phase1.png").exists()
+    assert (tmp_path / "reach" / "limit_only_phases.png").exists()
