@@ -7,6 +7,7 @@ without a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import zipfile
 from pathlib import Path
@@ -32,14 +33,25 @@ def _cmd_run(args) -> int:
     resume = args.resume or args.config is None
     if out.exists() and not resume:  # before a recording is opened
         raise RunError(f"{out} already exists; pass --resume to finish it or choose --out")
+    if args.rerun is not None and args.ray is not None:
+        raise RunError("--rerun logs each step of a batch as it runs, which Ray workers do "
+                       "not; run with --ray, then `taichinav view` the results file")
+    from .cluster import pool_from_args
+
     logger = None
     if args.rerun is not None:
         from .rerun_log import LiveLogger
 
         logger = LiveLogger(cfg, target=args.rerun)
     try:
-        path = run_experiment(cfg, out, resume=resume, progress=not args.quiet,
-                              arch=args.arch, threads=args.threads, logger=logger)
+        pool = pool_from_args(args)
+        try:
+            path = run_experiment(cfg, out, resume=resume, progress=not args.quiet,
+                                  arch=args.arch, threads=args.threads, logger=logger,
+                                  pool=pool)
+        finally:
+            if pool is not None:
+                pool.close()
     except BaseException:
         if logger is not None:
             logger.abort()
@@ -77,13 +89,16 @@ def _cmd_study(args, kind: str | None = None, after=None) -> int:
     if kind is not None and cfg.study.kind != kind:
         cfg = cfg.replace(study={"kind": kind})  # Study.reach() lays out the start grid
     cfg = _batch_override(_phases_override(cfg, args), args)
+    from .cluster import pool_from_args
+
     runtime.init(args.arch, threads=args.threads)
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
-    summary = run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
-                        arch=args.arch, dims=dims, phases=getattr(args, "phases", None),
-                        limit=not getattr(args, "no_limit", False),
-                        prune=not getattr(args, "no_prune", False),
-                        limit_only=getattr(args, "limit_only", False))
+    with _pool(pool_from_args(args)) as pool:
+        summary = run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
+                            arch=args.arch, dims=dims, phases=getattr(args, "phases", None),
+                            limit=not getattr(args, "no_limit", False),
+                            prune=not getattr(args, "no_prune", False),
+                            limit_only=getattr(args, "limit_only", False), pool=pool)
     _print_study(summary)
     if after is not None:
         after(args, summary)
@@ -128,16 +143,28 @@ def _phases_override(cfg, args):
 
 def _cmd_reproduce(args) -> int:
     from . import runtime
+    from .cluster import pool_from_args
     from .studies import reproduce
 
     runtime.init(args.arch, threads=args.threads)
     only = args.only.split(",") if args.only else None
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
-    for s in reproduce(args.experiments, args.out, quick=args.quick, only=only,
-                       progress=not args.quiet, arch=args.arch, dims=dims,
-                       batch_size=args.batch_size):
-        _print_study(s)
+    with _pool(pool_from_args(args)) as pool:
+        for s in reproduce(args.experiments, args.out, quick=args.quick, only=only,
+                           progress=not args.quiet, arch=args.arch, dims=dims,
+                           batch_size=args.batch_size, pool=pool):
+            _print_study(s)
     return 0
+
+
+@contextlib.contextmanager
+def _pool(pool):
+    """A RayPool (or None) closed when the command ends, however it ends."""
+    try:
+        yield pool
+    finally:
+        if pool is not None:
+            pool.close()
 
 
 def _cmd_summary(args) -> int:
@@ -239,6 +266,20 @@ def _cmd_wake_generate(args) -> int:
     return wakegen.run_generate(args)
 
 
+def _ray_flags(q) -> None:
+    g = q.add_argument_group("a Ray cluster (pip install 'taichinav[ray]'; docs/cluster.md)")
+    g.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="run the batches on Ray workers: --ray alone starts a cluster on this "
+                   "machine, --ray auto joins the one `ray start` made, or give its address; "
+                   "this process alone writes the results (the same file as without --ray)")
+    g.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="at most N Ray workers (default: the cluster's CPUs / --threads, or "
+                   "its GPUs with --arch cuda)")
+    g.add_argument("--ship-wake", action="store_true",
+                   help="send the wake to the workers through Ray's object store (nodes "
+                   "without a shared filesystem) instead of each reading it from its path")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="taichinav", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"taichinav {__version__}")
@@ -260,11 +301,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override run.batch_size: swimmers per batch, the results file is "
                    "written after each (results do not depend on it)")
     r.add_argument("--threads", type=int, default=None, metavar="N",
-                   help="CPU threads (default: all cores; results do not depend on it)")
+                   help="CPU threads (default: all cores, or 1 per Ray worker; results do not "
+                   "depend on it)")
     r.add_argument("--rerun", nargs="?", const="spawn", default=None, metavar="FILE.rrd",
                    help="log to Rerun while running: a .rrd file, or spawn a viewer")
     r.add_argument("--quiet", action="store_true",
                    help="no progress bar (the summary is still printed)")
+    _ray_flags(r)
     r.set_defaults(func=_cmd_run)
 
     def study_flags(q):
@@ -279,11 +322,13 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--arch", default="auto", choices=["auto", "cpu", "cuda", "vulkan"],
                        help=ARCH_HELP)
         q.add_argument("--threads", type=int, default=None, metavar="N",
-                       help="CPU threads (default: all cores; results do not depend on it)")
+                       help="CPU threads (default: all cores, or 1 per Ray worker; results "
+                       "do not depend on it)")
         q.add_argument("--batch-size", type=int, default=None, metavar="N",
                        help="override run.batch_size: swimmers per batch, the results file is "
                        "written after each (results do not depend on it)")
         q.add_argument("--quiet", action="store_true", help="no progress bars")
+        _ray_flags(q)
 
     st = sub.add_parser("study", help="run one study config (experiments/*.toml) + figures")
     st.add_argument("config", help="study config, a TOML file with a [study] section "

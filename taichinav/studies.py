@@ -32,8 +32,9 @@ QUICK = {
 class Study:
     def __init__(self, cfg: ExperimentConfig, out_root: Path, quick=False, progress=True,
                  arch=None, dims=None, phases=None, limit=True, prune=True,
-                 limit_only=False):
+                 limit_only=False, pool=None):
         self.cfg = cfg
+        self.pool = pool  # a taichinav.cluster.RayPool: batches run on its workers
         self.limit_only = limit_only  # reach: the limit's maps alone, no MPC swimmer
         self.limit = limit  # the time-optimal limit beside reachability maps (--no-limit)
         self.prune = prune and limit  # skip rows it certifies unreachable (--no-prune)
@@ -67,7 +68,7 @@ class Study:
         path = self.out / f"{variant}.h5"
         t0 = time.perf_counter()
         run_experiment(cfg, path, resume=True, progress=self.progress, arch=self.arch,
-                       prune=prune)
+                       prune=prune, pool=self.pool)
         res = read_results(path)
         self.summary.setdefault("runs", {})[variant] = {
             **analysis.group_stats(res), "swimmers": res.n,
@@ -257,10 +258,10 @@ class Study:
 
 def run_study(cfg: ExperimentConfig, out_root="results", quick=False, progress=True,
               arch=None, dims=None, phases=None, limit=True, prune=True,
-              limit_only=False) -> dict:
+              limit_only=False, pool=None) -> dict:
     """Run one study config; return its summary (also written to summary.json)."""
     st = Study(cfg, Path(out_root), quick=quick, progress=progress, arch=arch, dims=dims,
-               phases=phases, limit=limit, prune=prune, limit_only=limit_only)
+               phases=phases, limit=limit, prune=prune, limit_only=limit_only, pool=pool)
     getattr(st, cfg.study.kind)()
     return st.finish()
 
@@ -277,7 +278,7 @@ def study_configs(folder="experiments") -> list[Path]:
 
 
 def reproduce(folder="experiments", out_root="results", quick=False, only=None,
-              progress=True, arch=None, dims=None, batch_size=None) -> list[dict]:
+              progress=True, arch=None, dims=None, batch_size=None, pool=None) -> list[dict]:
     """Every study of `folder` (or those named in `only`, by name or file stem)."""
     if not Path(folder).is_dir():
         raise ValueError(f"{folder} is not a folder of study configs")
@@ -294,5 +295,5 @@ def reproduce(folder="experiments", out_root="results", quick=False, only=None,
         configs = [(p, c) for p, c in configs if c.name in only or p.stem in only]
     if batch_size is not None:
         configs = [(p, c.replace(run={"batch_size": batch_size})) for p, c in configs]
-    return [run_study(c, out_root, quick=quick, progress=progress, arch=arch, dims=dims)
-            for _, c in configs]
+    return [run_study(c, out_root, quick=quick, progress=progress, arch=arch, dims=dims,
+                      pool=pool) for _, c in configs]
