@@ -135,6 +135,7 @@ class RayPool:
         fit = int(gpus) if self.num_gpus else int(cpus // self.threads)
         self.n_workers = max(1, min(workers or fit, fit))
         self.restarts = 0
+        self.batch_seconds: list[float] = []  # each finished batch's compute time on its worker
         self.max_restarts = 2 * self.n_workers + 2
         self._actor_cls = ray.remote(_Worker).options(
             num_cpus=self.threads, num_gpus=self.num_gpus, max_restarts=0,
@@ -259,7 +260,7 @@ class RayPool:
                     raise _reraise(e) from None
                 submit(w)
                 steps += outcome["swimmer_steps"]
-                outcome.pop("worker_seconds", None)
+                self.batch_seconds.append(outcome.pop("worker_seconds"))
                 bar.update(len(batch))
                 bar.set_postfix_str(f"{steps / max(time.perf_counter() - t0, 1e-9):,.0f} "
                                     f"swimmer-steps/s, {self.alive} workers"
