@@ -1,14 +1,18 @@
-"""Statistics of results (numpy only; never imports Taichi)."""
+"""Statistics of results (numpy, and scipy through taichinav.stats; never imports Taichi)."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from . import stats
 from .results import REACHED, STATUS_NAMES, Results
 
 
-def group_stats(res: Results, mask: np.ndarray | None = None) -> dict:
-    """Success fraction and N_T / energy / path-length statistics of a set of rows."""
+def group_stats(res: Results, mask: np.ndarray | None = None, ci: bool = True) -> dict:
+    """Success fraction and N_T / energy / path-length statistics of a set of rows; with ci,
+    95% intervals of the success fraction, median N_T and mean and median energy
+    ("<key>_ci": [low, high] or None) from a bootstrap over their start/target pairs, each
+    pair with all its phases (taichinav.stats), and "pairs", how many there are."""
     mask = np.ones(res.n, bool) if mask is None else mask
     st = res.status[mask]
     done = st != 0
@@ -26,6 +30,7 @@ def group_stats(res: Results, mask: np.ndarray | None = None) -> dict:
         out.update(nav_time_median=float(np.median(nt)), nav_time_mean=float(nt.mean()),
                    nav_time_min=float(nt.min()), nav_time_max=float(nt.max()),
                    energy_mean=float(res.energy[mask][ok].mean()),
+                   energy_median=float(np.median(res.energy[mask][ok])),
                    path_length_mean=float(res.path_length[mask][ok].mean()))
     miss = done & ~ok
     if miss.any():
@@ -34,6 +39,9 @@ def group_stats(res: Results, mask: np.ndarray | None = None) -> dict:
         out.update(miss_distance_median=float(np.median(final_distance(res)[mask][miss])),
                    miss_energy_mean=float(res.energy[mask][miss].mean()),
                    miss_path_length_mean=float(res.path_length[mask][miss].mean()))
+    if ci:
+        out.update(stats.group_intervals(st, res.nav_time[mask], res.energy[mask],
+                                         res.pair[mask]))
     return out
 
 
@@ -66,9 +74,10 @@ def format_summary(res: Results, title: str = "") -> str:
     if title:
         lines.append(title)
     a = s["all"]
-    lines.append(f"{a['n']} swimmers, {a['finished']} finished; reached {a['reached']} "
-                 f"({100 * a['success']:.1f}%); " + ", ".join(f"{k}: {v}" for k, v in
-                                                            a["statuses"].items()))
+    lines.append(f"{a['n']} swimmers, {a['finished']} finished; reached {a['reached']}/"
+                 f"{a['finished']} = {100 * a['success']:.1f}% "
+                 f"{stats.fmt_ci(a.get('success_ci'), 1, 100)}; "
+                 + ", ".join(f"{k}: {v}" for k, v in a["statuses"].items()))
     hdr = (f"{'group':>5} {'n':>6} {'success':>8} {'N_T med':>8} {'N_T mean':>8} "
            f"{'N_T min':>8} {'N_T max':>8} {'energy':>8} {'path':>7} | {'miss':>6} "
            f"{'energy':>8} {'path':>7}")
@@ -97,7 +106,28 @@ def format_summary(res: Results, title: str = "") -> str:
                  "swimmers; after |: the others' median final distance to the target (D), "
                  "energy and path" + ("; success over the finished swimmers (the file is "
                                       "still being run)" if a["finished"] < a["n"] else ""))
+    lines += _format_intervals(s)
     return "\n".join(lines)
+
+
+def _format_intervals(s: dict) -> list[str]:
+    """Each group's success, median N_T and mean and median energy with its 95% interval."""
+    cols = (("success", 1, 100), ("nav_time_median", 2, 1), ("energy_mean", 2, 1),
+            ("energy_median", 2, 1))
+
+    def cell(g, k, digits, scale):
+        v = f"{scale * g[k]:.{digits}f}" if k in g and (k != "success" or g["finished"]) \
+            else "-"
+        return f"{v + ' ' + stats.fmt_ci(g.get(k + '_ci'), digits, scale):>20}"
+
+    lines = [f"with {100 * stats.LEVEL:.0f}% intervals, a bootstrap over the start/target "
+             f"pairs ({stats.RESAMPLES} resamples; in 'all' each pair with all its phases):",
+             f"{'group':>5} {'pairs':>6} {'success %':>20} {'N_T med':>20} "
+             f"{'energy mean':>20} {'energy med':>20}"]
+    for name, g in [*((str(k), g) for k, g in s["groups"].items()), ("all", s["all"])]:
+        lines.append(f"{name:>5} {g.get('pairs', 0):>6} "
+                     + " ".join(cell(g, *c) for c in cols))
+    return lines
 
 
 # ---- 2D against 3D ----------------------------------------------------------------------
@@ -138,21 +168,16 @@ def pair_rows(res_2d: Results, res_3d: Results) -> tuple[np.ndarray, np.ndarray]
 
 
 def compare_2d_3d(res_2d: Results, res_3d: Results, period: float | None = None) -> dict:
-    """Counts of each class and delta-N_T statistics for matched scenarios."""
+    """Counts of each class and the paired statistics of matched scenarios, each with its 95%
+    interval from a bootstrap that resamples the same start/target pairs in both wakes, and
+    the paired tests (McNemar, Wilcoxon, sign): taichinav.stats.compare_intervals."""
     i2, i3 = pair_rows(res_2d, res_3d)
     n2, n3 = res_2d.nav_time[i2], res_3d.nav_time[i3]
     cls = classify(n2, n3)
-    both = np.isfinite(n2) & np.isfinite(n3)
-    d = n2[both] - n3[both]
-    out = {"matched": int(len(i2)), "classes": {c: int(np.sum(cls == c)) for c in CLASSES},
-           "success_2d": float(np.isfinite(n2).mean()) if len(i2) else float("nan"),
-           "success_3d": float(np.isfinite(n3).mean()) if len(i2) else float("nan")}
-    if d.size:
-        out.update(delta_nt_median=float(np.median(d)), delta_nt_mean=float(d.mean()),
-                   nav_time_median_2d=float(np.median(n2[both])),
-                   nav_time_median_3d=float(np.median(n3[both])))
-        if period:
-            out["delta_nt_median_over_period"] = float(np.median(d) / period)
+    out = {"matched": int(len(i2)), "classes": {c: int(np.sum(cls == c)) for c in CLASSES}}
+    out.update(stats.compare_intervals(n2, n3, res_2d.pair[i2], period=period))
+    if period and out["delta_nt_median"] is not None:
+        out["delta_nt_median_over_period"] = out["delta_nt_median"] / period
     return out
 
 
@@ -206,7 +231,9 @@ def compare_reach(map_2d: np.ndarray, map_3d: np.ndarray) -> dict:
 
 def compare_to_reference(ref: Results, other: Results) -> dict:
     """The same scenarios under a reference and another setting, row by row: how many reach
-    in each, how many only in one, and N_T / energy where both reach (other minus ref)."""
+    in each, how many only in one, and N_T / energy where both reach (other minus ref); with
+    95% intervals of the success difference and the median delta N_T (resampling pairs) and
+    the paired tests (taichinav.stats.reference_intervals)."""
     if ref.n != other.n or not np.allclose(ref.start, other.start):
         raise ValueError("compare_to_reference needs the same scenarios in both results")
     a, b = ref.status == REACHED, other.status == REACHED
@@ -220,4 +247,5 @@ def compare_to_reference(ref: Results, other: Results) -> dict:
                    median_nav_time_ratio=float(np.median(other.nav_time[both])
                                                / np.median(ref.nav_time[both])),
                    median_delta_energy=float(np.median(other.energy[both] - ref.energy[both])))
+    out.update(stats.reference_intervals(ref.nav_time, other.nav_time, ref.pair))
     return out

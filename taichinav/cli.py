@@ -65,15 +65,23 @@ def _cmd_run(args) -> int:
 def _print_study(summary: dict) -> None:
     import json
 
+    from .stats import fmt_ci, format_compare
+
     print(f"study {summary['name']} ({summary['study']}):")
     for k, v in summary.items():
-        if k in ("runs", "figures", "name", "study"):
+        if k in ("runs", "figures", "name", "study", "compare_2d_3d"):
             continue
         print(f"  {k}: {json.dumps(v, default=float)}")
+    if "compare_2d_3d" in summary:
+        for line in format_compare(summary["compare_2d_3d"]):
+            print(f"  {line}")
     for name, r in summary.get("runs", {}).items():
         med = r.get("nav_time_median")
         print(f"  run {name}: {r['reached']}/{r['n']} reached"
-              + (f", median N_T {med:.2f}" if med is not None else "")
+              + (f" = {100 * r['success']:.1f}% {fmt_ci(r.get('success_ci'), 1, 100)}"
+                 if r.get("finished") else "")
+              + (f", median N_T {med:.2f} {fmt_ci(r.get('nav_time_median_ci'))}"
+                 if med is not None else "")
               + f", {r['wall_seconds']:.0f} s"
               + (f", {r['swimmer_steps_per_s']:,.0f} swimmer-steps/s"
                  if r.get("swimmer_steps") else ""))

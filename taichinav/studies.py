@@ -98,8 +98,9 @@ class Study:
     def horizon_sweep(self, dim: int, horizons, name: str, done=None, **controller):
         """Success and median N_T at each horizon (steps) in one wake, the runs named
         name.format(h=H); `done` maps horizons to results already run. Returns (T_H / T_p,
-        success, median N_T)."""
-        succ, med = [], []
+        success, median N_T, {"success_ci": [...], "median_nt_ci": [...]}: their 95%
+        intervals, [low, high] or None, at each horizon)."""
+        succ, med, ci = [], [], {"success_ci": [], "median_nt_ci": []}
         for h in horizons:
             r = (done or {}).get(h)
             if r is None:
@@ -108,7 +109,9 @@ class Study:
             st = analysis.group_stats(r)
             succ.append(st["success"])
             med.append(st.get("nav_time_median", np.nan))
-        return np.asarray(horizons) * self.cfg.swimmer.dt / self.period(dim), succ, med
+            ci["success_ci"].append(st.get("success_ci"))
+            ci["median_nt_ci"].append(st.get("nav_time_median_ci"))
+        return np.asarray(horizons) * self.cfg.swimmer.dt / self.period(dim), succ, med, ci
 
     def finish(self) -> dict:
         self.summary["code_version"] = code_version()
@@ -167,9 +170,9 @@ class Study:
         hs = list(QUICK["horizons"] if self.quick else self.cfg.study.horizons)
         series, table = {}, {}
         for d in self.dims:
-            x, succ, med = self.horizon_sweep(d, hs, f"horizon_{d}d_H{{h}}")
+            x, succ, med, ci = self.horizon_sweep(d, hs, f"horizon_{d}d_H{{h}}")
             series[f"{d}D"] = (x, succ, med)  # each wake's own shedding period
-            table[f"{d}D"] = {"T_H/T_p": x.tolist(), "success": succ, "median_nt": med}
+            table[f"{d}D"] = {"T_H/T_p": x.tolist(), "success": succ, "median_nt": med, **ci}
         self.summary["horizon"] = table
         xs = np.asarray(hs) * self.cfg.swimmer.dt / self.period(self.dims[0])
         self.figures.append(plots.sweep(xs, series, self.out / "horizon.png",
@@ -183,6 +186,8 @@ class Study:
         for d in self.dims:
             succ = np.zeros((len(ex), len(ey)))
             med = np.zeros_like(succ)
+            ci = {"success_ci": [[None] * len(ey) for _ in ex],
+                  "median_nt_ci": [[None] * len(ey) for _ in ex]}
             for i, a in enumerate(ex):
                 for j, b in enumerate(ey):
                     r = self.run(f"bounds_{d}d_{a:g}_{b:g}",
@@ -190,8 +195,10 @@ class Study:
                     st = analysis.group_stats(r)
                     succ[i, j] = st["success"]
                     med[i, j] = st.get("nav_time_median", np.nan)
-            self.summary[f"bounds_{d}d"] = {"eta_x": ex, "eta_y": ey,
-                                            "success": succ.tolist(), "median_nt": med.tolist()}
+                    ci["success_ci"][i][j] = st.get("success_ci")
+                    ci["median_nt_ci"][i][j] = st.get("nav_time_median_ci")
+            self.summary[f"bounds_{d}d"] = {"eta_x": ex, "eta_y": ey, "success": succ.tolist(),
+                                            "median_nt": med.tolist(), **ci}
             self.figures.append(plots.bounds_map(ex, ey, succ, med,
                                                  self.out / f"bounds_{d}d.png",
                                                  title=f"{d}D wake crossing"))
@@ -240,11 +247,11 @@ class Study:
         series, table = {}, {}
         for d in self.dims:
             for m in models:
-                x, succ, med = self.horizon_sweep(d, hs, f"forecast_{m}_{d}d_H{{h}}",
-                                                  done={base: runs[d][m]}, forecast=m)
+                x, succ, med, ci = self.horizon_sweep(d, hs, f"forecast_{m}_{d}d_H{{h}}",
+                                                      done={base: runs[d][m]}, forecast=m)
                 series[f"{m}, {d}D"] = (x, succ, med)
                 table.setdefault(f"{d}D", {"T_H/T_p": x.tolist()})[m] = {
-                    "success": succ, "median_nt": med}
+                    "success": succ, "median_nt": med, **ci}
         self.summary["forecast_by_horizon"] = table
         self.figures.append(plots.sweep(None, series, self.out / "forecast_horizon.png",
                                         "T_H / T_p"))

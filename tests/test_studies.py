@@ -81,6 +81,12 @@ def test_crossing_study_2d_3d(tmp_path, small_wakes):
         assert open(f, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     saved = json.loads((tmp_path / "crossing" / "summary.json").read_text())
     assert saved["compare_2d_3d"]["matched"] == 6
+    # with intervals over the 3 pairs (both phases of a pair together) and the paired tests
+    assert saved["compare_2d_3d"]["bootstrap"]["pairs"] == 3
+    assert "success_3d_minus_2d_ci" in saved["compare_2d_3d"]
+    assert saved["compare_2d_3d"]["tests"]["n"] == 6
+    assert saved["runs"]["crossing_2d"]["pairs"] == 3 and "success_ci" in saved["runs"][
+        "crossing_2d"]
     # the summary names the code and both wakes it was made with
     assert saved["code_version"].startswith("0.") and set(saved["wakes"]) == {"2D", "3D"}
     assert all(len(w["sha256"]) == 64 for w in saved["wakes"].values())
