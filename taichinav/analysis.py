@@ -120,11 +120,16 @@ def _format_intervals(s: dict) -> list[str]:
             else "-"
         return f"{v + ' ' + stats.fmt_ci(g.get(k + '_ci'), digits, scale):>20}"
 
+    a = s["all"]
     lines = [f"with {100 * stats.LEVEL:.0f}% intervals, a bootstrap over the start/target "
-             f"pairs ({stats.RESAMPLES} resamples; in 'all' each pair with all its phases):",
-             f"{'group':>5} {'pairs':>6} {'success %':>20} {'N_T med':>20} "
-             f"{'energy mean':>20} {'energy med':>20}"]
-    for name, g in [*((str(k), g) for k, g in s["groups"].items()), ("all", s["all"])]:
+             f"pairs ({stats.RESAMPLES} resamples; in 'all' each pair with all its phases):"]
+    if len(s["groups"]) > 1 and "pairs_one_outcome" in a:
+        lines.append(f"({a['pairs_one_outcome']} of the {a['pairs']} pairs reach at all their "
+                     "phases or at none)")
+    lines += [
+              f"{'group':>5} {'pairs':>6} {'success %':>20} {'N_T med':>20} "
+              f"{'energy mean':>20} {'energy med':>20}"]
+    for name, g in [*((str(k), g) for k, g in s["groups"].items()), ("all", a)]:
         lines.append(f"{name:>5} {g.get('pairs', 0):>6} "
                      + " ".join(cell(g, *c) for c in cols))
     return lines

@@ -139,7 +139,8 @@ def group_intervals(status: np.ndarray, nav_time: np.ndarray, energy: np.ndarray
                     pairs: np.ndarray, **kw) -> dict:
     """95% intervals of a set of rows' success fraction (reached / finished), median N_T and
     mean and median energy of the reached: {"<key>_ci": [low, high] or None, "pairs": number
-    of start/target pairs resampled}."""
+    of start/target pairs resampled, "pairs_one_outcome": how many of them reached at all of
+    their finished rows or at none}."""
     status = np.asarray(status)
     reached = status == 1
     px = PairIndex(pairs)
@@ -156,7 +157,11 @@ def group_intervals(status: np.ndarray, nav_time: np.ndarray, energy: np.ndarray
 
     iv, _ = bootstrap(pairs, statistic, **kw)
     out = {f"{k}_ci": _ci(iv[i]) for i, k in enumerate(GROUP_KEYS)}
+    # pairs whose finished rows (phases) all reached or all did not: the more there are, the
+    # less the phases add to what the pairs alone say
     out["pairs"] = px.n
+    out["pairs_one_outcome"] = int(np.sum((n_finished > 0) & ((n_reached == 0)
+                                                              | (n_reached == n_finished))))
     return out
 
 

@@ -93,6 +93,9 @@ def test_resampling_keeps_all_phases_of_a_pair_together():
     res = results(np.where(reached, 5.0, np.inf), pairs, group)
     g = analysis.group_stats(res)
     assert g["pairs"] == n_pairs
+    assert g["pairs_one_outcome"] == 2  # pairs 3 and 7 reach at all 4 phases, none at none
+    assert "(2 of the 10 pairs reach at all their phases or at none)" in \
+        analysis.format_summary(res)
     row_level = success_interval(reached, np.arange(len(pairs)))
     assert (g["success_ci"][1] - g["success_ci"][0]) > (row_level[1] - row_level[0])
 
