@@ -14,8 +14,8 @@ from pathlib import Path
 
 from . import __version__
 
-ARCH_HELP = ("where Taichi runs: auto takes CUDA, then Vulkan, then the CPU, whichever "
-             "starts first (default auto)")
+ARCH_HELP = ("where Taichi runs: auto takes CUDA, then a Vulkan GPU, then the CPU, whichever "
+             "starts first, never a software Vulkan driver such as lavapipe (default auto)")
 
 
 def _cmd_run(args) -> int:

@@ -7,6 +7,9 @@ Taichi's offline cache, so a second process starts fast.
 
 from __future__ import annotations
 
+import os
+import sys
+
 _STATE: dict = {"arch": None, "threads": None}
 
 ARCH_CHOICES = ("auto", "cpu", "cuda", "vulkan")
@@ -16,17 +19,21 @@ class BackendError(RuntimeError):
     """Taichi could not be initialised as asked."""
 
 
-def init(arch: str = "auto", threads: int | None = None, debug: bool = False) -> str:
+def init(arch: str = "auto", threads: int | None = None, debug: bool = False,
+         announce: bool = True) -> str:
     """Initialise Taichi once per process and return the arch name actually used.
 
     Parameters
     ----------
     arch : {"auto", "cpu", "cuda", "vulkan"}
-        "auto" takes CUDA, then Vulkan, then the CPU, whichever starts first.
+        "auto" takes CUDA, then a Vulkan GPU, then the CPU, whichever starts first; never a
+        software Vulkan device (lavapipe, SwiftShader), which only "vulkan" uses.
     threads : int, optional
         CPU worker threads (default: all cores). Results do not depend on it.
     debug : bool
         Taichi debug mode (bounds checks); slow.
+    announce : bool
+        Print one line on stderr: the backend, the device and why it was chosen.
     """
     import taichi as ti
 
@@ -46,12 +53,30 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False) ->
                   offline_cache=True, ad_stack_size=1024)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
+    from . import device
+
+    why = f"--arch {arch}"
+    # the device Taichi's Vulkan backend is to use, never a software one for auto (lavapipe,
+    # SwiftShader run on the same cores as the CPU backend, tens of times slower); Taichi reads
+    # TI_VISIBLE_DEVICE when its Vulkan loader starts, so it is set before any probe
+    vk = device.pick_vulkan(allow_software=arch == "vulkan") if arch != "cpu" else None
+    if vk is not None and not os.environ.get("TI_VISIBLE_DEVICE", "").strip():
+        os.environ["TI_VISIBLE_DEVICE"] = str(vk.index)
     if arch == "auto":
         from taichi.lang.misc import is_arch_supported
 
         ti.set_logging_level(ti.ERROR)  # probing prints warnings for every missing driver
         try:
-            wanted = next((a for a in (ti.cuda, ti.vulkan) if is_arch_supported(a)), ti.cpu)
+            if is_arch_supported(ti.cuda):
+                wanted, why, vk = ti.cuda, "auto: CUDA found", None
+            elif vk is not None and is_arch_supported(ti.vulkan):
+                wanted, why = ti.vulkan, "auto: no CUDA, a Vulkan GPU"
+            else:
+                wanted, vk = ti.cpu, None
+                soft = [d for d in device.vulkan_devices() if d.software]
+                why = "auto: no CUDA, no Vulkan GPU" + (
+                    f"; the software Vulkan device '{soft[0].name}' is never chosen "
+                    "(slower than the CPU backend; --arch vulkan forces it)" if soft else "")
         finally:
             ti.set_logging_level(ti.WARN)
     else:
@@ -63,15 +88,31 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False) ->
             raise BackendError(f"Taichi backend {arch!r} failed to start: {e}") from None
         ti.reset()
         ti.init(arch=ti.cpu, **kwargs)
+        why, vk = f"auto: {_arch_name(ti, wanted)} failed to start", None
     used = ti.lang.impl.current_cfg().arch
     if arch in ("cuda", "vulkan") and used != wanted:
         ti.reset()
         raise BackendError(f"Taichi backend {arch!r} is not available on this machine")
-    names = {ti.cuda: "cuda", ti.vulkan: "vulkan", ti.x64: "cpu", ti.arm64: "cpu"}
-    name = names.get(used, str(used))
+    name = _arch_name(ti, used)
+    device._set_selected(vk if name == "vulkan" else None)
+    if announce:
+        if name == "vulkan":
+            where = vk.describe() if vk is not None else "(device not known to the loader)"
+            if vk is not None and vk.software:
+                where += ", for testing only: slower than --arch cpu"
+        elif name == "cpu":
+            where = f"{threads or os.cpu_count()} threads"
+        else:
+            where = "GPU 0"
+        print(f"taichinav: Taichi on {name}, {where} ({why})", file=sys.stderr)
     _STATE["arch"] = name
     _STATE["threads"] = threads
     return name
+
+
+def _arch_name(ti, arch) -> str:
+    names = {ti.cuda: "cuda", ti.vulkan: "vulkan", ti.x64: "cpu", ti.arm64: "cpu"}
+    return names.get(arch, str(arch))
 
 
 def current_arch() -> str | None:

@@ -740,8 +740,8 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue from the checkpoint in <out>.work/ if there is one")
     p.add_argument("--arch", default="auto", choices=("auto", "cpu", "cuda", "vulkan"),
-                   help="where the solver runs: auto takes CUDA, then Vulkan, then the CPU, "
-                   "whichever starts first (default auto)")
+                   help="where the solver runs: auto takes CUDA, then a Vulkan GPU, then the "
+                   "CPU, never a software Vulkan driver such as lavapipe (default auto)")
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
     p.add_argument("--mach", type=float, default=None,
                    help="largest lattice Mach number, which sets the lattice time step "
