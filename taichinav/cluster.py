@@ -13,6 +13,7 @@ batches run again elsewhere; nothing is written twice because only the driver wr
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
@@ -28,6 +29,8 @@ IN_FLIGHT = 2  # batches queued per worker
 
 
 def _ray():
+    # Ray's C++ core logs each failed connection attempt to stderr: keep the one sentence
+    os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
     try:
         import ray
     except ImportError:
@@ -117,10 +120,11 @@ class RayPool:
                 ray.init(include_dashboard=False, log_to_driver=False,
                          logging_level="ERROR", configure_logging=True)
             else:
-                ray.init(address=address, log_to_driver=False, logging_level="ERROR")
+                with _quiet_stderr():  # a refused connection logs each retry at C++ level
+                    ray.init(address=address, log_to_driver=False, logging_level="ERROR")
         except (ConnectionError, RuntimeError, ValueError) as e:
-            raise RunError(f"cannot reach a Ray cluster at {address!r}: "
-                           f"{str(e).splitlines()[0]}") from None
+            raise RunError(f"cannot reach a Ray cluster at {address!r} (is `ray start --head` "
+                           f"running there?): {str(e).splitlines()[0]}") from None
         res = ray.cluster_resources()
         cpus, gpus = float(res.get("CPU", 0)), float(res.get("GPU", 0))
         self.num_gpus = 1 if arch == "cuda" else 0
@@ -287,6 +291,20 @@ class RayPool:
 
     def __exit__(self, *exc):
         self.close()
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Route file descriptor 2 to /dev/null (Ray's core writes there, not through Python)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 def _cause(e) -> str:
