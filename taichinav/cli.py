@@ -69,11 +69,14 @@ def _print_study(summary: dict) -> None:
 
     print(f"study {summary['name']} ({summary['study']}):")
     for k, v in summary.items():
-        if k in ("runs", "figures", "name", "study", "compare_2d_3d"):
+        if k in ("runs", "figures", "name", "study", "compare_2d_3d", "seeds"):
             continue
         print(f"  {k}: {json.dumps(v, default=float)}")
     if "compare_2d_3d" in summary:
         for line in format_compare(summary["compare_2d_3d"]):
+            print(f"  {line}")
+    if "seeds" in summary:
+        for line in _format_seeds(summary["seeds"]):
             print(f"  {line}")
     for name, r in summary.get("runs", {}).items():
         med = r.get("nav_time_median")
@@ -87,6 +90,24 @@ def _print_study(summary: dict) -> None:
                  if r.get("swimmer_steps") else ""))
     for f in summary.get("figures", []):
         print(f"  figure: {f}")
+
+
+def _format_seeds(seeds: dict) -> list[str]:
+    """One row per headline number: its value at each controller seed and the spread."""
+    def cell(v):
+        if v is None:
+            return "-"
+        return f"{v:.0f}" if float(v).is_integer() and abs(v) > 1 else f"{v:.3f}"
+
+    keys = list(seeds["spread"])
+    lines = [f"controller seeds {seeds['seeds']}: each headline number at each seed, "
+             "min-max (std)"]
+    for k in keys:
+        vals = [seeds["per_seed"][str(sd)][k] for sd in seeds["seeds"]]
+        sp = seeds["spread"][k]
+        lines.append(f"  {k:<38} {' '.join(f'{cell(v):>7}' for v in vals)}   "
+                     f"{sp['min']:.3g}-{sp['max']:.3g} ({sp['std']:.2g})")
+    return lines
 
 
 def _cmd_study(args, kind: str | None = None, after=None) -> int:

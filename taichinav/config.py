@@ -199,6 +199,9 @@ class StudyConfig:
     forecasts: tuple = ("exact", "frozen", "still")
     forecast_horizons: tuple = ()  # forecast study: horizons (steps) to repeat it at
     snapshots: tuple = (5.0, 10.0, 17.5, 25.0)
+    # crossing study: also run these controller seeds (run.seed's own run is reused) and
+    # report each headline number's spread over them beside the 2D-against-3D difference
+    seeds: tuple = ()
 
     def validate(self):
         _choice("study.kind", self.kind, ("crossing", "case", "horizon", "bounds",
@@ -213,6 +216,9 @@ class StudyConfig:
                               f"compare, got {list(self.controllers)}")
         for d in self.dims:
             _choice("study.dims", d, (2, 3))
+        if any(isinstance(x, bool) or not isinstance(x, int) or x < 0 for x in self.seeds):
+            raise ConfigError(f"study.seeds must be non-negative integers, got "
+                              f"{list(self.seeds)}")
         for name in ("horizons", "forecast_horizons"):
             hs = getattr(self, name)
             if any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in hs):

@@ -135,6 +135,47 @@ class Study:
             self.figures.append(plots.class_trajectories(
                 res[2], res[3], self.wake_path(2), self.wake_path(3),
                 self.out / "fig2_classes.png"))
+        if self.cfg.study.seeds:
+            self.summary["seeds"] = self._seed_spread(res)
+            from .plots_uncertainty import seed_spread
+
+            c = self.summary.get("compare_2d_3d", {})
+            self.figures.append(seed_spread(self.summary["seeds"], self.out / "seeds.png",
+                                            base_ci={k: c.get(f"{k}_ci") for k in c}))
+
+    def _seed_spread(self, base: dict) -> dict:
+        """The crossing at each of study.seeds: every headline number per seed, its spread
+        (min, max, std) over the seeds: the controller's own noise, to set beside the
+        2D-against-3D difference and its interval."""
+        seeds = sorted(set(self.cfg.study.seeds) | {int(self.cfg.run.seed)})
+        per: dict = {}
+        for seed in seeds:
+            res = {d: base[d] if seed == self.cfg.run.seed else self.run(
+                f"crossing_{d}d_seed{seed}", self.config(d, run={"seed": seed}))
+                for d in self.dims}
+            row = {}
+            for d in self.dims:
+                st = analysis.group_stats(res[d], ci=False)
+                row[f"reached_{d}d"] = st["reached"]
+                row[f"success_{d}d"] = st["success"]
+                row[f"nav_time_median_{d}d"] = st.get("nav_time_median")
+            if set(self.dims) == {2, 3}:
+                c = analysis.compare_2d_3d(res[2], res[3], period=self.period(3))
+                row.update({k: c[k] for k in ("success_3d_minus_2d", "delta_nt_median",
+                                              "faster_2d_fraction",
+                                              "nav_time_median_reached_3d_minus_2d")})
+                row["fails_2d_only"] = c["classes"]["2D fails"]
+                row["fails_3d_only"] = c["classes"]["3D fails"]
+                row["faster_2d"] = c["classes"]["2D faster"]
+                row["faster_3d"] = c["classes"]["3D faster"]
+            per[seed] = row
+        spread = {}
+        for k in per[seeds[0]]:
+            v = np.array([np.nan if per[s][k] is None else per[s][k] for s in seeds], float)
+            spread[k] = {"min": float(np.nanmin(v)), "max": float(np.nanmax(v)),
+                         "mean": float(np.nanmean(v)), "std": float(np.nanstd(v, ddof=1))
+                         if len(v) > 1 else 0.0}
+        return {"seeds": seeds, "per_seed": {str(s): per[s] for s in seeds}, "spread": spread}
 
     def _case_cfg(self, dim, **controller):
         s = self.cfg.study

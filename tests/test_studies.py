@@ -317,3 +317,23 @@ def test_the_last_sample_sits_at_the_swimmers_own_stop_time():
     np.testing.assert_allclose(sample_times(res, 0), [0.0, 0.5, 0.8, 1.5])
     np.testing.assert_allclose(sample_times(res, 1), [0.0, 0.5, 1.0, 1.5])  # on a slot
     np.testing.assert_allclose(sample_times(res, 2), [0.0, 0.5, 1.0, 1.5])  # not recorded
+
+
+def test_crossing_seeds_spread(tmp_path, small_wakes):
+    """study.seeds: the crossing again at each seed (run.seed's own run reused), and each
+    headline number's spread over them equal to what the seeds' files give."""
+    s = run_study(study_cfg(small_wakes, "crossing", seeds=[0, 5]), tmp_path, progress=False,
+                  dims=[2])
+    assert set(s["runs"]) == {"crossing_2d", "crossing_2d_seed5"}  # seed 0 is run.seed's
+    from taichinav.results import read_results
+
+    files = {0: "crossing_2d", 5: "crossing_2d_seed5"}
+    res = {k: read_results(tmp_path / "crossing" / f"{v}.h5") for k, v in files.items()}
+    assert int(res[5].attrs["seed"]) == 5
+    # another seed is another draw of MPPI's noise: the controls differ
+    assert not np.array_equal(res[0].control, res[5].control, equal_nan=True)
+    reached = [int((res[k].status == 1).sum()) for k in (0, 5)]
+    sp = s["seeds"]["spread"]["reached_2d"]
+    assert (sp["min"], sp["max"]) == (min(reached), max(reached))
+    assert s["seeds"]["per_seed"]["5"]["reached_2d"] == reached[1]
+    assert any(str(f).endswith("seeds.png") for f in s["figures"])
