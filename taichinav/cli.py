@@ -69,7 +69,7 @@ def _print_study(summary: dict) -> None:
 
     print(f"study {summary['name']} ({summary['study']}):")
     for k, v in summary.items():
-        if k in ("runs", "figures", "name", "study", "compare_2d_3d", "seeds"):
+        if k in ("runs", "figures", "name", "study", "compare_2d_3d", "seeds", "robustness"):
             continue
         print(f"  {k}: {json.dumps(v, default=float)}")
     if "compare_2d_3d" in summary:
@@ -78,6 +78,10 @@ def _print_study(summary: dict) -> None:
     if "seeds" in summary:
         for line in _format_seeds(summary["seeds"]):
             print(f"  {line}")
+    if "robustness" in summary:
+        from .robustness import markdown
+
+        print("  " + markdown(summary["robustness"]).replace("\n", "\n  "))
     for name, r in summary.get("runs", {}).items():
         med = r.get("nav_time_median")
         print(f"  run {name}: {r['reached']}/{r['n']} reached"

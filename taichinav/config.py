@@ -184,7 +184,8 @@ class StudyConfig:
     start/target pair in both wakes), horizon (T_H sweep), bounds (eta_1 x eta_2 sweep),
     spanwise_bound (eta_3 on the case study), controllers (MPPI against gradient MPC),
     reach (reachability maps), forecast (what the planner's knowledge of the flow is worth:
-    exact, frozen and still-water models on the wake crossing).
+    exact, frozen and still-water models on the wake crossing), robustness (each 2D-against-
+    3D conclusion against its interval, the controller's seeds and finer wakes).
     """
 
     kind: str = "crossing"
@@ -202,11 +203,15 @@ class StudyConfig:
     # crossing study: also run these controller seeds (run.seed's own run is reused) and
     # report each headline number's spread over them beside the 2D-against-3D difference
     seeds: tuple = ()
+    # robustness study: wake files finer than the defaults (one per dimension; a missing
+    # file leaves its column "not run")
+    fine_wakes: tuple = ()
+    case_max_time: float = 55.0  # robustness study: the case study's time limit (D/U)
 
     def validate(self):
         _choice("study.kind", self.kind, ("crossing", "case", "horizon", "bounds",
                                           "spanwise_bound", "controllers", "reach",
-                                          "forecast"))
+                                          "forecast", "robustness"))
         for f in self.forecasts:
             _choice("study.forecasts", f, ("exact", "frozen", "still"))
         for c in self.controllers:

@@ -297,6 +297,14 @@ class Study:
         self.figures.append(plots.sweep(None, series, self.out / "forecast_horizon.png",
                                         "T_H / T_p"))
 
+    def robustness(self):
+        """Each 2D-against-3D conclusion against each check (taichinav.robustness)."""
+        from .robustness import robustness_study
+
+        if set(self.dims) != {2, 3}:
+            raise RunError("the robustness study compares 2D with 3D: it needs --dims 2,3")
+        robustness_study(self)
+
     def reach(self):
         """Reachability maps with the time-optimal limit beside them (taichinav.reach)."""
         from .reach import reach_study

@@ -337,3 +337,48 @@ def test_crossing_seeds_spread(tmp_path, small_wakes):
     assert (sp["min"], sp["max"]) == (min(reached), max(reached))
     assert s["seeds"]["per_seed"]["5"]["reached_2d"] == reached[1]
     assert any(str(f).endswith("seeds.png") for f in s["figures"])
+
+
+def test_robustness_table(tmp_path, small_wakes):
+    """Each conclusion against each check: the verdicts follow from the numbers the runs give
+    (recomputed here from the files), and a missing finer wake leaves its column not run."""
+    fine3 = small_wakes / "k3d_fine.h5"
+    write_wake(fine3, analytic.karman3d(extent=((-2, 8), (-3, 3)), spacing=0.15))
+    cfg = study_cfg(small_wakes, "robustness", seeds=[0, 1],
+                    fine_wakes=[str(fine3), str(small_wakes / "absent.h5")],
+                    case_start=[2.0, -1.0, 1.0], case_target=[3.0, 0.5, 1.0],
+                    case_max_time=6.0).replace(
+        scenarios={"count": 3, "phases": 1})
+    s = run_study(cfg, tmp_path, progress=False)
+    rob = s["robustness"]
+    assert rob["seeds"] == [0, 1] and set(rob["fine_wakes"]) == {"3D"}
+    rows = {r["key"]: r for r in rob["rows"]}
+    from taichinav.results import read_results
+    from taichinav.robustness import verdict
+
+    out = tmp_path / "robustness"
+    r2, r3 = (read_results(out / f"crossing_{d}d.h5") for d in (2, 3))
+    c = analysis.compare_2d_3d(r2, r3)
+    cell = rows["reach_3d"]["cells"]["interval"]
+    assert cell["value"] == pytest.approx(100 * c["success_3d_minus_2d"])
+    assert cell["verdict"] == verdict(+1, c["success_3d_minus_2d"], c["success_3d_minus_2d_ci"])
+    f3 = read_results(out / "crossing_3d_fine.h5")
+    assert f3.attrs["wake_path"] == str(fine3)
+    cf = analysis.compare_2d_3d(r2, f3)
+    assert rows["faster_2d"]["cells"]["finer 3D wake"]["value"] == pytest.approx(
+        None if cf["faster_2d_fraction"] is None else 100 * (cf["faster_2d_fraction"] - 0.5))
+    assert all(r["cells"]["finer 2D wake"]["verdict"] == "not run" for r in rob["rows"])
+    assert len(rows["median_nt_3d"]["cells"]["seeds"]["values"]) == 2
+    assert (out / "robustness.md").read_text().count("\n") == 2 + len(rob["rows"])
+
+
+def test_verdicts():
+    from taichinav.robustness import seeds_verdict, verdict
+
+    assert verdict(+1, 0.1, [0.05, 0.2]) == "holds"
+    assert verdict(+1, 0.1, [-0.05, 0.2]) == "weakens"
+    assert verdict(+1, -0.1, [-0.2, 0.05]) == "flips"
+    assert verdict(-1, -2.0) == "holds" and verdict(-1, None) == "undecided"
+    assert seeds_verdict(+1, [1, 2, 3]) == "holds"
+    assert seeds_verdict(+1, [1, 2, -3]) == "weakens"
+    assert seeds_verdict(+1, [-1, -2, 3]) == "flips"
