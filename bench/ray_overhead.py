@@ -71,7 +71,21 @@ def main(argv=None) -> int:
     ap.add_argument("--map", action="store_true",
                     help="also time the quick reach_target map both ways")
     ap.add_argument("--nodes", default="1,2,4,8,16,32,64")
+    ap.add_argument("--model-only", action="store_true",
+                    help="recompute the model from bench/results/ray.json, nothing run")
+    ap.add_argument("--worker-rate", type=float, default=None, metavar="STEPS_PER_S",
+                    help="with --model-only: a worker's swimmer-steps/s in place of the "
+                    "measured CPU worker's (e.g. a GPU's, from bench/gpu_check.sh)")
+    ap.add_argument("--workers-per-node", type=int, default=None,
+                    help="with --model-only: workers per node (e.g. GPUs per node)")
     args = ap.parse_args(argv)
+    dest = ROOT / "bench" / "results" / "ray.json"
+    if args.model_only:
+        m = json.loads(dest.read_text())
+        m["model"] = scaling_model(m, [int(n) for n in args.nodes.split(",")],
+                                   rate=args.worker_rate, per_node=args.workers_per_node)
+        print(model_table(m))
+        return 0
 
     from taichinav import runtime
     from taichinav.cluster import RayPool
@@ -127,7 +141,6 @@ def main(argv=None) -> int:
         finally:
             pool.close()
     out["model"] = scaling_model(out, [int(n) for n in args.nodes.split(",")])
-    dest = ROOT / "bench" / "results" / "ray.json"
     dest.parent.mkdir(exist_ok=True)
     dest.write_text(json.dumps(out, indent=1))
     print(json.dumps({k: v for k, v in out.items() if k != "model"}, indent=1))
@@ -150,38 +163,44 @@ def _map_both_ways(pool, tmp):
     return times
 
 
-def scaling_model(m: dict, nodes: list[int]) -> list[dict]:
+def scaling_model(m: dict, nodes: list[int], rate: float | None = None,
+                  per_node: int | None = None) -> list[dict]:
     """Wall time of a job of S swimmers on N nodes like this one, each with w workers:
     start + transfer + ceil(B / (N w)) x (t_batch + overhead), B = S / batch, t_batch the
-    measured compute time of a batch on one worker of one thread."""
+    measured compute time of a batch on one worker of one thread (or, given `rate`, the
+    time a worker of that many swimmer-steps/s takes)."""
     r = m["ray"]
-    w = r["workers"]
-    t_b = r["batch_compute_s"] * m["batch"] / r["batch_size"]  # a batch of `batch` swimmers
+    w = per_node or r["workers"]
     steps_per_swimmer = m["single"]["swimmer_steps_per_s"] * m["single"]["batch_s"] / m["batch"]
+    t_b = r["batch_compute_s"] * m["batch"] / r["batch_size"]  # a batch of `batch` swimmers
+    if rate is not None:
+        t_b = m["batch"] * steps_per_swimmer / rate
     rate_worker = m["batch"] * steps_per_swimmer / t_b  # swimmer-steps/s of one worker
+    per_swimmer = t_b / m["batch"]  # a worker's seconds per swimmer (linear in the batch)
+    # the batch whose overhead is 5% of its time
+    b_min = r["overhead_per_batch_s"] / (0.05 * per_swimmer)
     rows = []
     for job, swimmers in (("2D reach_target map", 60_000), ("2D wake crossing x 100 seeds",
                                                            30_000)):
         for n in nodes:
-            b = int(np.ceil(swimmers / m["batch"]))
-            rounds = int(np.ceil(b / (n * w)))
+            b_fit = swimmers / (2 * n * w)  # at most this, for two batches per worker
+            b = int(max(1, min(max(m["batch"], np.ceil(b_min)), b_fit)))
+            rounds = int(np.ceil(swimmers / (b * n * w)))
             t = m["worker_start_s"] + m["wake_transfer"]["s"] + rounds * (
-                t_b + r["overhead_per_batch_s"])
-            # the batch that keeps every worker busy: at least 2 per worker, and overhead
-            # under 5% of its time
-            b_min = r["overhead_per_batch_s"] * rate_worker / (0.05 * steps_per_swimmer)
-            b_fit = swimmers / (2 * n * w)
-            rows.append({"job": job, "nodes": n, "workers": n * w, "wall_s": t,
-                         "batch_busy_min": int(np.ceil(b_min)), "batch_max": int(b_fit)})
+                b * per_swimmer + r["overhead_per_batch_s"])
+            rows.append({"job": job, "nodes": n, "workers": n * w, "wall_s": t, "batch": b,
+                         "overhead_share": r["overhead_per_batch_s"] / (
+                             b * per_swimmer + r["overhead_per_batch_s"]),
+                         "worker_rate": rate_worker})
     return rows
 
 
 def model_table(m: dict) -> str:
-    lines = ["| job | nodes | workers | wall (model) | batch for <5% overhead | batch for "
-             "2 per worker |", "|---|---:|---:|---:|---:|---:|"]
+    lines = ["| job | nodes | workers | batch | overhead | wall (model) |",
+             "|---|---:|---:|---:|---:|---:|"]
     for r in m["model"]:
-        lines.append(f"| {r['job']} | {r['nodes']} | {r['workers']} | {r['wall_s'] / 60:.1f} "
-                     f"min | >= {r['batch_busy_min']} | <= {r['batch_max']} |")
+        lines.append(f"| {r['job']} | {r['nodes']} | {r['workers']} | {r['batch']} | "
+                     f"{100 * r['overhead_share']:.1f}% | {r['wall_s'] / 60:.1f} min |")
     return "\n".join(lines)
 
 
