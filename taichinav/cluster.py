@@ -272,8 +272,11 @@ class RayPool:
                 yield batch, outcome
         finally:
             bar.close()
-            for r in inflight:
-                ray.cancel(r, force=False)
+            for r in inflight:  # an interrupted job: drop what the workers still queue
+                try:
+                    ray.cancel(r, force=False)
+                except Exception:  # noqa: BLE001 - already finished or its worker gone
+                    pass
 
     def close(self) -> None:
         ray = self.ray
