@@ -8,6 +8,8 @@ flag tells the caller, which decides (a swimmer leaves the field; a rollout is p
 
 import taichi as ti
 
+from .chunked import Chunked
+
 OUT_NONE = 0
 OUT_SPACE = 1
 OUT_TIME = 2
@@ -30,6 +32,10 @@ class GridField:
     time_periodic, period : periodic wake and its period, D/U
     span_periodic : z wraps with span nz * dz
     dtype : ti.f32 or ti.f16 storage (arithmetic is always f32)
+
+    The snapshots live in a :class:`kernels.chunked.Chunked` (``store``): one field
+    (``velocity``) on the CPU and CUDA, split in time into buffers the device can bind on
+    Vulkan (``velocity`` is then None; read through :meth:`node`).
     """
 
     def __init__(self, dim, grid_shape, nt, origin, spacing, t0, dt_snap, time_periodic=False,
@@ -53,7 +59,9 @@ class GridField:
         self.span_periodic = bool(span_periodic) and dim == 3
         self.span = self.grid_shape[2] * self.spacing[2] if self.span_periodic else 0.0
         self.dtype = dtype
-        self.velocity = ti.Vector.field(dim, dtype=dtype, shape=(self.nt, *self.grid_shape))
+        self.store = Chunked(self.nt, self.grid_shape, dtype, vector=dim,
+                             name="wake's velocity snapshots")
+        self.velocity = self.store.chunks[0] if self.store.n_chunks == 1 else None
         self.solid = ti.field(ti.u8, shape=self.grid_shape)
         self.body_box = ((0.0, 0.0), (0.0, 0.0))  # x-y box around the solid nodes (load())
         self.has_body = False
@@ -62,8 +70,7 @@ class GridField:
         """Copy (nt, nx, ny[, nz], dim) velocity and (nx, ny[, nz]) solid arrays to the device."""
         import numpy as np
 
-        np_dtype = np.float16 if self.dtype == ti.f16 else np.float32
-        self.velocity.from_numpy(np.ascontiguousarray(velocity, dtype=np_dtype))
+        self.store.from_numpy(velocity)
         if solid is None or not np.any(solid):
             self.solid.fill(0)
             self.has_body = False
@@ -136,16 +143,16 @@ class GridField:
         return base, frac, flag
 
     @ti.func
-    def spatial(self, it: ti.i32, base, frac):
-        """Bi/trilinear interpolation of snapshot it (no bounds logic)."""
+    def _interp(self, vel: ti.template(), it: ti.i32, base, frac):
+        """Bi/trilinear interpolation of snapshot it of the snapshots in vel."""
         v = ti.Vector([0.0] * self.dim, ti.f32)
         if ti.static(self.dim == 2):
             i, j = base[0], base[1]
             fx, fy = frac[0], frac[1]
-            v00 = ti.cast(self.velocity[it, i, j], ti.f32)
-            v10 = ti.cast(self.velocity[it, i + 1, j], ti.f32)
-            v01 = ti.cast(self.velocity[it, i, j + 1], ti.f32)
-            v11 = ti.cast(self.velocity[it, i + 1, j + 1], ti.f32)
+            v00 = ti.cast(vel[it, i, j], ti.f32)
+            v10 = ti.cast(vel[it, i + 1, j], ti.f32)
+            v01 = ti.cast(vel[it, i, j + 1], ti.f32)
+            v11 = ti.cast(vel[it, i + 1, j + 1], ti.f32)
             v = (v00 * (1 - fx) + v10 * fx) * (1 - fy) + (v01 * (1 - fx) + v11 * fx) * fy
         else:
             i, j, k = base[0], base[1], base[2]
@@ -154,16 +161,39 @@ class GridField:
             if ti.static(self.span_periodic):
                 if k1 >= self.grid_shape[2]:
                     k1 = 0
-            c00 = (ti.cast(self.velocity[it, i, j, k], ti.f32) * (1 - fx)
-                   + ti.cast(self.velocity[it, i + 1, j, k], ti.f32) * fx)
-            c10 = (ti.cast(self.velocity[it, i, j + 1, k], ti.f32) * (1 - fx)
-                   + ti.cast(self.velocity[it, i + 1, j + 1, k], ti.f32) * fx)
-            c01 = (ti.cast(self.velocity[it, i, j, k1], ti.f32) * (1 - fx)
-                   + ti.cast(self.velocity[it, i + 1, j, k1], ti.f32) * fx)
-            c11 = (ti.cast(self.velocity[it, i, j + 1, k1], ti.f32) * (1 - fx)
-                   + ti.cast(self.velocity[it, i + 1, j + 1, k1], ti.f32) * fx)
+            c00 = (ti.cast(vel[it, i, j, k], ti.f32) * (1 - fx)
+                   + ti.cast(vel[it, i + 1, j, k], ti.f32) * fx)
+            c10 = (ti.cast(vel[it, i, j + 1, k], ti.f32) * (1 - fx)
+                   + ti.cast(vel[it, i + 1, j + 1, k], ti.f32) * fx)
+            c01 = (ti.cast(vel[it, i, j, k1], ti.f32) * (1 - fx)
+                   + ti.cast(vel[it, i + 1, j, k1], ti.f32) * fx)
+            c11 = (ti.cast(vel[it, i, j + 1, k1], ti.f32) * (1 - fx)
+                   + ti.cast(vel[it, i + 1, j + 1, k1], ti.f32) * fx)
             v = (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
         return v
+
+    @ti.func
+    def spatial(self, it: ti.i32, base, frac):
+        """Bi/trilinear interpolation of snapshot it (no bounds logic)."""
+        v = ti.Vector([0.0] * self.dim, ti.f32)
+        if ti.static(self.store.n_chunks == 1):
+            v = self._interp(self.store.chunks[0], it, base, frac)
+        else:
+            c = it // self.store.per
+            local = it - c * self.store.per
+            for q in ti.static(range(self.store.n_chunks)):
+                if c == q:
+                    v = self._interp(self.store.chunks[q], local, base, frac)
+        return v
+
+    @ti.func
+    def node(self, it: ti.i32, I):
+        """The velocity of snapshot it at grid node I (an index vector), f32."""
+        return self.store.get(it, I)
+
+    def max_speed(self):
+        """Per-axis max |v| over every snapshot and node, (dim,) float64 (exact)."""
+        return self.store.max_abs()
 
     @ti.func
     def sample(self, p, t: ti.f32):

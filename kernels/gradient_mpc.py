@@ -10,6 +10,19 @@ measured against. The optimum is local, as with the paper's IPOPT.
 import taichi as ti
 
 from . import integrate
+from .chunked import DeviceLimitError
+
+NO_AUTODIFF = ("gradient MPC needs Taichi's autodiff stack (the 'adstack' extension) for its "
+               "rollout loop, which Taichi's {arch} backend does not have (its gradients would "
+               "come out zero); run it with --arch cpu or cuda, or use controller.kind = 'mppi'")
+
+
+def autodiff_supported() -> bool:
+    """Whether the backend Taichi runs on differentiates through the rollout loop."""
+    from taichi._lib import core
+
+    return bool(core.is_extension_supported(ti.lang.impl.current_cfg().arch,
+                                            ti.extension.adstack))
 
 
 @ti.data_oriented
@@ -17,6 +30,8 @@ class GradientMPC:
     """Batched projected-gradient MPC on top of a Swarm (shares its field, state and params)."""
 
     def __init__(self, swarm, iterations=30, step0=0.5):
+        if not autodiff_supported():
+            raise DeviceLimitError(NO_AUTODIFF.format(arch=ti.lang.impl.current_cfg().arch.name))
         self.sw = swarm
         self.dim = swarm.dim
         self.n = swarm.n

@@ -22,6 +22,8 @@ there). A periodic span wraps.
 
 import taichi as ti
 
+from .chunked import Chunked
+
 GHOST = 3  # ghost layers for the 7-point WENO stencil
 
 WENO5 = 0
@@ -77,7 +79,8 @@ class LevelSet:
         forward level set, D, or the backward time to go, D/U) and two Runge-Kutta stages
     blocked : (shape) u8, 1 on the body's nodes (the swimmers' own body test)
     arrival : (shape) f32, forward: first time phi <= 0 (D/U after release; inf: never)
-    slices : (n_slices, shape) f32, backward: saved tau at the saved departure times
+    slices : (n_slices, shape) f32 (a kernels.chunked.Chunked), backward: saved tau at the
+        saved departure times
     """
 
     def __init__(self, field, shape, origin, spacing, bounds, backward=False,
@@ -104,8 +107,8 @@ class LevelSet:
         self.blocked = ti.field(ti.u8, self.shape)
         self.arrival = ti.field(ti.f32, self.shape)
         self.n_slices = max(int(n_slices), 1)
-        self.slices = ti.field(ti.f32, (self.n_slices, *self.shape)) if backward else None
-        self.vmax = ti.field(ti.f32, self.dim)
+        self.slices = (Chunked(self.n_slices, self.shape, ti.f32, name="time to go W(x, s)")
+                       if backward else None)
 
     # ---- geometry -------------------------------------------------------------------
     @ti.func
@@ -152,16 +155,9 @@ class LevelSet:
         """The field's velocity at its own node I and wake time t: what field.sample returns
         there (its spatial weights are 0 or 1 at a node), without the cell search."""
         i0, i1, w, flag = self.field.time_weights(t)
-        v = ti.Vector([0.0] * self.dim, ti.f32)
-        if ti.static(self.dim == 2):
-            v = ti.cast(self.field.velocity[i0, I[0], I[1]], ti.f32)
-            if ti.static(self.field.nt > 1):
-                v = v * (1.0 - w) + ti.cast(self.field.velocity[i1, I[0], I[1]], ti.f32) * w
-        else:
-            v = ti.cast(self.field.velocity[i0, I[0], I[1], I[2]], ti.f32)
-            if ti.static(self.field.nt > 1):
-                v = v * (1.0 - w) + ti.cast(self.field.velocity[i1, I[0], I[1], I[2]],
-                                            ti.f32) * w
+        v = self.field.node(i0, I)
+        if ti.static(self.field.nt > 1):
+            v = v * (1.0 - w) + self.field.node(i1, I) * w
         return v
 
     @ti.func
@@ -203,16 +199,6 @@ class LevelSet:
     def mark_body(self):
         for I in ti.grouped(self.blocked):
             self.blocked[I] = ti.cast(self.field.in_body(self.node(I)), ti.u8)
-
-    @ti.kernel
-    def max_speed(self):
-        """Per-axis max |v| over every snapshot of the field (for the CFL step)."""
-        for d in ti.static(range(self.dim)):
-            self.vmax[d] = 0.0
-        for I in ti.grouped(self.field.velocity):
-            v = ti.cast(self.field.velocity[I], ti.f32)
-            for d in ti.static(range(self.dim)):
-                ti.atomic_max(self.vmax[d], ti.abs(v[d]))
 
     @ti.kernel
     def init_forward(self, start: ti.types.ndarray(), radius: ti.f32, cap: ti.f32):
@@ -311,10 +297,7 @@ class LevelSet:
     @ti.kernel
     def save_slice(self, k: ti.i32):
         for I in ti.grouped(self.blocked):
-            if ti.static(self.dim == 2):
-                self.slices[k, I[0], I[1]] = self.phi[self.padded(I)]
-            else:
-                self.slices[k, I[0], I[1], I[2]] = self.phi[self.padded(I)]
+            self.slices.set(k, I, self.phi[self.padded(I)])
 
     @ti.kernel
     def copy_value(self, out: ti.types.ndarray()):

@@ -7,6 +7,8 @@ grid tau is the cap: nothing arrives from there.
 
 import taichi as ti
 
+from .chunked import Chunked
+
 
 @ti.data_oriented
 class TimeToGo:
@@ -24,7 +26,8 @@ class TimeToGo:
         self.inv_spacing = tuple(1.0 / h for h in self.spacing)
         self.n_slices = int(n_slices)
         self.periodic = bool(span_periodic) and dim == 3
-        self.tau = ti.field(ti.f32, (self.n_slices, *self.shape))
+        # (n_slices, *shape) f32, split into buffers the device binds (kernels.chunked)
+        self.tau = Chunked(self.n_slices, self.shape, ti.f32, name="time to go W(x, s)")
         self.s0 = ti.field(ti.f32, ())
         self.inv_ds = ti.field(ti.f32, ())
         self.cap = ti.field(ti.f32, ())
@@ -41,7 +44,7 @@ class TimeToGo:
         self.cap[None] = float(cap)
 
     @ti.func
-    def _slice(self, k: ti.i32, base, frac) -> ti.f32:
+    def _corners(self, tau: ti.template(), k: ti.i32, base, frac) -> ti.f32:
         v = 0.0
         for c in ti.static(range(1 << self.dim)):
             w = 1.0
@@ -54,9 +57,21 @@ class TimeToGo:
                 idx[d] = i
                 w *= frac[d] if bit else 1.0 - frac[d]
             if ti.static(self.dim == 2):
-                v += w * self.tau[k, idx[0], idx[1]]
+                v += w * tau[k, idx[0], idx[1]]
             else:
-                v += w * self.tau[k, idx[0], idx[1], idx[2]]
+                v += w * tau[k, idx[0], idx[1], idx[2]]
+        return v
+
+    @ti.func
+    def _slice(self, k: ti.i32, base, frac) -> ti.f32:
+        v = 0.0
+        if ti.static(self.tau.n_chunks == 1):
+            v = self._corners(self.tau.chunks[0], k, base, frac)
+        else:
+            c = k // self.tau.per
+            for q in ti.static(range(self.tau.n_chunks)):
+                if c == q:
+                    v = self._corners(self.tau.chunks[q], k - c * self.tau.per, base, frac)
         return v
 
     @ti.func

@@ -10,6 +10,9 @@ name and the limits that matter here:
 - ``maxStorageBufferRange``: the largest array one kernel can address in one buffer (a Taichi
   field tree or an ndarray is one buffer): 128 MiB on lavapipe, 2-4 GiB on most GPUs;
 - ``maxPerStageDescriptorStorageBuffers``: how many buffers one kernel may bind;
+- ``maxComputeWorkGroupCount[0]``: Taichi launches a loop with a constant bound (over a
+  field, or its own ``from_numpy``/``to_numpy``/``fill``) as that many groups of 128, so on
+  lavapipe and Intel (65535) no such loop may pass 8,388,480 iterations;
 - the device-local memory heap: everything on the device together.
 
 No import of Taichi here: it is asked before ``ti.init``.
@@ -22,6 +25,8 @@ import ctypes.util
 import os
 from dataclasses import dataclass
 
+from .runtime import BackendError
+
 # VkPhysicalDeviceType
 TYPE_NAMES = {0: "other", 1: "integrated GPU", 2: "discrete GPU", 3: "virtual GPU", 4: "CPU"}
 TYPE_CPU = 4
@@ -32,6 +37,7 @@ _OFF_NAME = 20
 _OFF_LIMITS = 296  # 20 + 256 (name) + 16 (UUID), aligned to 8
 _OFF_MAX_STORAGE_RANGE = _OFF_LIMITS + 7 * 4
 _OFF_MAX_STORAGE_BUFFERS = _OFF_LIMITS + 76  # after two VkDeviceSize and five uint32
+_OFF_MAX_GROUPS_X = _OFF_LIMITS + 220  # maxComputeWorkGroupCount[0]
 _MEM_SIZE = 1024  # sizeof(VkPhysicalDeviceMemoryProperties) is 520
 _OFF_HEAP_COUNT = 4 + 32 * 8
 _OFF_HEAPS = 264
@@ -49,6 +55,7 @@ class VulkanDevice:
     max_storage_buffer_range: int  # bytes
     max_storage_buffers: int  # per shader stage
     device_memory: int  # bytes, the largest device-local heap
+    max_groups: int = 65535  # maxComputeWorkGroupCount[0]
 
     @property
     def software(self) -> bool:
@@ -140,7 +147,7 @@ def _query() -> list[VulkanDevice]:
                 api_version=((api >> 22) & 0x7F, (api >> 12) & 0x3FF, api & 0xFFF),
                 max_storage_buffer_range=u32(raw, _OFF_MAX_STORAGE_RANGE),
                 max_storage_buffers=u32(raw, _OFF_MAX_STORAGE_BUFFERS),
-                device_memory=max(local)))
+                device_memory=max(local), max_groups=u32(raw, _OFF_MAX_GROUPS_X)))
         return out
     finally:
         vk.vkDestroyInstance(instance, None)
@@ -165,6 +172,35 @@ def pick_vulkan(allow_software: bool) -> VulkanDevice | None:
     return ranked[0]
 
 
+BLOCK_DIM = 128  # Taichi's default_gpu_block_dim: the group size of its Vulkan loops
+SPEC_MIN_BUFFER = 1 << 27  # the Vulkan spec's least maxStorageBufferRange, 128 MiB
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What a job must fit on the Vulkan device Taichi runs on."""
+
+    device: str
+    max_buffer: int  # bytes in one buffer (one SNode tree, one ndarray)
+    max_buffers: int  # buffers one kernel binds
+    max_loop: int  # iterations of one loop with a constant bound
+    memory: int | None  # bytes on the device (None: a software device, host memory)
+
+
+def limits() -> Limits | None:
+    """The limits of the Vulkan device Taichi runs on; None on the CPU and CUDA."""
+    from . import runtime
+
+    if runtime.current_arch() != "vulkan":
+        return None
+    d = selected()
+    if d is None:  # the loader could not be asked: the least every Vulkan device offers
+        return Limits("this Vulkan device", SPEC_MIN_BUFFER, 8, 65535 * BLOCK_DIM, None)
+    return Limits(f"the Vulkan device '{d.name}'", d.max_storage_buffer_range,
+                  d.max_storage_buffers, d.max_groups * BLOCK_DIM,
+                  None if d.software else d.device_memory)
+
+
 def selected() -> VulkanDevice | None:
     """The Vulkan device :func:`taichinav.runtime.init` started Taichi on (None otherwise)."""
     return _CACHE.get("selected")
@@ -172,3 +208,105 @@ def selected() -> VulkanDevice | None:
 
 def _set_selected(d: VulkanDevice | None) -> None:
     _CACHE["selected"] = d
+
+
+# ---- will a job fit? ------------------------------------------------------------------------
+# Buffers a swarm kernel binds besides the wake's and the time to go's: the SNode trees of the
+# swarm's state and of the solid mask, Taichi's global temporaries, arguments and results
+RESERVED_BUFFERS = 6
+
+
+class DeviceLimitError(BackendError):
+    """A job the device cannot run (a limit, a missing feature): one sentence, exit 2."""
+
+
+def _error(message: str) -> DeviceLimitError:
+    return DeviceLimitError(message)
+
+
+def _mib(n: float) -> str:
+    return f"{n / 2**20:,.0f} MiB" if n < 2**30 else f"{n / 2**30:,.1f} GiB"
+
+
+def _layout(rows: int, row_bytes: int, lim: Limits) -> int:
+    """Chunks (buffers) of at most lim.max_buffer bytes that rows of row_bytes need."""
+    per = max(1, lim.max_buffer // max(row_bytes, 1))
+    return -(-rows // per)
+
+
+def check_loop(what: str, n: int, hint: str) -> None:
+    """Refuse a loop of n iterations with a constant bound that the device cannot launch."""
+    lim = limits()
+    if lim is not None and n > lim.max_loop:
+        raise _error(f"{what} ({n:,}) is more than one loop may cover on {lim.device} "
+                     f"({lim.max_loop:,}: maxComputeWorkGroupCount x {BLOCK_DIM}); {hint}")
+
+
+def check_wake(wake, dtype: str, time_to_go_slices: int = 0) -> None:
+    """Refuse a wake (and the time to go beside it) that the device cannot hold or bind.
+
+    dtype : the device storage ("float32" or "float16"); time_to_go_slices : the slices of
+    W(x, s) a controller on the time to go keeps on the device (0: none).
+    """
+    import numpy as np
+
+    lim = limits()
+    if lim is None:
+        return
+    nt = len(wake.t)
+    grid = tuple(len(a) for a in wake.axes)
+    nodes = int(np.prod(grid))
+    row = nodes * wake.dim * (2 if dtype == "float16" else 4)
+    fix = "run it with --arch cpu or cuda"
+    if row > lim.max_buffer:
+        raise _error(f"one snapshot of this wake takes {_mib(row)}, more than the "
+                     f"{_mib(lim.max_buffer)} one buffer may hold on {lim.device} "
+                     f"(maxStorageBufferRange); {fix}, or use a coarser grid")
+    check_loop("the wake's grid nodes", nodes, fix)
+    buffers = _layout(nt, row, lim)
+    total = nt * row
+    if time_to_go_slices:
+        tau_row = nodes * 4
+        buffers += _layout(time_to_go_slices, tau_row, lim)
+        total += time_to_go_slices * tau_row
+    if buffers + RESERVED_BUFFERS > lim.max_buffers:
+        raise _error(f"this wake{' and its time to go' if time_to_go_slices else ''} need "
+                     f"{buffers} buffers of at most {_mib(lim.max_buffer)}, and a kernel may "
+                     f"bind only {lim.max_buffers} on {lim.device} "
+                     f"(maxPerStageDescriptorStorageBuffers, {RESERVED_BUFFERS} taken by the "
+                     f"swarm); {fix}, or use a wake with fewer snapshots")
+    if lim.memory is not None and total > 0.9 * lim.memory:
+        raise _error(f"this wake takes {_mib(total)} on the device, more than the "
+                     f"{_mib(lim.memory)} of {lim.device}; {fix}, or store it as float16 "
+                     "(wake.dtype)")
+
+
+def check_experiment(cfg, wake, release_time=None) -> None:
+    """Refuse, in one sentence and before any file is written, an experiment the Vulkan
+    device cannot run (a no-op on the CPU and CUDA). release_time : (N,) the scenarios'."""
+    lim = limits()
+    if lim is None:
+        return
+    if cfg.controller.kind == "gradient":
+        from .kernels.gradient_mpc import NO_AUTODIFF, autodiff_supported
+
+        if not autodiff_supported():
+            raise _error(NO_AUTODIFF.format(arch="vulkan"))
+    from .field import device_dtype
+
+    slices = 0
+    if cfg.controller.kind == "time_optimal" or cfg.controller.terminal == "time_to_go":
+        import numpy as np
+
+        from .hj import LimitSettings
+
+        ds = LimitSettings().save_interval
+        if release_time is not None and len(release_time):  # as Navigator sizes it
+            lo, hi = float(np.min(release_time)), float(np.max(release_time))
+        else:
+            lo, hi = float(wake.t[0]), float(wake.t[-1])
+        slices = int(np.ceil((hi + cfg.swimmer.max_time - lo) / ds - 1e-9)) + 1
+    check_wake(wake, device_dtype(wake, cfg.wake.dtype, "vulkan"), slices)
+    n_saved = cfg.swimmer.max_steps // cfg.swimmer.save_every + 2
+    check_loop("a batch's saved trajectory points (run.batch_size x saved steps)",
+               int(cfg.run.batch_size) * n_saved, "lower run.batch_size")

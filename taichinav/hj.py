@@ -261,9 +261,7 @@ class Limit:
     def time_step(self) -> float:
         """The CFL step, D/U: cfl / sum_i (max|v_i| + eta_i) / h_i over the whole wake."""
         if self._vmax is None:
-            ls = self._solver(False)
-            ls.max_speed()
-            self._vmax = ls.vmax.to_numpy().astype(float)
+            self._vmax = self.field.max_speed()
         rate = sum((self._vmax[d] + self.bounds[d]) / self.spacing[d] for d in range(self.dim))
         return self.settings.cfl / rate
 

@@ -126,7 +126,7 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     pool : a taichinav.cluster.RayPool: the batches run on its workers; this process alone
     writes the file, batch by batch, the same file as without it.
     """
-    from . import runtime
+    from . import device, runtime
 
     out = Path(output or cfg.run.output)
     if out.exists() and not resume:
@@ -143,6 +143,7 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
                            f"{cfg.wake.dim}D")
     sc = scen.build(cfg.scenarios, wake)
     check_time_window(wake, sc, cfg, str(wake_path))
+    device.check_experiment(cfg, wake, sc.release_time)  # before the file is written
     if resume and out.exists():
         res = read_results(out)
         if not same_results_config(res.attrs.get("config"), cfg):

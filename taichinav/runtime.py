@@ -107,6 +107,11 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False,
         print(f"taichinav: Taichi on {name}, {where} ({why})", file=sys.stderr)
     _STATE["arch"] = name
     _STATE["threads"] = threads
+    if name == "vulkan":
+        from .kernels import chunked
+
+        # large arrays (the wake, the time to go) in buffers the device can bind
+        chunked.configure(device.limits().max_buffer)
     return name
 
 

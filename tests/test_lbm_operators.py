@@ -147,7 +147,10 @@ def test_poiseuille_channel_matches_parabola():
     y = np.arange(ny)
     exact = g / (2 * nu) * (y + 0.5) * (ny - 0.5 - y)
     assert np.max(np.abs(u - exact)) < 0.01 * exact.max()
-    assert np.max(np.abs(s.velocity()[..., 1])) < 1e-4 * exact.max()
+    # no cross flow, to the float32 rounding of momentum summed over populations of order 1
+    # (a few ulp of 1 on Vulkan, whose compiler orders the sums differently from the CPU's)
+    floor = 4 * float(np.finfo(np.float32).eps)
+    assert np.max(np.abs(s.velocity()[..., 1])) < max(1e-4 * exact.max(), floor)
 
 
 @pytest.fixture(scope="module")
