@@ -216,7 +216,7 @@ def _set_selected(d: VulkanDevice | None) -> None:
 RESERVED_BUFFERS = 6
 
 
-class DeviceLimitError(BackendError):
+class DeviceLimitError(BackendError, ValueError):
     """A job the device cannot run (a limit, a missing feature): one sentence, exit 2."""
 
 
@@ -308,5 +308,31 @@ def check_experiment(cfg, wake, release_time=None) -> None:
         slices = int(np.ceil((hi + cfg.swimmer.max_time - lo) / ds - 1e-9)) + 1
     check_wake(wake, device_dtype(wake, cfg.wake.dtype, "vulkan"), slices)
     n_saved = cfg.swimmer.max_steps // cfg.swimmer.save_every + 2
+    batch = int(cfg.run.batch_size)
+    if release_time is not None:
+        batch = min(batch, len(release_time))
     check_loop("a batch's saved trajectory points (run.batch_size x saved steps)",
-               int(cfg.run.batch_size) * n_saved, "lower run.batch_size")
+               batch * n_saved, "lower run.batch_size")
+
+
+def check_lbm(cfg) -> None:
+    """Refuse an LBM run (a wakegen.GenerateConfig) whose lattice the device cannot hold:
+    kernels.lbm keeps both population copies, the flags and the velocity in one SNode tree,
+    one buffer (it is not split yet), and loops over the lattice with a constant bound."""
+    import math
+
+    lim = limits()
+    if lim is None:
+        return
+    cells = math.prod(cfg.shape)
+    q, d = (9, 2) if cfg.dim == 2 else (19, 3)
+    tree = cells * (2 * q * 4 + d * 4 + 1)
+    what = (f"the {cfg.dim}D LBM lattice at {cfg.resolution} cells/D "
+            f"({cells / 1e6:.2f} M cells)")
+    fix = "generate the wake with --arch cpu or cuda, or at a lower --resolution"
+    check_loop(what, cells, fix)
+    if tree > lim.max_buffer:
+        raise _error(f"{what} keeps its populations in one {_mib(tree)} buffer, more than the "
+                     f"{_mib(lim.max_buffer)} one buffer may hold on {lim.device} "
+                     f"(maxStorageBufferRange; the LBM is not split into several buffers yet); "
+                     f"{fix}")

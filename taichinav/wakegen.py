@@ -389,6 +389,9 @@ def estimate(cfg: GenerateConfig, seconds: float = 5.0) -> dict:
     from . import runtime
 
     runtime.require_init()
+    from . import device
+
+    device.check_lbm(cfg)
     solver, _ = _solver(cfg)
     solver.initialize(_initial_velocity(cfg))
     solver.advance(2)  # compile: one kernel per direction between the two buffers
@@ -678,6 +681,9 @@ def generate(cfg: GenerateConfig, out: str | os.PathLike, resume: bool = False,
     wall time in seconds and the output path.
     """
     cfg.validate()
+    from . import device
+
+    device.check_lbm(cfg)  # before the lock file and the checkpoint folder
     out = Path(out)
     t0 = time.monotonic()
     lock = _lock_output(out)

@@ -8,6 +8,8 @@ import pytest
 from taichinav.field import to_device
 from taichinav.wakefile import Wake
 
+pytestmark = pytest.mark.vulkan  # also in the Vulkan subset (tests/test_vulkan.py)
+
 SPAN_TENT = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 3.0, 2.0, 1.0])  # at z = 0, 0.25, ..., 1.75
 
 

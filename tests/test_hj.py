@@ -74,6 +74,7 @@ def test_closed_form_still_water_matches_box_time():
         assert exact == pytest.approx(scanned, abs=1e-6)
 
 
+@pytest.mark.vulkan
 @pytest.mark.parametrize("current", [(0.0, 0.0), (0.3, 0.1)])
 def test_forward_and_backward_match_the_closed_form(current):
     h, t_max = 0.1, 4.0
@@ -154,6 +155,7 @@ def test_forward_and_backward_agree_in_an_unsteady_wake(karman_limit):
     assert not np.any(differ & ~near_limit), (fwd, bwd)
 
 
+@pytest.mark.vulkan
 def test_the_body_blocks_paths_through_it():
     """Still water, a wall of solid nodes between start and target: the limit goes around."""
     wake = analytic.uniform(velocity=(0.0, 0.0), extent=((-3, 3), (-3, 3)), spacing=0.1)

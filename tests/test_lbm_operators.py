@@ -61,6 +61,7 @@ def test_lattice_constants(name):
     assert all(lat.c[lat.opp[i]] == tuple(-x for x in lat.c[i]) for i in range(lat.q))
 
 
+@pytest.mark.vulkan
 @pytest.mark.parametrize("lat", [D2Q9, D3Q19], ids=lambda lt: lt.name)
 def test_equilibrium_moments(lat):
     rng = np.random.default_rng(1)
@@ -89,6 +90,7 @@ def _run(solver, steps, batch):
     return np.concatenate(forces)
 
 
+@pytest.mark.vulkan
 @pytest.mark.parametrize("collision", ["rr", "bgk"])
 def test_mass_and_momentum_conserved_in_periodic_box(collision):
     shape = (48, 40)
@@ -135,6 +137,7 @@ def test_mass_conserved_d3q19_periodic_box():
     assert abs(f1.sum() - m0) / m0 < 1e-5
 
 
+@pytest.mark.vulkan
 def test_poiseuille_channel_matches_parabola():
     ny, g, tau = 21, 2e-6, 0.8
     s = LBMSolver(SolverConfig(shape=(4, ny), x_boundary="periodic", y_boundary="noslip",
@@ -171,6 +174,7 @@ def test_force_is_zero_on_a_body_at_rest_in_fluid_at_rest(cylinder_box):
     assert np.max(np.abs(s.velocity())) < 1e-6
 
 
+@pytest.mark.vulkan
 def test_drag_points_downstream_and_lift_is_symmetric(cylinder_box):
     s, n = cylinder_box
     u0 = 0.05

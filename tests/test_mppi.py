@@ -22,6 +22,7 @@ def still_nav():
     return Navigator(paper_config(swimmer={"max_time": 12.0}), wake, batch_size=16)
 
 
+@pytest.mark.vulkan
 def test_reaches_in_bang_bang_time_without_flow(still_nav):
     # target 5 D away along x: at the bound 0.9 the first arrival at |e| <= 1/3 is at
     # (5 - 1/3) / 0.9 = 5.185 D/U; allow two steps, never faster (the bound is hard)
@@ -46,6 +47,7 @@ def test_reach_time_against_a_uniform_headwind():
     assert np.all(out["nav_time"] <= ideal + 2 * DT + 1e-6), out["nav_time"]
 
 
+@pytest.mark.vulkan
 @settings(max_examples=15, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(bx=st.floats(0.05, 1.5), by=st.floats(0.05, 1.5),

@@ -67,3 +67,60 @@ def test_auto_with_lavapipe_installed_runs_on_the_cpu():
     assert r.stdout.split("arch ", 1)[1].split() == ["cpu", "None"]
     line = [x for x in r.stderr.splitlines() if x.startswith("taichinav:")]
     assert len(line) == 1 and "software Vulkan device" in line[0] and "never chosen" in line[0]
+
+
+@pytest.fixture
+def tiny_device(monkeypatch):
+    """Pretend Taichi runs on a Vulkan device with the given limits."""
+    def use(**kw):
+        lim = dict(device="the Vulkan device 'tiny'", max_buffer=1 << 27, max_buffers=32,
+                   max_loop=65535 * 128, memory=None)
+        lim.update(kw)
+        monkeypatch.setattr(device, "limits", lambda: device.Limits(**lim))
+    return use
+
+
+def _tiny_run(tmp_path):
+    from taichinav import analytic, config
+    from taichinav.wakefile import write_wake
+
+    write_wake(tmp_path / "k.h5", analytic.karman(spacing=0.1))
+    return config.loads(f"""
+name = "t"
+[wake]
+source = "file"
+path = "{tmp_path / 'k.h5'}"
+[swimmer]
+max_time = 2.0
+[scenarios]
+count = 2
+phases = 1
+""")
+
+
+@pytest.mark.parametrize("limit, words", [
+    (dict(max_buffer=50_000), "one snapshot of this wake takes"),
+    (dict(max_buffer=200_000, max_buffers=8), "maxPerStageDescriptorStorageBuffers"),
+    (dict(memory=4_000_000), "more than the 4 MiB of"),
+    (dict(max_loop=5_000), "the wake's grid nodes"),
+])
+def test_a_job_past_the_device_limits_is_one_sentence_before_any_file(tmp_path, tiny_device,
+                                                                       limit, words):
+    from taichinav.navigate import run_experiment
+
+    cfg = _tiny_run(tmp_path)
+    tiny_device(**limit)
+    with pytest.raises(device.DeviceLimitError, match=words) as e:
+        run_experiment(cfg, tmp_path / "r.h5", progress=False)
+    assert "\n" not in str(e.value) and "--arch cpu" in str(e.value)
+    assert not (tmp_path / "r.h5").exists()
+
+
+def test_an_lbm_lattice_past_the_buffer_limit_is_refused_before_any_file(tmp_path, tiny_device):
+    from taichinav import wakegen
+
+    tiny_device(max_buffer=1 << 27)
+    cfg = wakegen.default_config(3)
+    with pytest.raises(device.DeviceLimitError, match="LBM is not split"):
+        wakegen.generate(cfg, tmp_path / "w.h5")
+    assert list(tmp_path.iterdir()) == []

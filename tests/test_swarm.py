@@ -1,6 +1,7 @@
 """The plant and statuses: RK4 drifters, leaving the field, hitting the body."""
 
 import numpy as np
+import pytest
 from taichinav.kernels import swarm as ksw
 
 from taichinav import analytic
@@ -8,6 +9,8 @@ from taichinav.navigate import Navigator
 from taichinav.wakefile import Wake
 
 from .helpers import paper_config, scenarios
+
+pytestmark = pytest.mark.vulkan  # also in the Vulkan subset (tests/test_vulkan.py)
 
 
 def test_rk4_drifters_return_after_one_turn():

@@ -7,6 +7,8 @@ from taichinav import analytic
 from taichinav.vortical import Vortical, isosurface, q_surfaces
 from taichinav.wakefile import Wake
 
+pytestmark = pytest.mark.vulkan  # also in the Vulkan subset (tests/test_vulkan.py)
+
 
 def _taylor_green_2d(n=65):
     """u = (sin x cos y, -cos x sin y) on [0, pi]^2."""
