@@ -187,6 +187,32 @@ class GridField:
         return v
 
     @ti.func
+    def _blend_split(self, i0, i1, w, base, frac):
+        """sample()'s blend when the snapshots are split into chunks: one runtime loop over
+        the 2 x 2^dim corners in time and space, so each call site holds one load per chunk
+        (a shader compiler's time grows fast with the chunks' branches)."""
+        v = ti.Vector([0.0] * self.dim, ti.f32)
+        n_space = 1 << self.dim
+        n_time = 2 if ti.static(self.nt > 1) else 1
+        for c in range(n_time * n_space):
+            it = i0
+            weight = 1.0 - w
+            if c >= n_space:
+                it = i1
+                weight = w
+            s = c % n_space
+            idx = base
+            for d in ti.static(range(self.dim)):
+                bit = (s >> d) & 1
+                idx[d] = base[d] + bit
+                weight *= ti.select(bit == 1, frac[d], 1.0 - frac[d])
+            if ti.static(self.span_periodic):
+                if idx[2] >= self.grid_shape[2]:
+                    idx[2] = 0
+            v += weight * self.store.get(it, idx)
+        return v
+
+    @ti.func
     def node(self, it: ti.i32, I):
         """The velocity of snapshot it at grid node I (an index vector), f32."""
         return self.store.get(it, I)
@@ -204,9 +230,13 @@ class GridField:
         """
         base, frac, fs = self.cell(p)
         i0, i1, w, ft = self.time_weights(t)
-        v = self.spatial(i0, base, frac)
-        if ti.static(self.nt > 1):
-            v = v * (1.0 - w) + self.spatial(i1, base, frac) * w
+        v = ti.Vector([0.0] * self.dim, ti.f32)
+        if ti.static(self.store.n_chunks == 1):
+            v = self.spatial(i0, base, frac)
+            if ti.static(self.nt > 1):
+                v = v * (1.0 - w) + self.spatial(i1, base, frac) * w
+        else:
+            v = self._blend_split(i0, i1, w, base, frac)
         flag = fs
         if flag == OUT_NONE:
             flag = ft

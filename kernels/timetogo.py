@@ -67,11 +67,18 @@ class TimeToGo:
         v = 0.0
         if ti.static(self.tau.n_chunks == 1):
             v = self._corners(self.tau.chunks[0], k, base, frac)
-        else:
-            c = k // self.tau.per
-            for q in ti.static(range(self.tau.n_chunks)):
-                if c == q:
-                    v = self._corners(self.tau.chunks[q], k - c * self.tau.per, base, frac)
+        else:  # split: a runtime loop over the corners, one load per chunk (kernels.field)
+            for c in range(1 << self.dim):
+                w = 1.0
+                idx = ti.Vector([0] * self.dim, ti.i32)
+                for d in ti.static(range(self.dim)):
+                    bit = (c >> d) & 1
+                    i = base[d] + bit
+                    if ti.static(d == 2 and self.periodic):
+                        i = i % self.shape[2]
+                    idx[d] = i
+                    w *= ti.select(bit == 1, frac[d], 1.0 - frac[d])
+                v += w * self.tau.get(k, idx)
         return v
 
     @ti.func

@@ -212,8 +212,9 @@ def _set_selected(d: VulkanDevice | None) -> None:
 
 # ---- will a job fit? ------------------------------------------------------------------------
 # Buffers a swarm kernel binds besides the wake's and the time to go's: the SNode trees of the
-# swarm's state and of the solid mask, Taichi's global temporaries, arguments and results
-RESERVED_BUFFERS = 6
+# swarm's state and of the solid mask, Taichi's global temporaries and arguments (measured on
+# lavapipe, 32 per kernel: MPPI runs with the wake in 30 buffers, crashes with 33)
+RESERVED_BUFFERS = 4
 
 
 class DeviceLimitError(BackendError, ValueError):

@@ -55,7 +55,8 @@ def test_a_wake_split_into_buffers_samples_as_one(small_buffers):
     times = rng.uniform(0, 20, 2000).astype(np.float32)  # across every chunk and the wrap
     a, fa = _probe(whole, pts, times)
     b, fb = _probe(split, pts, times)
-    np.testing.assert_array_equal(a, b)
+    # the same weights and values, summed in another order
+    np.testing.assert_allclose(a, b, rtol=0, atol=4e-7 * np.abs(wake.velocity).max())
     np.testing.assert_array_equal(fa, fb)
     np.testing.assert_array_equal(split.store.to_numpy(), wake.velocity)
     np.testing.assert_array_equal(split.max_speed(),
