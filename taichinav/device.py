@@ -1,7 +1,7 @@
 """What the Vulkan loader says about this machine's devices, and whether a job fits them.
 
 Taichi's Vulkan backend runs on any Vulkan driver, software ones included (Mesa's lavapipe,
-SwiftShader): those are CPU devices, tens of times slower than Taichi's own CPU backend on the
+SwiftShader): those are CPU devices, 5 to 11 times slower than Taichi's own CPU backend on the
 same cores, so ``--arch auto`` must never pick them. :func:`vulkan_devices` asks the loader
 itself (``libvulkan.so.1`` through ctypes: vkCreateInstance, vkEnumeratePhysicalDevices,
 vkGetPhysicalDeviceProperties, vkGetPhysicalDeviceMemoryProperties) for each device's type,
@@ -282,17 +282,26 @@ def check_wake(wake, dtype: str, time_to_go_slices: int = 0) -> None:
                      "(wake.dtype)")
 
 
+def check_controllers(cfg) -> None:
+    """Refuse a config (or a study comparing controllers) that runs gradient MPC on a backend
+    without Taichi's autodiff stack (Vulkan)."""
+    kinds = {cfg.controller.kind}
+    if cfg.study.kind == "controllers":
+        kinds |= set(cfg.study.controllers)
+    if "gradient" in kinds and limits() is not None:
+        from .kernels.gradient_mpc import NO_AUTODIFF, autodiff_supported
+
+        if not autodiff_supported():
+            raise _error(NO_AUTODIFF.format(arch="vulkan"))
+
+
 def check_experiment(cfg, wake, release_time=None) -> None:
     """Refuse, in one sentence and before any file is written, an experiment the Vulkan
     device cannot run (a no-op on the CPU and CUDA). release_time : (N,) the scenarios'."""
     lim = limits()
     if lim is None:
         return
-    if cfg.controller.kind == "gradient":
-        from .kernels.gradient_mpc import NO_AUTODIFF, autodiff_supported
-
-        if not autodiff_supported():
-            raise _error(NO_AUTODIFF.format(arch="vulkan"))
+    check_controllers(cfg)
     from .field import device_dtype
 
     slices = 0

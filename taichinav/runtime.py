@@ -57,7 +57,7 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False,
 
     why = f"--arch {arch}"
     # the device Taichi's Vulkan backend is to use, never a software one for auto (lavapipe,
-    # SwiftShader run on the same cores as the CPU backend, tens of times slower); Taichi reads
+    # SwiftShader run on the same cores as the CPU backend, 5 to 11 times slower); Taichi reads
     # TI_VISIBLE_DEVICE when its Vulkan loader starts, so it is set before any probe
     vk = device.pick_vulkan(allow_software=arch == "vulkan") if arch != "cpu" else None
     if vk is not None and not os.environ.get("TI_VISIBLE_DEVICE", "").strip():

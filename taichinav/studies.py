@@ -58,6 +58,9 @@ class Study:
             raise RunError(f"wake.path = {w.path!r} names one wake file but the study runs "
                            f"{' and '.join(f'{d}D' for d in self.dims)}: put {{dim}} in the "
                            "path (one file per dimension) or pass --dims")
+        from . import device
+
+        device.check_controllers(self.cfg)  # gradient MPC on Vulkan: before any run
 
     # ---- helpers ----------------------------------------------------------------------
     def config(self, dim: int, **changes) -> ExperimentConfig:
