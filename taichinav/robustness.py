@@ -160,7 +160,9 @@ def robustness_study(study) -> None:
                                    "ci": None if ci is None else [scale * c for c in ci]}
         rows.append(row)
     out = {"seeds": seeds, "fine_wakes": {f"{d}D": str(p) for d, p in fine.items()},
-           "rows": rows}
+           "rows": rows,
+           # the full 2D-against-3D comparison behind each column (intervals, paired tests)
+           "compare": {k: v for k, v in checks.items() if k != "seeds"}}
     study.summary["robustness"] = out
     study.out.mkdir(parents=True, exist_ok=True)
     (study.out / "robustness.md").write_text(markdown(out) + "\n")

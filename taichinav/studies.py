@@ -83,8 +83,10 @@ class Study:
             **({"pruned": int(res.attrs["pruned"])} if res.attrs.get("pruned") else {})}
         run = self.summary["runs"][variant]
         run["swimmer_steps_per_s"] = run["swimmer_steps"] / max(run["wall_seconds"], 1e-9)
-        self.summary.setdefault("wakes", {})[f"{cfg.wake.dim}D"] = {
-            "path": res.attrs.get("wake_path"), "sha256": res.attrs.get("wake_sha256")}
+        # the study's own wake of each dimension (the first run's: a robustness study's finer
+        # wakes are named in its own summary)
+        self.summary.setdefault("wakes", {}).setdefault(f"{cfg.wake.dim}D", {
+            "path": res.attrs.get("wake_path"), "sha256": res.attrs.get("wake_sha256")})
         return res
 
     def wake_path(self, dim: int) -> Path:
