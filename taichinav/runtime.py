@@ -60,8 +60,11 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False,
     # SwiftShader run on the same cores as the CPU backend, 5 to 11 times slower); Taichi reads
     # TI_VISIBLE_DEVICE when its Vulkan loader starts, so it is set before any probe
     vk = device.pick_vulkan(allow_software=arch == "vulkan") if arch != "cpu" else None
-    if vk is not None and not os.environ.get("TI_VISIBLE_DEVICE", "").strip():
-        os.environ["TI_VISIBLE_DEVICE"] = str(vk.index)
+
+    def use_vulkan_device():
+        if vk is not None and not os.environ.get("TI_VISIBLE_DEVICE", "").strip():
+            os.environ["TI_VISIBLE_DEVICE"] = str(vk.index)
+
     if arch == "auto":
         from taichi.lang.misc import is_arch_supported
 
@@ -69,18 +72,23 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False,
         try:
             if is_arch_supported(ti.cuda):
                 wanted, why, vk = ti.cuda, "auto: CUDA found", None
-            elif vk is not None and is_arch_supported(ti.vulkan):
-                wanted, why = ti.vulkan, "auto: no CUDA, a Vulkan GPU"
             else:
-                wanted, vk = ti.cpu, None
-                soft = [d for d in device.vulkan_devices() if d.software]
-                why = "auto: no CUDA, no Vulkan GPU" + (
-                    f"; the software Vulkan device '{soft[0].name}' is never chosen "
-                    "(slower than the CPU backend; --arch vulkan forces it)" if soft else "")
+                if vk is not None:
+                    use_vulkan_device()
+                if vk is not None and is_arch_supported(ti.vulkan):
+                    wanted, why = ti.vulkan, "auto: no CUDA, a Vulkan GPU"
+                else:
+                    wanted, vk = ti.cpu, None
+                    soft = [d for d in device.vulkan_devices() if d.software]
+                    why = "auto: no CUDA, no Vulkan GPU" + (
+                        f"; the software Vulkan device '{soft[0].name}' is never chosen "
+                        "(slower than the CPU backend; --arch vulkan forces it)" if soft else "")
         finally:
             ti.set_logging_level(ti.WARN)
     else:
         wanted = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan}[arch]
+        if arch == "vulkan":
+            use_vulkan_device()
     try:
         ti.init(arch=wanted, **kwargs)
     except Exception as e:  # noqa: BLE001 - a broken driver raises various errors
