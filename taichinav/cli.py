@@ -72,8 +72,14 @@ def _print_study(summary: dict) -> None:
         if k in ("runs", "figures", "name", "study", "compare_2d_3d", "seeds", "robustness"):
             continue
         print(f"  {k}: {json.dumps(v, default=float)}")
-    if "compare_2d_3d" in summary:
-        for line in format_compare(summary["compare_2d_3d"]):
+    cmp_ = summary.get("compare_2d_3d")
+    if cmp_ and "matched" not in cmp_:  # one comparison per controller
+        for k, c in cmp_.items():
+            print(f"  with {k}:")
+            for line in format_compare(c):
+                print(f"    {line}")
+    elif cmp_:
+        for line in format_compare(cmp_):
             print(f"  {line}")
     if "seeds" in summary:
         for line in _format_seeds(summary["seeds"]):

@@ -32,6 +32,11 @@ CONCLUSIONS = (
     ("case_sign", "case study: 2D faster", +1, "case_delta", 0.0, 1, "D/U"),
 )
 CHECKS = ("interval", "seeds", "finer 3D wake", "finer 2D wake")
+# conclusions of the README that this study does not rerun yet (their own studies would have
+# to run at every seed and on the finer wakes): listed so that the table says so
+NOT_COVERED = ("horizon threshold: success once T_H >= 0.1 T_p",
+               "eta_1 sets success, eta_2 moves it by a few points",
+               "reachability: 3D expands the set to a target, shrinks it from a start")
 
 
 def verdict(sign: int, value, ci=None) -> str:
@@ -155,7 +160,10 @@ def robustness_study(study) -> None:
             v, ci = _metric(checks[check], mkey, offset)
             if key == "case_sign":
                 ci = None  # one scenario: no interval
-            row["cells"][check] = {"verdict": verdict(sign, v, ci),
+            v_ = verdict(sign, v, ci)
+            if key == "case_sign" and check == "interval":
+                v_ = "one scenario"  # no interval to exclude anything
+            row["cells"][check] = {"verdict": v_,
                                    "value": None if v is None else scale * v,
                                    "ci": None if ci is None else [scale * c for c in ci]}
         rows.append(row)
@@ -197,4 +205,6 @@ def markdown(out: dict) -> str:
     for r in out["rows"]:
         lines.append(f"| {r['claim']} ({r['unit']}) | "
                      + " | ".join(_cell(r["cells"][c]) for c in CHECKS) + " |")
+    for claim in NOT_COVERED:
+        lines.append(f"| {claim} | " + " | ".join("not in this study" for _ in CHECKS) + " |")
     return "\n".join(lines)

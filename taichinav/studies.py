@@ -250,27 +250,37 @@ class Study:
                                                  title=f"{d}D wake crossing"))
 
     def controllers(self):
-        """MPPI against gradient MPC on the same scenarios (2D by default)."""
-        d = self.dims[0]
-        res = {k: self.run(f"controller_{k}_{d}d", self.config(d, controller={"kind": k}))
-               for k in self.cfg.study.controllers}
-        ka, kb = self.cfg.study.controllers[:2]
-        a, b = res[ka], res[kb]
-        both = (a.status == 1) & (b.status == 1)
-        # the second controller is the reference: median_nav_time_ratio = N_T(a) / N_T(b)
-        # over the scenarios both reach (the issue's "within 5%" figure)
-        self.summary["controllers"] = {
-            "reached": {k: int((r.status == 1).sum()) for k, r in res.items()},
-            "median_nt": {k: float(np.median(r.nav_time[r.status == 1])) for k, r in
-                          res.items() if (r.status == 1).any()},
-            "median_nt_both": {k: float(np.median(r.nav_time[both])) for k, r in res.items()}
-            if both.any() else {},
-            "median_energy_both": {k: float(np.median(r.energy[both])) for k, r in res.items()}
-            if both.any() else {},
-            "reference": kb, "compared": ka,
-            "comparison": analysis.compare_to_reference(b, a)}
-        self.figures.append(plots.controller_comparison(
-            a, b, self.out / "controllers.png", names=tuple(self.cfg.study.controllers[:2])))
+        """MPPI against gradient MPC on the same scenarios, in each wake of study.dims (2D by
+        default); with both wakes, the 2D-against-3D comparison with each controller."""
+        per_dim = {}
+        for d in self.dims:
+            res = {k: self.run(f"controller_{k}_{d}d", self.config(d, controller={"kind": k}))
+                   for k in self.cfg.study.controllers}
+            per_dim[d] = res
+            ka, kb = self.cfg.study.controllers[:2]
+            a, b = res[ka], res[kb]
+            both = (a.status == 1) & (b.status == 1)
+            # the second controller is the reference: median_nav_time_ratio = N_T(a) / N_T(b)
+            # over the scenarios both reach (the issue's "within 5%" figure)
+            summary = {
+                "reached": {k: int((r.status == 1).sum()) for k, r in res.items()},
+                "median_nt": {k: float(np.median(r.nav_time[r.status == 1])) for k, r in
+                              res.items() if (r.status == 1).any()},
+                "median_nt_both": {k: float(np.median(r.nav_time[both]))
+                                   for k, r in res.items()} if both.any() else {},
+                "median_energy_both": {k: float(np.median(r.energy[both]))
+                                       for k, r in res.items()} if both.any() else {},
+                "reference": kb, "compared": ka,
+                "comparison": analysis.compare_to_reference(b, a)}
+            key = "controllers" if len(self.dims) == 1 else f"controllers_{d}d"
+            self.summary[key] = summary
+            name = "controllers.png" if len(self.dims) == 1 else f"controllers_{d}d.png"
+            self.figures.append(plots.controller_comparison(
+                a, b, self.out / name, names=tuple(self.cfg.study.controllers[:2])))
+        if set(self.dims) == {2, 3}:
+            self.summary["compare_2d_3d"] = {
+                k: analysis.compare_2d_3d(per_dim[2][k], per_dim[3][k], period=self.period(3))
+                for k in self.cfg.study.controllers}
 
     def forecast(self):
         """What the planner's knowledge of the flow is worth: the wake crossing with the exact

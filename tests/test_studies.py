@@ -369,7 +369,11 @@ def test_robustness_table(tmp_path, small_wakes):
         None if cf["faster_2d_fraction"] is None else 100 * (cf["faster_2d_fraction"] - 0.5))
     assert all(r["cells"]["finer 2D wake"]["verdict"] == "not run" for r in rob["rows"])
     assert len(rows["median_nt_3d"]["cells"]["seeds"]["values"]) == 2
-    assert (out / "robustness.md").read_text().count("\n") == 2 + len(rob["rows"])
+    from taichinav.robustness import NOT_COVERED
+
+    assert (out / "robustness.md").read_text().count("\n") == 2 + len(rob["rows"]) + len(
+        NOT_COVERED)
+    assert rows["case_sign"]["cells"]["interval"]["verdict"] == "one scenario"
 
 
 def test_verdicts():
