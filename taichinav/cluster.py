@@ -29,8 +29,6 @@ IN_FLIGHT = 2  # batches queued per worker
 
 
 def _ray():
-    # Ray's C++ core logs each failed connection attempt to stderr: keep the one sentence
-    os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
     try:
         import ray
     except ImportError:
