@@ -217,6 +217,12 @@ class RayPool:
         job = {"config": cfg, "wake_path": str(Path(wake_path).resolve()), "wake_sha": wake_sha,
                "wake_ref": self._wake_ref(wake, wake_sha) if self.ship_wake else None,
                "batch_size": int(batch_size), "window": window}
+        if progress and self.progress:  # where the workers get the wake, and how much it is
+            size = f"{wake.velocity.nbytes / 2**20:,.0f} MiB"
+            print(f"ray: the wake ({size}) goes to the workers "
+                  + ("through Ray's object store" if self.ship_wake else
+                     f"from {job['wake_path']} (each worker reads it; --ship-wake if the "
+                     "nodes do not share it)"), file=sys.stderr)
         pending = deque(batches)
         inflight: dict = {}  # ref -> (worker, batch)
         last_target: dict = {}  # worker pid -> target of its last batch (its time to go)
