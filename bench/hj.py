@@ -13,24 +13,15 @@ Prints one JSON object per case and writes them all to bench/results/hj.json.
 
 import argparse
 import json
-import platform
 from pathlib import Path
 
 import numpy as np
 
+from taichinav.provenance import cpu_model
+
 CASE_START = (4.34, -2.65, 1.0)
 CASE_TARGET = (3.36, 0.29, 1.0)
 PAIRS = ((3.36, 0.29), (8.0, 2.0), (1.0, -1.0), (10.0, -3.0), (6.0, 0.5))
-
-
-def _cpu() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _wake(dim: int, allow_generate: bool):
@@ -66,7 +57,7 @@ def forward_case(dim, wake, label, max_time, threads, arch):
            "node_updates_per_s": nodes * am.steps / am.wall_seconds,
            "reached_node_fraction": float(reached.mean()),
            "median_arrival": float(np.median(am.arrival[reached])) if reached.any() else None,
-           "margin": lim.margin, "arch": arch, "threads": threads, "cpu": _cpu()}
+           "margin": lim.margin, "arch": arch, "threads": threads, "cpu": cpu_model()}
     return out, lim, am, t0
 
 
@@ -93,7 +84,7 @@ def backward_case(lim, wake, t0, max_time, threads, arch, am):
             "pairs": [list(p) for p in PAIRS], "t_star_forward": fwd.tolist(),
             "t_star_backward": bwd.tolist(),
             "max_abs_difference": float(np.abs(fwd[both] - bwd[both]).max()) if both.any()
-            else None, "arch": arch, "threads": threads, "cpu": _cpu()}
+            else None, "arch": arch, "threads": threads, "cpu": cpu_model()}
 
 
 def main(argv=None):

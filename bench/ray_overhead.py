@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -30,15 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-
-def _cpu_name() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
+from taichinav.provenance import cpu_model  # noqa: E402
 
 
 def _cfg(swimmers: int, batch: int):
@@ -95,7 +86,7 @@ def main(argv=None) -> int:
     cfg = _cfg(args.swimmers, args.batch)
     wake_path = resolve_wake(cfg)
     wake, _ = load_wake_cached(wake_path)
-    out: dict = {"machine": f"{_cpu_name()}, {os.cpu_count()} cores", "swimmers": args.swimmers,
+    out: dict = {"machine": f"{cpu_model()}, {os.cpu_count()} cores", "swimmers": args.swimmers,
                  "batch": args.batch, "config": "experiments/default.toml"}
     with tempfile.TemporaryDirectory() as tmp:
         wall_1, res_1 = _timed_run(cfg, tmp)
@@ -127,7 +118,7 @@ def main(argv=None) -> int:
 
             @ray.remote(num_cpus=0)
             def _nbytes(w):
-                return sum(a.nbytes for a in (w.velocity,) if a is not None)
+                return w.velocity.nbytes
 
             t0 = time.perf_counter()
             ref = ray.put(wake)

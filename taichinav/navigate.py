@@ -22,6 +22,7 @@ from .navigator import (  # noqa: F401 - Navigator and the caches are used throu
     _n_saved,
     compute_batch,
     load_wake_cached,
+    needs_time_to_go,
     plan_batches,
 )
 from .paths import data_dir
@@ -172,15 +173,14 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
         write_results(out, res)
         return out
     window = (float(np.min(sc.release_time)), float(np.max(sc.release_time)))
-    needs_time_to_go = (cfg.controller.kind == "time_optimal"
-                        or cfg.controller.terminal == "time_to_go")
+    by_target = needs_time_to_go(cfg)  # batches of one target share its time to go
     if pool is None:
         batch_size = min(int(cfg.run.batch_size), len(todo))
-        batches = plan_batches(res, todo, batch_size, needs_time_to_go)
+        batches = plan_batches(res, todo, batch_size, by_target)
         finished = _local_batches(cfg, wake, batch_size, window, batches, progress, logger)
     else:
         batch_size = pool.batch_size(int(cfg.run.batch_size), len(todo))
-        batches = plan_batches(res, todo, batch_size, needs_time_to_go)
+        batches = plan_batches(res, todo, batch_size, by_target)
         finished = pool.run(cfg, wake_path, wake, wake_sha, batch_size, window, batches,
                             progress=progress)
     t_start = time.perf_counter()

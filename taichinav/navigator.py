@@ -82,7 +82,7 @@ class Navigator:
         self.field = _device_field(wake, cfg.wake.dtype)
         # the time-optimal controller and MPPI's terminal cost descend the time to go to
         # each batch's target (one backward HJ solve per target, load_time_to_go)
-        self.needs_time_to_go = c.kind == "time_optimal" or c.terminal == "time_to_go"
+        self.needs_time_to_go = needs_time_to_go(cfg)
         self.time_to_go = None
         self._loaded = None  # the key of the time to go on the device
         self.window = window
@@ -240,6 +240,12 @@ def active_steps(outcome: dict, cfg: ExperimentConfig) -> int:
     return int(np.round(np.nansum(outcome["end_time"]) / cfg.swimmer.dt))
 
 
+
+
+def needs_time_to_go(cfg: ExperimentConfig) -> bool:
+    """Whether a config's controller descends the time to go (one backward solve per target):
+    the time-optimal feedback, or MPC with it as its terminal cost."""
+    return cfg.controller.kind == "time_optimal" or cfg.controller.terminal == "time_to_go"
 
 
 @dataclass
