@@ -42,7 +42,7 @@ def _cmd_run(args) -> int:
     if args.rerun is not None:
         from .rerun_log import LiveLogger
 
-        logger = LiveLogger(cfg, target=args.rerun)
+        logger = LiveLogger(cfg, target=args.rerun, results=out)
     try:
         pool = pool_from_args(args)
         try:

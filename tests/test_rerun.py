@@ -546,9 +546,17 @@ def _views(container):
 
 # ---- reachability maps ---------------------------------------------------------------------
 
+#: T* of the 12 rows of reach2d's limit file: every third row unreachable (inf), the rest 1 D/U
+REACH_T_STAR = np.where(np.arange(12) % 3 == 2, np.inf, 1.0)
+
+
 @pytest.fixture(scope="module")
 def reach2d(run2d, tmp_path_factory):
-    """A 4 x 3 reach_grid run to one target (the name a reach study gives it)."""
+    """A 4 x 3 reach_grid run to one target (the name a reach study gives it), logged live
+    with a limit file beside it as ``taichinav reach`` leaves it before the MPC run (T*, the
+    rows' phases and max_time; no classes yet)."""
+    import h5py
+
     d = tmp_path_factory.mktemp("reach")
     cfg = config.from_dict({
         "name": "reach_test",
@@ -560,6 +568,10 @@ def reach2d(run2d, tmp_path_factory):
                       "phases": 1},
         "run": {"output": str(d / "reach_2d.h5")},
     })
+    with h5py.File(d / "limit_2d.h5", "w") as f:
+        f.attrs["max_time"] = 2.0
+        f["t_star"] = REACH_T_STAR
+        f["group"] = np.zeros(12, np.int64)
     live = d / "live.rrd"
     logger = LiveLogger(cfg, target=str(live))
     out = run_experiment(cfg, d / "reach_2d.h5", progress=False, arch="cpu", logger=logger)
@@ -567,12 +579,13 @@ def reach2d(run2d, tmp_path_factory):
     return {"dir": d, "results": out, "live": live}
 
 
-def test_reach_map_view_without_and_with_the_limit(reach2d):
+def test_reach_map_view_without_and_with_the_limit(reach2d, tmp_path):
     import h5py
 
     res = read_results(reach2d["results"])
-    rrd = reach2d["dir"] / "map.rrd"
-    info = record_results(reach2d["results"], rrd)
+    results = shutil.copy(reach2d["results"], tmp_path / "reach_2d.h5")  # no limit beside
+    rrd = tmp_path / "map.rrd"
+    info = record_results(results, rrd)
     assert info["classes"] is False and rerun_verify(rrd).returncode == 0
     chunks = read_chunks(rrd)
     base = "map/phase_0/xy"
@@ -583,10 +596,10 @@ def test_reach_map_view_without_and_with_the_limit(reach2d):
     assert rr_blueprint_origins(rrd) >= {"map/phase_0"}
     # a limit file beside it: its classes become a segmentation image with their names
     cls = np.array([1, 2, 3] * 4, np.uint8)
-    with h5py.File(reach2d["dir"] / "limit_2d.h5", "w") as f:
+    with h5py.File(tmp_path / "limit_2d.h5", "w") as f:  # stored classes (no max_time)
         f["t_star"] = np.where(cls == 3, np.inf, 1.0)
         f["class"] = cls
-    info = record_results(reach2d["results"], rrd)
+    info = record_results(results, rrd)
     assert info["classes"] is True
     chunks = read_chunks(rrd)
     ctx = _static_component(chunks, f"{base}/classes", "AnnotationContext:context")[0]
@@ -601,10 +614,20 @@ def test_reach_map_view_without_and_with_the_limit(reach2d):
     assert _static_component(chunks, f"{base}/trajectories", "LineStrips2D:show_labels") == [False]
 
 
-def test_live_recording_of_a_reach_run_has_the_map(reach2d):
+def test_live_recording_of_a_reach_run_has_the_map_and_the_limit_classes(reach2d):
     chunks = read_chunks(reach2d["live"])
     assert "map/phase_0/xy/nav_time/image" in chunks
     assert "world/swimmers/phase_0" in chunks
+    # the limit file beside the results: the classes of the run's statuses against its T*
+    res = read_results(reach2d["results"])
+    expect = np.where(res.status == 1, 1, np.where(REACH_T_STAR <= 2.0, 2, 3))
+    rows = np.argsort(res.pair)
+    seg = _static_component(chunks, "map/phase_0/xy/classes/image", "SegmentationImage:buffer")
+    np.testing.assert_array_equal(np.asarray(seg, np.uint8).reshape(3, 4),
+                                  expect[rows].reshape(4, 3).T)
+    assert {2, 3} <= set(expect)
+    labels = _static_component(chunks, "map/phase_0/xy/trajectories", "LineStrips2D:labels")
+    assert any("T* = 1.00" in lab for lab in labels)
 
 
 def rr_blueprint_origins(rrd) -> set:

@@ -33,7 +33,8 @@ class LiveLogger:
     Batches past ``options.max_swimmers`` drawn swimmers are not drawn; of the drawn ones,
     every scenario row that :func:`.geometry.strided` picks out of ``options.max_trails``
     leaves a trail. A reachability config (scenarios of kind ``reach_grid``) gets its map
-    view (:mod:`.reach`) after the last batch.
+    view (:mod:`.reach`) after the last batch, with the time-optimal limit's classes when its
+    file lies beside the results (``taichinav reach`` writes it before the MPC run).
 
     Parameters
     ----------
@@ -42,11 +43,14 @@ class LiveLogger:
     options : RecordingOptions (default LIVE_OPTIONS: coarser Q meshes than ``view``, so the
         wake costs a few percent of a run; ``taichinav view`` remakes a finer recording)
     every : int, plant steps between logged swimmer positions
+    results : the results file the run writes (default cfg.run.output): a reachability map
+        gets the time-optimal limit's classes when ``limit_<dim>d.h5`` lies beside it
     """
 
     def __init__(self, cfg, target: str = "spawn", options: RecordingOptions | None = None,
-                 every: int | None = None):
+                 every: int | None = None, results=None):
         self.cfg = cfg
+        self.results_path = Path(results or cfg.run.output)
         self.opt = options or LIVE_OPTIONS
         self.every = int(every or cfg.swimmer.save_every)
         spawn = target == "spawn"
@@ -157,7 +161,7 @@ class LiveLogger:
         if self.cfg.scenarios.kind == "reach_grid":
             from .reach import log_reach
 
-            log_reach(self.rec, res, None, self.opt, cfg=self.cfg)
+            log_reach(self.rec, res, self.results_path, self.opt, cfg=self.cfg)
         self.seconds_after = time.perf_counter() - t0
         self.seconds += self.seconds_after
 

@@ -72,21 +72,34 @@ def limit_path(results_path) -> Path | None:
     return p.with_name(f"{stem}.h5") if stem else None
 
 
-def read_classes(path: Path | None, n: int):
-    """(t_star (N,), class (N,) uint8) of a limit file aligned with N results rows, or None
-    when the file is absent, has no classes yet or does not match."""
+def read_classes(path: Path | None, res: Results):
+    """(t_star (N,), class (N,) uint8) of a limit file aligned with the N rows of `res`, or
+    None when the file is absent, holds another grid or has no classes.
+
+    The classes are those of `res`'s statuses against T* (taichinav.limit.classes) when the
+    file says its max_time: so a live recording gets them before ``taichinav reach`` stores
+    them (after the run); otherwise the file's stored ``class``.
+    """
     if path is None or not path.exists():
         return None
     import h5py
 
     try:
         with h5py.File(path, "r") as f:
-            if "class" not in f or "t_star" not in f:
+            if "t_star" not in f or len(f["t_star"]) != res.n:
                 return None
-            t_star, cls = f["t_star"][:], f["class"][:].astype(np.uint8)
+            if "group" in f and not np.array_equal(f["group"][:], res.group):
+                return None
+            t_star = f["t_star"][:]
+            max_time = f.attrs.get("max_time")
+            cls = f["class"][:].astype(np.uint8) if "class" in f else None
     except OSError:
         return None
-    if len(t_star) != n or len(cls) != n:
+    if max_time is not None:
+        from ..limit import classes
+
+        cls = classes(res.status, t_star, float(max_time))
+    if cls is None or len(cls) != res.n:
         return None
     return t_star, cls
 
@@ -107,7 +120,7 @@ def log_reach(rec, res: Results, results_path, options: RecordingOptions | None 
     dy = gy[1] - gy[0] if ny > 1 else 1.0
     max_time = float(tomllib.loads(res.attrs.get("config", "")).get("swimmer", {}).get(
         "max_time", np.nanmax(np.where(np.isfinite(res.nav_time), res.nav_time, 0)) or 1.0))
-    limit = read_classes(limit_path(results_path), res.n)
+    limit = read_classes(limit_path(results_path), res)
     to_target = sc.get("mode", "to_target") == "to_target"
     anchor = np.asarray(sc.get("anchor", (0.0, 0.0)), np.float64)[:2]
     region = ((float(gx[0] - dx / 2), float(gx[-1] + dx / 2 + 0.16 * (gx[-1] - gx[0]))),
