@@ -15,6 +15,7 @@ from taichinav import analytic, config
 from taichinav.navigate import run_experiment
 from taichinav.rerun_log import (
     STATUS_COLORS,
+    STEP_TIMELINE,
     TIMELINE,
     WAKE_TIMELINE,
     LiveLogger,
@@ -172,7 +173,7 @@ def test_recording_of_2d_results_verifies_and_matches(run2d):
     timelines = set()
     for chunk in rr.chunk.RrdReader(str(rrd)).stream():
         timelines |= set(chunk.timeline_names)
-    assert timelines == {TIMELINE, WAKE_TIMELINE}
+    assert timelines == {TIMELINE, WAKE_TIMELINE, STEP_TIMELINE}
     chunks = read_chunks(rrd)
     expected = {"world/starts", "world/targets", "world/targets/success_radius", "world/body",
                 "world/wake/vorticity", "slice/xy/vorticity", "slice/xy/starts",
@@ -505,6 +506,35 @@ def test_timelines_start_at_the_first_release(run2d, view2d):
     plot = [t for t, _ in timed_rows(view2d, "plots/fraction_reached", "Scalars:scalars",
                                      TIMELINE)]
     assert min(plot) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_plant_step_timeline_counts_steps_since_the_first_release(run2d, view2d):
+    """plant_step: whole plant steps (swimmer.dt) since the first release, beside the wake
+    time on every temporal row (swimmers, trails, wake frames, plots), in `view` and live; the
+    trails' history is the same trail_time on it."""
+    res = read_results(run2d["results"])
+    t0, dt = float(res.release_time.min()), float(run2d["cfg"].swimmer.dt)
+    live = read_chunks(run2d["live"])
+    for chunks in (view2d, live):
+        first = {}
+        for e in ("world/swimmers/phase_0", "world/swimmers/phase_1",
+                  "slice/xy/trajectories/phase_0", "slice/xy/vorticity",
+                  "plots/fraction_reached"):
+            rbs = [rb for static, rb in chunks[e] if not static]
+            assert rbs, e
+            for rb in rbs:
+                steps = rb.column(STEP_TIMELINE).to_numpy()
+                wake = rb.column(WAKE_TIMELINE).cast(pa.int64()).to_numpy() / 1e9
+                assert steps.dtype == np.int64
+                np.testing.assert_array_equal(steps, np.rint((wake - t0) / dt))
+                first[e] = min(first.get(e, steps.min()), steps.min())
+        assert first["world/swimmers/phase_0"] == 0 == first["slice/xy/vorticity"]
+        r1 = np.unique(res.release_time)[1]
+        assert first["world/swimmers/phase_1"] == round((r1 - t0) / dt) > 0
+    bp = build_blueprint(2, 2, region=((-1.0, 9.0), (-3.5, 3.0)), tail=3.0, dt=dt)
+    ranges = bp.root_container.contents[0].visualizer_overrides[
+        "slice/xy/trajectories/phase_1"].ranges.as_arrow_array().to_pylist()
+    assert {r["timeline"]: r["range"]["start"] for r in ranges}[STEP_TIMELINE] == -round(3.0 / dt)
 
 
 def test_blueprint_opens_on_the_slice_in_2d_and_on_3d_in_3d():

@@ -15,7 +15,9 @@ static scene, swimmers, trails, plots), :mod:`.wake` (vorticity frames and Q mes
 Timelines, both durations in D/U (the viewer prints them as seconds): ``time_since_release``
 (the one a recording opens on: 0 at the first release; swimmers of a later phase appear at
 their own release) and ``wake_time`` (the wake file's clock; a swimmer released at wake time
-r is at r + t after navigating for t). Entity paths (2D results live in the z = 0 plane):
+r is at r + t after navigating for t), with the sequence timeline ``plant_step`` beside them
+(swimmer.dt steps since the first release, each time rounded to the nearest step). Entity
+paths (2D results live in the z = 0 plane):
 
 ========================================  =====================================================
 ``world``                                 3D view space (y up); annotation context: class id
@@ -67,6 +69,7 @@ from .geometry import (
     SLICE_XY,
     STATUS_COLORS,
     STATUS_LABELS,
+    STEP_TIMELINE,
     TIMELINE,
     TIMELINES,
     WAKE_TIMELINE,
@@ -83,7 +86,7 @@ from .writer import RecordingOptions, ViewError, Writer
 
 __all__ = [
     "APPLICATION_ID", "LIVE_OPTIONS", "SLICE", "SLICE_XY", "STATUS_COLORS", "STATUS_LABELS",
-    "TIMELINE", "TIMELINES", "WAKE_TIMELINE", "LazySnapshots", "LiveLogger",
+    "STEP_TIMELINE", "TIMELINE", "TIMELINES", "WAKE_TIMELINE", "LazySnapshots", "LiveLogger",
     "RecordingOptions", "ViewError", "Writer", "build_blueprint", "end_index", "group_name",
     "is_reach", "log_reach", "log_results", "q_entity", "reach_blueprint", "record_results",
     "release_groups", "selected_rows",

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import SLICE, SLICE_XY, TIMELINE, TIMELINES, group_name
+from .geometry import SLICE, SLICE_XY, STEP_TIMELINE, TIMELINE, TIMELINES, group_name
 
 #: the time panel's state: "collapsed" keeps its control row (play, time field, scrubber)
 TIME_PANEL = "collapsed"
@@ -34,20 +34,27 @@ def camera_3d(region, z_range) -> dict:
             "eye_up": [0.0, 1.0, 0.0]}
 
 
-def _history(tail: float):
-    """Trails: the last `tail` D/U before the cursor (tail <= 0: everything before it)."""
+def _history(tail: float, dt: float | None = None):
+    """Trails: the last `tail` D/U before the cursor (tail <= 0: everything before it), on
+    each timeline (tail / dt plant steps on STEP_TIMELINE)."""
     import rerun.blueprint as rrb
 
-    start = (rrb.TimeRangeBoundary.cursor_relative(seconds=-float(tail)) if tail > 0
-             else rrb.TimeRangeBoundary.infinite())
+    def start(**back):
+        return (rrb.TimeRangeBoundary.cursor_relative(**back) if tail > 0
+                else rrb.TimeRangeBoundary.infinite())
+
+    ranges = [(name, start(seconds=-float(tail))) for name in TIMELINES]
+    if dt:
+        ranges.append((STEP_TIMELINE, start(seq=-int(round(tail / dt)))))
     return rrb.VisibleTimeRanges([rrb.VisibleTimeRange(
-        name, start=start, end=rrb.TimeRangeBoundary.cursor_relative()) for name in TIMELINES])
+        name, start=s, end=rrb.TimeRangeBoundary.cursor_relative()) for name, s in ranges])
 
 
-def slice_view(groups: list[str], region, tail: float, with_wake: bool = True):
+def slice_view(groups: list[str], region, tail: float, with_wake: bool = True,
+               dt: float | None = None):
     import rerun.blueprint as rrb
 
-    history = _history(tail)
+    history = _history(tail, dt)
     kw = {"visual_bounds": rrb.VisualBounds2D(**slice_bounds(region))} if region else {}
     return rrb.Spatial2DView(
         origin=SLICE, name="ω_z and swimmers, x-y (D)" if with_wake else "swimmers, x-y (D)",
@@ -82,22 +89,23 @@ def _panels(layout):
 
 
 def build_blueprint(dim: int, groups: int | list[str], with_wake: bool = True, region=None,
-                    z_range=None, tail: float = 4.0):
+                    z_range=None, tail: float = 4.0, dt: float | None = None):
     """The layout of a run's recording.
 
     groups: the number of release groups, or the names of the swimmer entities. region:
     ((x0, x1), (y0, y1)) D, what the slice view frames (the Writer's region); z_range: the
-    span the 3D camera frames. Trail entities show the last `tail` D/U before the cursor.
+    span the 3D camera frames. Trail entities show the last `tail` D/U before the cursor
+    (on the plant-step timeline too, given the plant step dt).
     """
     import rerun.blueprint as rrb
 
     if isinstance(groups, int):
         groups = [group_name(k) for k in range(groups)]
-    view2d = slice_view(groups, region, tail, with_wake)
+    view2d = slice_view(groups, region, tail, with_wake, dt)
     if dim == 2:
         layout = rrb.Horizontal(view2d, rrb.Vertical(*plot_views()), column_shares=[2, 1])
         return _panels(layout)
-    history = _history(tail)
+    history = _history(tail, dt)
     kw = {}
     if region is not None:
         kw["eye_controls"] = rrb.EyeControls3D(**camera_3d(region, z_range or (0.0, 1.0)))

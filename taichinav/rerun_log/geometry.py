@@ -24,6 +24,9 @@ from ..wakefile import Wake
 TIMELINE = "time_since_release"
 WAKE_TIMELINE = "wake_time"
 TIMELINES = (TIMELINE, WAKE_TIMELINE)
+#: a sequence timeline beside them: plant steps (swimmer.dt) since the first release, rounded
+#: to the nearest step (a later phase's release is a fraction of the shedding period later)
+STEP_TIMELINE = "plant_step"
 APPLICATION_ID = "taichinav"
 
 #: RGBA per status (the annotation context's class ids are the statuses): they read on the

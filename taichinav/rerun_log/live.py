@@ -82,7 +82,8 @@ class LiveLogger:
         self.trail = np.zeros(n, bool)
         self.trail[strided(n, self.opt.max_trails)] = True
         self.writer = Writer(self.rec, wake, wake.dim, self.opt,
-                             t0=float(np.min(sc.release_time)) if n else 0.0)
+                             t0=float(np.min(sc.release_time)) if n else 0.0,
+                             dt=float(self.cfg.swimmer.dt))
         self.frames = WakeFrames(self.writer)
         self.writer.radius = swimmer_radius(min(n, self.opt.max_swimmers))
         self.writer.log_static(sc.start[self.trail], sc.target[self.trail],
@@ -109,7 +110,7 @@ class LiveLogger:
         self._names += [name for name, _, _ in members]
         self.rec.send_blueprint(build_blueprint(
             nav.wake.dim, self._names, with_wake=self.opt.wake, region=self.writer.region,
-            z_range=self.z_range, tail=self.opt.trail_time))
+            z_range=self.z_range, tail=self.opt.trail_time, dt=self.writer.dt))
         for name, _, idx in members:
             self.writer.log_step_static(name, rows[idx])
         # the batch is not loaded on the device yet: step 0 is the scenarios' starts

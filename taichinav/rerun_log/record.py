@@ -34,7 +34,8 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
     if wake is None:
         opt = replace(opt, wake=False)
     t0 = float(np.min(res.release_time)) if res.n else 0.0
-    w = Writer(rec, wake, res.dim, opt, t0=t0)
+    dt = plant_dt(res)
+    w = Writer(rec, wake, res.dim, opt, t0=t0, dt=dt)
     frames = WakeFrames(w)
     releases, group_of = release_groups(res.release_time)
     radius = float(res.attrs.get("success_radius", 1.0 / 3.0))
@@ -50,7 +51,8 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
              (float(res.start[:, 2].min()), float(res.start[:, 2].max())) if res.dim == 3
              else (0.0, 0.0))
         rec.send_blueprint(build_blueprint(res.dim, len(releases), with_wake=opt.wake,
-                                           region=w.region, z_range=z, tail=opt.trail_time))
+                                           region=w.region, z_range=z, tail=opt.trail_time,
+                                           dt=dt))
     tt = res.time.astype(np.float64)
     n_points = 0
     t_hi = t0
@@ -85,6 +87,17 @@ def log_results(rec, res: Results, wake: Wake | None, options: RecordingOptions 
             "points": n_points, "wake_frames": len(frames.frames_logged),
             "mesh_frames": frames.mesh_frames, "mesh_step": frames.mesh_step,
             "mesh_megabytes": round(frames.mesh_bytes / 1e6, 2)}
+
+
+def plant_dt(res: Results) -> float | None:
+    """The plant step (swimmer.dt, D/U) of the config in a results file (None: unknown)."""
+    import tomllib
+
+    try:
+        dt = tomllib.loads(res.attrs.get("config", "")).get("swimmer", {}).get("dt")
+    except tomllib.TOMLDecodeError:
+        return None
+    return float(dt) if dt else None
 
 
 def record_results(results_path: str | Path, rrd: str | Path | None = None, spawn: bool = False,

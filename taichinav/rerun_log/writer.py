@@ -20,6 +20,7 @@ from .geometry import (
     START_RADIUS,
     STATUS_COLORS,
     STATUS_LABELS,
+    STEP_TIMELINE,
     SWIMMER_RADIUS,
     TARGET_COLOR,
     TARGET_RADIUS,
@@ -112,11 +113,13 @@ class Writer:
     """Logs one (results, wake) pair into a RecordingStream.
 
     t0 : wake time of the first release (D/U): TIMELINE = wake time - t0.
+    dt : the plant step (D/U): STEP_TIMELINE = round((wake time - t0) / dt); None: none.
     """
 
     def __init__(self, rec, wake: Wake | None, dim: int, options: RecordingOptions,
-                 t0: float = 0.0):
+                 t0: float = 0.0, dt: float | None = None):
         self.rec = rec
+        self.dt = float(dt) if dt else None
         self.wake = wake
         self.dim = dim
         self.opt = options
@@ -129,12 +132,17 @@ class Writer:
     def indexes(self, wake_times: np.ndarray) -> list:
         rr = _rr()
         w = np.asarray(wake_times, np.float64)
+        steps = [] if self.dt is None else [rr.TimeColumn(STEP_TIMELINE, sequence=np.rint(
+            (w - self.t0) / self.dt).astype(np.int64))]
         return [rr.TimeColumn(TIMELINE, duration=w - self.t0),
-                rr.TimeColumn(WAKE_TIMELINE, duration=w)]
+                rr.TimeColumn(WAKE_TIMELINE, duration=w), *steps]
 
     def set_time(self, wake_time: float):
         self.rec.set_time(TIMELINE, duration=float(wake_time) - self.t0)
         self.rec.set_time(WAKE_TIMELINE, duration=float(wake_time))
+        if self.dt is not None:
+            self.rec.set_time(STEP_TIMELINE, sequence=int(round((wake_time - self.t0)
+                                                                / self.dt)))
 
     # -- static scene --
     def log_static(self, start, target, radius: float, statuses=None):
