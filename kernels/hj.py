@@ -25,6 +25,8 @@ import taichi as ti
 from .chunked import Chunked
 
 GHOST = 3  # ghost layers for the 7-point WENO stencil
+TILE = 8  # nodes per tile edge of the activity mask
+HALO = 9  # nodes one TVD-RK3 step can carry a change: 3 stages x the stencil's reach of 3
 
 WENO5 = 0
 UPWIND1 = 1
@@ -81,6 +83,10 @@ class LevelSet:
     arrival : (shape) f32, forward: first time phi <= 0 (D/U after release; inf: never)
     slices : (n_slices, shape) f32 (a kernels.chunked.Chunked), backward: saved tau at the
         saved departure times
+    tile_state, active : per tile of TILE nodes a side (a periodic axis is one tile): 1 if
+        every node is at +cap, 2 at -cap, 0 else; active 0 where the tile and every tile
+        within HALO nodes are uniform at the same value, so a whole step leaves it as it is
+        (the plateaus, which are most of the grid, are then not even read)
     """
 
     def __init__(self, field, shape, origin, spacing, bounds, backward=False,
@@ -109,6 +115,12 @@ class LevelSet:
         self.n_slices = max(int(n_slices), 1)
         self.slices = (Chunked(self.n_slices, self.shape, ti.f32, name="time to go W(x, s)")
                        if backward else None)
+        self.tile = tuple(n if self.periodic[d] else TILE for d, n in enumerate(self.shape))
+        self.tiles = tuple(-(-n // t) for n, t in zip(self.shape, self.tile))
+        ring = tuple(0 if self.periodic[d] else -(-HALO // TILE) for d in range(self.dim))
+        self.ring_offsets = [o for o in _offsets(ring)]
+        self.tile_state = ti.field(ti.u8, self.tiles)
+        self.active = ti.field(ti.u8, self.tiles)
 
     # ---- geometry -------------------------------------------------------------------
     @ti.func
@@ -151,10 +163,10 @@ class LevelSet:
         return pm, pp
 
     @ti.func
-    def node_velocity(self, I, t: ti.f32):
-        """The field's velocity at its own node I and wake time t: what field.sample returns
-        there (its spatial weights are 0 or 1 at a node), without the cell search."""
-        i0, i1, w, flag = self.field.time_weights(t)
+    def node_velocity(self, I, i0, i1, w):
+        """The field's velocity at its own node I between snapshots i0 and i1 (weight w of
+        i1): what field.sample returns there (its spatial weights are 0 or 1 at a node),
+        without the cell search."""
         v = self.field.node(i0, I)
         if ti.static(self.field.nt > 1):
             v = v * (1.0 - w) + self.field.node(i1, I) * w
@@ -164,22 +176,28 @@ class LevelSet:
     def flat(self, f: ti.template(), I, c: ti.f32) -> ti.i32:
         """1 if the whole stencil of node I holds the value c (every slope is then 0)."""
         same = 1
-        reach = 3
-        if ti.static(self.scheme == UPWIND1):
-            reach = 1
+        reach = ti.static(1 if self.scheme == UPWIND1 else 3)
         for d in ti.static(range(self.dim)):
             e = ti.Vector.unit(self.dim, d, ti.i32)
-            for k in range(1, reach + 1):
+            for k in ti.static(range(1, reach + 1)):
                 if f[self.padded(I + k * e)] != c or f[self.padded(I - k * e)] != c:
                     same = 0
         return same
 
     @ti.func
-    def rate(self, f: ti.template(), I, t: ti.f32) -> ti.f32:
-        """d(value)/d(marching time) at node I, flow sampled at wake time t."""
+    def tile_of(self, I):
+        T = I
+        for d in ti.static(range(self.dim)):
+            T[d] = I[d] // self.tile[d]
+        return T
+
+    @ti.func
+    def rate(self, f: ti.template(), I, t: ti.f32, i0, i1, w) -> ti.f32:
+        """d(value)/d(marching time) at node I, flow sampled at wake time t (snapshots i0, i1
+        and weight w of i1 at t, computed once per stage)."""
         v = ti.Vector([0.0] * self.dim, ti.f32)
         if ti.static(self.on_field_nodes):
-            v = self.node_velocity(I, t)
+            v = self.node_velocity(I, i0, i1, w)
         else:
             v, flag = self.field.sample(self.node(I), t)
         ham = 0.0
@@ -254,19 +272,93 @@ class LevelSet:
             else:
                 self.arrival[I] = ti.math.inf
 
+    @ti.kernel
+    def _max_rate(self, out: ti.types.ndarray()):
+        """out[0] = max over the wake's snapshots and nodes of sum_i (|v_i| + eta_i) / h_i:
+        the largest |dH/dp_i| / h_i sum the scheme meets (interpolated velocities are convex
+        combinations of node values, so the max over nodes bounds them too)."""
+        for J in ti.grouped(ti.ndrange(self.field.nt, *self.field.grid_shape)):
+            I = ti.Vector([0] * self.dim, ti.i32)
+            for d in ti.static(range(self.dim)):
+                I[d] = J[d + 1]
+            v = self.field.node(J[0], I)
+            r = 0.0
+            for d in ti.static(range(self.dim)):
+                r += (ti.abs(v[d]) + self.bounds[d]) * self.inv_spacing[d]
+            ti.atomic_max(out[0], r)
+
+    def max_rate(self) -> float:
+        import numpy as np
+
+        out = np.zeros(1, np.float32)
+        self._max_rate(out)
+        return float(out[0])
+
     # ---- marching -------------------------------------------------------------------
+    @ti.kernel
+    def mark_active(self, cap: ti.f32):
+        """The tiles a step must visit, from phi at the step's start (see tile_state)."""
+        for T in ti.grouped(self.tile_state):
+            n = 0
+            n_plus = 0
+            n_minus = 0
+            for L in ti.grouped(ti.ndrange(*self.tile)):
+                I = T * ti.Vector(self.tile) + L
+                inside = 1
+                for d in ti.static(range(self.dim)):
+                    if I[d] >= self.shape[d]:
+                        inside = 0
+                if inside:
+                    v = self.phi[self.padded(I)]
+                    n += 1
+                    if v == cap:
+                        n_plus += 1
+                    elif v == -cap:
+                        n_minus += 1
+            state = 0
+            if n_plus == n:
+                state = 1
+            elif n_minus == n:
+                state = 2
+            self.tile_state[T] = ti.cast(state, ti.u8)
+        for T in ti.grouped(self.active):
+            s0 = self.tile_state[T]
+            act = 0
+            if s0 == 0:
+                act = 1
+            for o in ti.static(self.ring_offsets):
+                U = T + ti.Vector(o)
+                s = ti.cast(1, ti.u8)  # outside the grid: the ghosts, at +cap
+                inside = 1
+                for d in ti.static(range(self.dim)):
+                    if U[d] < 0 or U[d] >= self.tiles[d]:
+                        inside = 0
+                if inside:
+                    s = self.tile_state[U]
+                if s != s0:
+                    act = 1
+            self.active[T] = ti.cast(act, ti.u8)
+
     @ti.kernel
     def stage(self, src: ti.template(), dst: ti.template(), t: ti.f32, dt: ti.f32,
               a: ti.f32, b: ti.f32, cap: ti.f32):
-        """dst = a phi + b (src + dt rate(src, t)) on the interior; body nodes stay at +cap,
-        the target's nodes at 0 (backward); values are clamped to [-cap, cap] forward and
-        [0, cap] backward."""
+        """dst = a phi + b (src + dt rate(src, t)) on the active tiles' interior; body nodes
+        stay at +cap, the target's nodes at 0 (backward); values are clamped to [-cap, cap]
+        forward and [0, cap] backward. A tile left out holds the same plateau in phi, the
+        stages and dst (commit keeps them equal), which is what this would compute there."""
+        i0, i1, w, flag = self.field.time_weights(t)
         for I in ti.grouped(self.blocked):
+            if self.active[self.tile_of(I)] == 0:
+                continue
             J = self.padded(I)
             c = src[J]
+            moves = 1
+            if ti.abs(c) == cap:
+                if self.flat(src, I, c):
+                    moves = 0  # a plateau does not move
             step = 0.0
-            if not (ti.abs(c) == cap and self.flat(src, I, c)):  # a plateau does not move
-                step = dt * self.rate(src, I, t)
+            if moves:
+                step = dt * self.rate(src, I, t, i0, i1, w)
             val = a * self.phi[J] + b * (c + step)
             lo = -cap
             if ti.static(self.backward):
@@ -281,8 +373,11 @@ class LevelSet:
 
     @ti.kernel
     def commit(self, new: ti.template(), t_new: ti.f32, dt: ti.f32):
-        """phi <- new; forward: record each node's first crossing of 0 (linear in time)."""
+        """phi <- new (and the other stage, so that a tile going quiet holds one value in
+        all three); forward: record each node's first crossing of 0 (linear in time)."""
         for I in ti.grouped(self.blocked):
+            if self.active[self.tile_of(I)] == 0:
+                continue
             J = self.padded(I)
             old = self.phi[J]
             cur = new[J]
@@ -293,6 +388,7 @@ class LevelSet:
                         frac = old / (old - cur)
                     self.arrival[I] = t_new - dt + frac * dt
             self.phi[J] = cur
+            self.stage_b[J] = cur
 
     @ti.kernel
     def save_slice(self, k: ti.i32):
@@ -311,3 +407,11 @@ class LevelSet:
             if self.arrival[I] == ti.math.inf and self.blocked[I] == 0:
                 c += 1
         return c
+
+
+def _offsets(ring):
+    """Every integer offset within +-ring[d] on each axis (the tile neighbourhood)."""
+    out = [()]
+    for r in ring:
+        out = [o + (k,) for o in out for k in range(-r, r + 1)]
+    return out

@@ -225,7 +225,7 @@ class Limit:
         self.spacing = tuple(h / k for h in field.spacing)
         self.span = field.span if field.span_periodic else 0.0
         self._solvers: dict = {}
-        self._vmax = None
+        self._max_rate = None
 
     @property
     def margin(self) -> float:
@@ -259,14 +259,16 @@ class Limit:
         return out
 
     def time_step(self) -> float:
-        """The CFL step, D/U: cfl / sum_i (max|v_i| + eta_i) / h_i over the whole wake."""
-        if self._vmax is None:
-            self._vmax = self.field.max_speed()
-        rate = sum((self._vmax[d] + self.bounds[d]) / self.spacing[d] for d in range(self.dim))
-        return self.settings.cfl / rate
+        """The CFL step, D/U: cfl / max over the wake of sum_i (|v_i| + eta_i) / h_i (the
+        largest sum at any node and time, not the sum of each axis's largest)."""
+        if self._max_rate is None:
+            ls = next(iter(self._solvers.values()), None) or self._solver(False)
+            self._max_rate = 1.01 * ls.max_rate()  # margin for the f32 sum
+        return self.settings.cfl / self._max_rate
 
     def _march(self, ls, t, dt, sign, cap):
         """One TVD-RK3 step of ls from wake time t (sign -1: backward in wake time)."""
+        ls.mark_active(cap)
         ls.stage(ls.phi, ls.stage_a, t, dt, 0.0, 1.0, cap)
         ls.stage(ls.stage_a, ls.stage_b, t + sign * dt, dt, 0.75, 0.25, cap)
         ls.stage(ls.stage_b, ls.stage_a, t + sign * 0.5 * dt, dt, 1.0 / 3.0, 2.0 / 3.0, cap)
