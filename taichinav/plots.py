@@ -50,10 +50,12 @@ def draw_vorticity(ax, wake_path, time, z=None, vmax=3.0, absolute=True):
 
 
 def nav_time_distribution(results: dict, path, period: float | dict | None = None,
-                          max_time: float | None = None) -> Path:
+                          max_time: float | None = None, intervals: dict | None = None) -> Path:
     """The paper's Fig. 1b: probability of N_T in 2D and 3D, with an 'unreachable' bin.
 
-    period : the shedding period T_p, one for all wakes or {dim: T_p} (each wake has its own)."""
+    period : the shedding period T_p, one for all wakes or {dim: T_p} (each wake has its own).
+    intervals : {dim: analysis.group_stats(...)}: the legend then gives the 95% intervals of
+        the success fraction and the median N_T (over the start/target pairs)."""
     fig, ax = plt.subplots(figsize=(6, 3.6))
     finite = [r.nav_time[np.isfinite(r.nav_time)] for r in results.values()]
     hi = max([f.max() for f in finite if f.size] + [1.0])
@@ -64,9 +66,12 @@ def nav_time_distribution(results: dict, path, period: float | dict | None = Non
         ok = np.isfinite(nt)
         h, _ = np.histogram(nt[ok], bins=bins)
         p = h / max(len(nt), 1)
+        st = (intervals or {}).get(dim, {})
         ax.step(bins[:-1], p, where="post", color=COLORS.get(dim), lw=2,
-                label=f"{dim}D: {100 * ok.mean():.0f}% reached, median N_T "
-                      f"{np.median(nt[ok]) if ok.any() else np.nan:.1f}")
+                label=f"{dim}D: {100 * ok.mean():.0f}%{_ci(st.get('success_ci'), 100, 0)} "
+                      f"reached, median N_T "
+                      f"{np.median(nt[ok]) if ok.any() else np.nan:.1f}"
+                      f"{_ci(st.get('nav_time_median_ci'), 1, 1)}")
         ax.bar(bins[-1] + width * (1 + 1.2 * k), 1 - ok.mean(), width=width,
                color=COLORS.get(dim), alpha=0.8)
     ax.axvline(bins[-1] + 0.5 * width, color="0.5", lw=0.5)
@@ -158,21 +163,45 @@ def case_study(runs: dict, path, snapshots=(5.0, 10.0, 17.5, 25.0)) -> Path:
     return _save(fig, path)
 
 
+def _ci(ci, scale: float = 1.0, digits: int = 2) -> str:
+    """' [low, high]' of a 95% interval for a label ('' when there is none)."""
+    if ci is None or ci[0] is None:
+        return ""
+    return f" [{scale * ci[0]:.{digits}f}, {scale * ci[1]:.{digits}f}]"
+
+
+def _yerr(y, ci):
+    """errorbar's yerr from [low, high] intervals per point (None: no bar there)."""
+    y = np.asarray(y, float)
+    if ci is None:
+        return None
+    lo = np.array([c[0] if c is not None and c[0] is not None else v for c, v in zip(ci, y)])
+    hi = np.array([c[1] if c is not None and c[1] is not None else v for c, v in zip(ci, y)])
+    return np.vstack([np.clip(y - lo, 0, None), np.clip(hi - y, 0, None)])
+
+
 def sweep(xs, series: dict, path, xlabel: str, claim: float | None = None,
           claim_label: str = "") -> Path:
     """Success fraction and median N_T against a swept parameter, one line per series;
-    a series may carry its own x values as (xs, success, median)."""
+    a series may carry its own x values as (xs, success, median) and then its 95% intervals
+    as (xs, success, median, {"success_ci": [...], "median_nt_ci": [...]}), drawn as
+    error bars."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6), layout="constrained")
     for name, values in series.items():
-        x, succ, med = values if len(values) == 3 else (xs, *values)
+        ci = values[3] if len(values) == 4 else {}
+        x, succ, med = values[:3] if len(values) >= 3 else (xs, *values)
         # the wakes keep their colours from figure to figure ("2D", or "<variant>, 2D")
         color = {"2D": COLORS[2], "3D": COLORS[3]}.get(name.split(", ")[-1])
         style = "o-"
         if ", " in name:  # variants of one wake: one line style each, in order
             k = [n for n in series if n.endswith(name.split(", ")[-1])].index(name)
             style = ["o-", "s--", "^:", "v-."][k % 4]
-        a1.plot(x, succ, style, label=name, color=color)
-        a2.plot(x, med, style, label=name, color=color)
+        a1.errorbar(x, succ, yerr=_yerr(succ, ci.get("success_ci")), fmt=style, label=name,
+                    color=color, capsize=2, elinewidth=0.8)
+        a2.errorbar(x, med, yerr=_yerr(med, ci.get("median_nt_ci")), fmt=style, label=name,
+                    color=color, capsize=2, elinewidth=0.8)
+    if any(len(v) == 4 for v in series.values()):
+        a1.set_title("error bars: 95% intervals over the start/target pairs", fontsize=8)
     a1.set_ylabel("success fraction")
     a1.set_ylim(-0.02, 1.02)
     a2.set_ylabel("median N_T of reached (D/U)")
@@ -186,11 +215,13 @@ def sweep(xs, series: dict, path, xlabel: str, claim: float | None = None,
 
 
 def bounds_map(eta_x, eta_y, success: np.ndarray, median: np.ndarray, path,
-               title: str = "") -> Path:
-    """Success and median N_T over the (eta_1, eta_2) actuation-bound grid."""
+               title: str = "", success_ci=None, median_ci=None) -> Path:
+    """Success and median N_T over the (eta_1, eta_2) actuation-bound grid; with the
+    [i][j] grids of their 95% intervals, each cell also gives its interval."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), layout="constrained")
-    for ax, data, lab, cmap in ((axes[0], success, "success fraction", "viridis"),
-                                (axes[1], median, "median N_T (D/U)", "magma")):
+    for ax, data, lab, cmap, cis in ((axes[0], success, "success fraction", "viridis",
+                                      success_ci),
+                                     (axes[1], median, "median N_T (D/U)", "magma", median_ci)):
         im = ax.pcolormesh(eta_y, eta_x, data, cmap=cmap, shading="nearest")
         fig.colorbar(im, ax=ax, label=lab)
         ax.set_xlabel("eta_2 (transverse bound, U)")
@@ -201,8 +232,13 @@ def bounds_map(eta_x, eta_y, success: np.ndarray, median: np.ndarray, path,
             for j, ey in enumerate(eta_y):
                 # dark text on the light end of the colour map, light text on the dark end
                 light = np.isfinite(data[i, j]) and im.norm(data[i, j]) > 0.6
-                ax.text(ey, ex, f"{data[i, j]:.2f}", ha="center", va="center", fontsize=8,
-                        color="k" if light else "w")
+                text = f"{data[i, j]:.2f}"
+                if cis is not None and cis[i][j] is not None and cis[i][j][0] is not None:
+                    text += f"\n[{cis[i][j][0]:.2f}, {cis[i][j][1]:.2f}]"
+                ax.text(ey, ex, text, ha="center", va="center",
+                        fontsize=8 if cis is None else 6, color="k" if light else "w")
+    if success_ci is not None:
+        title = (title + "; " if title else "") + "[95% interval over the pairs]"
     fig.suptitle(title, fontsize=9)
     return _save(fig, path)
 
@@ -335,19 +371,23 @@ def controller_comparison(res_a: Results, res_b: Results, path, names=("MPPI", "
     return _save(fig, path)
 
 
-def forecast_comparison(runs: dict, path, reference: str = "exact") -> Path:
+def forecast_comparison(runs: dict, path, reference: str = "exact",
+                        success_ci: dict | None = None) -> Path:
     """Success and N_T of the same scenarios under each flow model of the planner.
 
     runs: {dim: {forecast: Results}}. Left: success fraction per model, one bar per wake.
     Right: N_T of each scenario under a model against the reference model (not reached: on
-    the top edge)."""
+    the top edge). success_ci: {dim: {forecast: [low, high]}}, drawn as error bars."""
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     names = list(next(iter(runs.values())).keys())
     w = 0.8 / max(len(runs), 1)
     for j, (d, by_model) in enumerate(sorted(runs.items())):
         succ = [float(np.mean(by_model[m].status == 1)) for m in names]
         xs = np.arange(len(names)) + (j - (len(runs) - 1) / 2) * w
-        bars = a1.bar(xs, succ, width=w, color=COLORS.get(d), label=f"{d}D wake")
+        ci = [(success_ci or {}).get(d, {}).get(m) for m in names]
+        bars = a1.bar(xs, succ, width=w, color=COLORS.get(d), label=f"{d}D wake",
+                      yerr=_yerr(succ, ci) if success_ci else None, capsize=2,
+                      error_kw={"elinewidth": 0.8})
         for b_, v in zip(bars, succ):
             a1.annotate(f"{100 * v:.0f}%", (b_.get_x() + b_.get_width() / 2, v),
                         xytext=(0, 2), textcoords="offset points", ha="center", fontsize=8)

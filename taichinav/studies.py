@@ -133,7 +133,8 @@ class Study:
         periods = {d: self.period(d) for d in self.dims}
         self.summary["periods"] = periods
         self.figures.append(plots.nav_time_distribution(
-            res, self.out / "fig1b_nav_time.png", period=periods))
+            res, self.out / "fig1b_nav_time.png", period=periods,
+            intervals={d: analysis.group_stats(r) for d, r in res.items()}))
         if set(self.dims) == {2, 3}:
             self.summary["compare_2d_3d"] = analysis.compare_2d_3d(res[2], res[3],
                                                                   period=periods[3])
@@ -217,7 +218,7 @@ class Study:
         series, table = {}, {}
         for d in self.dims:
             x, succ, med, ci = self.horizon_sweep(d, hs, f"horizon_{d}d_H{{h}}")
-            series[f"{d}D"] = (x, succ, med)  # each wake's own shedding period
+            series[f"{d}D"] = (x, succ, med, ci)  # each wake's own shedding period
             table[f"{d}D"] = {"T_H/T_p": x.tolist(), "success": succ, "median_nt": med, **ci}
         self.summary["horizon"] = table
         xs = np.asarray(hs) * self.cfg.swimmer.dt / self.period(self.dims[0])
@@ -247,7 +248,9 @@ class Study:
                                             "median_nt": med.tolist(), **ci}
             self.figures.append(plots.bounds_map(ex, ey, succ, med,
                                                  self.out / f"bounds_{d}d.png",
-                                                 title=f"{d}D wake crossing"))
+                                                 title=f"{d}D wake crossing",
+                                                 success_ci=ci["success_ci"],
+                                                 median_ci=ci["median_nt_ci"]))
 
     def controllers(self):
         """MPPI against gradient MPC on the same scenarios, in each wake of study.dims (2D by
@@ -293,8 +296,10 @@ class Study:
         self.summary["forecast"] = {
             d: {m: analysis.compare_to_reference(by[ref], by[m]) for m in models if m != ref}
             for d, by in runs.items()}
-        self.figures.append(plots.forecast_comparison(runs, self.out / "forecast.png",
-                                                      reference=ref))
+        self.figures.append(plots.forecast_comparison(
+            runs, self.out / "forecast.png", reference=ref,
+            success_ci={d: {m: analysis.group_stats(r)["success_ci"] for m, r in by.items()}
+                        for d, by in runs.items()}))
         # a forecast matters more the further the planner looks ahead: repeat at more horizons
         base = int(self.cfg.controller.horizon)
         hs = sorted({base, *(int(h) for h in self.cfg.study.forecast_horizons)})
@@ -305,7 +310,7 @@ class Study:
             for m in models:
                 x, succ, med, ci = self.horizon_sweep(d, hs, f"forecast_{m}_{d}d_H{{h}}",
                                                       done={base: runs[d][m]}, forecast=m)
-                series[f"{m}, {d}D"] = (x, succ, med)
+                series[f"{m}, {d}D"] = (x, succ, med, ci)
                 table.setdefault(f"{d}D", {"T_H/T_p": x.tolist()})[m] = {
                     "success": succ, "median_nt": med, **ci}
         self.summary["forecast_by_horizon"] = table
