@@ -492,6 +492,60 @@ def test_slice_is_in_diameters(run2d, view2d):
         np.testing.assert_allclose(pos, res.trajectory[rows, j], atol=1e-6)
 
 
+def _position_image(chunks, entity):
+    """(float32 (h, w) values, translation, scale, opacity) of a hover position image."""
+    fmt = _static_component(chunks, entity, "Image:format")[0]
+    buf = np.asarray(_static_component(chunks, entity, "Image:buffer")[0], np.uint8)
+    img = buf.view(np.float32).reshape(fmt["height"], fmt["width"])
+    tr = np.asarray(_static_component(chunks, entity, "Transform3D:translation")[0])
+    sc = np.asarray(_static_component(chunks, entity, "Transform3D:scale")[0])
+    return img, tr, sc, _static_component(chunks, entity, "Image:opacity")[0]
+
+
+def _hovered(chunks, base, p):
+    """The (x, y) that hovering point p (D) reads off base/position/{x,y}: the value of the
+    pixel under p in each image (None where p is off an image)."""
+    out = []
+    for axis in "xy":
+        img, tr, sc, _ = _position_image(chunks, f"{base}/position/{axis}")
+        u, v = (int(np.floor((p[i] - tr[i]) / sc[i])) for i in (0, 1))
+        inside = 0 <= u < img.shape[1] and 0 <= v < img.shape[0]
+        out.append(float(img[v, u]) if inside else None)
+    return out
+
+
+def test_hover_reads_positions_in_d(run2d, view2d, reach2d):
+    """Two invisible (opacity 0) images over the slice hold each pixel's x and y in D, so
+    hovering anywhere on the slice reads the position there; over a map, the grid node's."""
+    from taichinav.wakefile import read_wake
+
+    wake = read_wake(run2d["wake"], load_velocity=False)
+    img_tr = np.asarray(_static_component(view2d, "slice/xy/vorticity",
+                                          "Transform3D:translation")[0])
+    img_sc = np.asarray(_static_component(view2d, "slice/xy/vorticity", "Transform3D:scale")[0])
+    (x0, x1), (y0, y1) = wake.bounds()[:2]
+    rng = np.random.default_rng(1)
+    for axis in "xy":
+        img, tr, sc, opacity = _position_image(view2d, f"slice/xy/position/{axis}")
+        assert opacity == 0.0  # invisible
+        assert img.shape[0 if axis == "x" else 1] == 1  # one row of x, one column of y
+        # it covers exactly the vorticity image: the same corner and extent
+        np.testing.assert_allclose(tr[:2], img_tr[:2])
+        np.testing.assert_allclose(np.array(img.shape[::-1]) * sc[:2],
+                                   [len(wake.x) * wake.spacing[0], len(wake.y) * wake.spacing[1]])
+    for p in [*rng.uniform([x0, y0], [x1, y1], (20, 2)), (wake.x[3], wake.y[5])]:
+        hx, hy = _hovered(view2d, "slice/xy", p)
+        assert abs(hx - p[0]) <= img_sc[0] / 2 + 1e-6 and abs(hy - p[1]) <= img_sc[1] / 2 + 1e-6
+    assert _hovered(view2d, "slice/xy", (x1 + 1.0, 0.0))[0] is None  # off the slice: none
+    # a map: the pixel under a node reads that node exactly
+    chunks = read_chunks(reach2d["live"])
+    gx, gy = np.linspace(1.0, 4.0, 4), np.linspace(-1.0, 1.0, 3)
+    for x in gx:
+        for y in gy:
+            np.testing.assert_allclose(_hovered(chunks, "map/phase_0/xy", (x + 0.1, y - 0.1)),
+                                       (x, y), atol=1e-6)
+
+
 def test_timelines_start_at_the_first_release(run2d, view2d):
     """time_since_release is 0 at the first release and runs with wake_time."""
     res = read_results(run2d["results"])

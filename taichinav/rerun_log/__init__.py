@@ -43,6 +43,8 @@ paths (2D results live in the z = 0 plane):
                                           everything is in wake coordinates, D
 ``slice/xy/vorticity``                    omega_z on the slice, an image placed in D by its
                                           Transform3D (pixel -> D)
+``slice/xy/position/x``, ``/y``           invisible (opacity 0) images of each pixel's x and
+                                          y in D over the omega_z image: hover reports them
 ``slice/xy/swimmers/phase_<k>``, ...      the swimmers, trails, starts, targets (and their
                                           success-radius rings), body, in D (x, y)
 ``slice/xy/grid``, ``slice/xy/legend``    coordinate lines every 1 D with tick labels; the

@@ -190,6 +190,13 @@ class SliceGeometry:
                                 0.0],
                 "scale": [float(self.dx / f), float(self.dy / f), 1.0]}
 
+    def position_images(self) -> list:
+        """The hover position images (:func:`position_images`) over this slice's pixels."""
+        t = self.transform()
+        f = self.upsample
+        return position_images(t["translation"][0], t["translation"][1], t["scale"][0],
+                               t["scale"][1], len(self.x) * f, len(self.y) * f)
+
     def image(self, omega_z_2d: np.ndarray, vmax: float) -> np.ndarray:
         """(nx, ny) omega_z -> (ny * f, nx * f, 3) uint8 image (f = upsample), row 0 at the
         smallest y."""
@@ -212,6 +219,25 @@ class SliceGeometry:
     def mesh_colors(self, omega_z_2d: np.ndarray, vmax: float) -> np.ndarray:
         sx, sy = self.stride
         return colormap(omega_z_2d[::sx, ::sy].reshape(-1), vmax)
+
+
+#: hover reads positions from these: the viewer reports an image's pixel, not D, but it also
+#: reports the value under the cursor of every image there, so two invisible one-pixel-thin
+#: float images (a row of pixel-centre x, a column of pixel-centre y, stretched over the
+#: slice) under POSITION/x and POSITION/y give the hovered position in D
+POSITION = "position"
+
+
+def position_images(x0: float, y0: float, sx: float, sy: float, nx: int, ny: int) -> list:
+    """[(axis, (h, w) float32 image, Transform3D arguments)] of the two position images over
+    an nx x ny pixel grid whose pixel (u, v) covers x0 + u sx ... x0 + (u + 1) sx (and so in
+    y): "x" is one row of the pixel-centre x, "y" one column of the pixel-centre y, each
+    stretched over the whole grid."""
+    xs = (x0 + (np.arange(nx) + 0.5) * sx).astype(np.float32)[None, :]
+    ys = (y0 + (np.arange(ny) + 0.5) * sy).astype(np.float32)[:, None]
+    at = [float(x0), float(y0), 0.0]
+    return [("x", xs, {"translation": at, "scale": [float(sx), float(sy * ny), 1.0]}),
+            ("y", ys, {"translation": at, "scale": [float(sx * nx), float(sy), 1.0]})]
 
 
 def grid_lines(x_range, y_range, step: float = 1.0) -> tuple[np.ndarray, list, list]:

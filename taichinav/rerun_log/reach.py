@@ -17,6 +17,7 @@ becomes, per phase k, under ``map/phase_<k>/xy`` (D, y up as in the slice):
                           evenly over the grid), coloured by final status; hover or select
                           one for its row, start, N_T and status
 ``anchor``, ``body``      the common target (to_target) or start (from_start); the cylinder
+``position/x``, ``/y``    invisible images of the nodes' x and y (D) that hover reports
 ========================  ===============================================================
 """
 
@@ -38,9 +39,11 @@ from .geometry import (
     end_index,
     grid_lines,
     group_name,
+    position_images,
     strided,
     trail_colors,
 )
+from .wake import log_positions
 from .writer import RecordingOptions
 
 #: limit classes (taichinav.limit.CLASS_NAMES) and their colours
@@ -152,6 +155,9 @@ def log_reach(rec, res: Results, results_path, options: RecordingOptions | None 
         rec.log(f"{base}/nav_time/image", rr.Image(np.ascontiguousarray(
             rgb.transpose(1, 0, 2)), draw_order=-10), static=True)
         _colorbar(rec, f"{base}/nav_time", gx, gy, vmax)
+        # hover: the node's x and y in D (pixel centres are the grid nodes)
+        log_positions(rec, base, position_images(pixel["translation"][0],
+                                                 pixel["translation"][1], dx, dy, nx, ny))
         if limit is not None:
             cls = limit[1][rows].reshape(nx, ny).T.copy()
             rec.log(f"{base}/classes", class_ctx, static=True)

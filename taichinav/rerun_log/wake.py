@@ -5,8 +5,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from .geometry import SLICE_XY, colormap, q_entity
+from .geometry import POSITION, SLICE_XY, colormap, q_entity
 from .writer import Writer
+
+
+def log_positions(rec, parent: str, images: list, draw_order: float = -9.0):
+    """The hover position images (:func:`.geometry.position_images`) under parent/POSITION:
+    static, fully transparent (opacity 0: they change nothing in the picture), just above the
+    picture's image so that hovering it reports x and y in D beside its pixel."""
+    import rerun as rr
+
+    for axis, img, tf in images:
+        entity = f"{parent}/{POSITION}/{axis}"
+        rec.log(entity, rr.Transform3D(**tf), static=True)
+        rec.log(entity, rr.Image(img, color_model="L", opacity=0.0, draw_order=draw_order),
+                static=True)
 
 
 class WakeFrames:
@@ -37,6 +50,7 @@ class WakeFrames:
         # frames are JPEGs (EncodedImage): their draw order and filter are set once here
         self.w.rec.log(f"{SLICE_XY}/vorticity", rr.EncodedImage.from_fields(
             draw_order=-10, magnification_filter="linear"), static=True)
+        log_positions(self.w.rec, SLICE_XY, sl.position_images())
         verts, tri = sl.mesh()
         self.w.rec.log("world/wake/vorticity",
                        rr.Mesh3D(vertex_positions=verts, triangle_indices=tri), static=True)
