@@ -207,6 +207,9 @@ class StudyConfig:
     # file leaves its column "not run")
     fine_wakes: tuple = ()
     case_max_time: float = 55.0  # robustness study: the case study's time limit (D/U)
+    # robustness study: also each wake's own conclusions (the horizon threshold, eta_1 over
+    # eta_2), five more crossings per wake, seed and finer wake
+    own_conclusions: bool = True
 
     def validate(self):
         _choice("study.kind", self.kind, ("crossing", "case", "horizon", "bounds",

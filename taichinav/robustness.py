@@ -7,6 +7,12 @@ Conclusions (README, "What we found"), each a signed number whose sign is the cl
   faster, minus one half, > 0;
 - case study, given study.case_max_time (55 D/U): 2D faster, N_T(3D) - N_T(2D) > 0.
 
+and two of each wake's own (the same scenarios at another horizon or other bounds):
+- the horizon threshold: success(H) - success(H / 2) > 0 at the paper's H = 10 (T_H about
+  0.1 T_p against 0.05 T_p): success arrives between the two;
+- eta_1 sets success: the success gained over study.eta_x (at the base eta_2) minus the
+  change over study.eta_y (at the base eta_1, its size) > 0.
+
 Checks: the 95% interval of the base run (a bootstrap over start/target pairs) excludes zero;
 the sign at every controller seed; the sign on a finer 3D wake (against the base 2D wake) and
 on a finer 2D wake (against the base 3D wake), each with its own interval. A cell says
@@ -20,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis
+from . import analysis, stats
 
 # (key, what it claims, the sign that makes it true, the summary key, offset, scale, unit)
 CONCLUSIONS = (
@@ -31,12 +37,15 @@ CONCLUSIONS = (
      "% - 50"),
     ("case_sign", "case study: 2D faster", +1, "case_delta", 0.0, 1, "D/U"),
 )
+# each wake's own: (key, claim, sign, unit); the value is in points of success
+PER_WAKE = (
+    ("horizon", "horizon threshold: success rises from T_H = 0.05 to 0.1 T_p", +1, "points"),
+    ("eta1", "eta_1 sets success: its range moves it more than eta_2's", +1, "points"),
+)
 CHECKS = ("interval", "seeds", "finer 3D wake", "finer 2D wake")
 # conclusions of the README that this study does not rerun yet (their own studies would have
 # to run at every seed and on the finer wakes): listed so that the table says so
-NOT_COVERED = ("horizon threshold: success once T_H >= 0.1 T_p",
-               "eta_1 sets success, eta_2 moves it by a few points",
-               "reachability: 3D expands the set to a target, shrinks it from a start")
+NOT_COVERED = ("reachability: 3D expands the set to a target, shrinks it from a start",)
 
 
 def verdict(sign: int, value, ci=None) -> str:
@@ -118,6 +127,29 @@ def robustness_study(study) -> None:
     def compare(r2, r3):
         return analysis.compare_2d_3d(r2, r3, period=study.period(3))
 
+    cc = study.cfg.controller
+    h_low = max(1, int(cc.horizon) // 2)
+    b1, b2, b3 = (float(b) for b in cc.bounds)
+
+    def variant(dim, seed, fine_dim, name, **controller):
+        path = fine[dim] if fine_dim else None
+        return study.run(f"{name}_{tag(dim, seed, fine_dim)}",
+                         wake_cfg(dim, path, seed).replace(controller=controller))
+
+    def per_wake(dim, seed=base_seed, fine_dim=False):
+        """The horizon and bounds contrasts of one wake (with their intervals)."""
+        base_run = crossing(dim, seed, fine_dim)
+        low = variant(dim, seed, fine_dim, f"horizon_H{h_low}", horizon=h_low)
+        out = {"horizon": stats.success_contrast([low.status, base_run.status],
+                                                 base_run.pair, lambda s: s[1] - s[0])}
+        ex, ey = sorted(s.eta_x), sorted(s.eta_y)
+        runs = [variant(dim, seed, fine_dim, f"bounds_{a:g}_{b:g}", bounds=(a, b, b3))
+                for a, b in ((ex[0], b2), (ex[-1], b2), (b1, ey[0]), (b1, ey[-1]))]
+        out["eta1"] = stats.success_contrast(
+            [r.status for r in runs], base_run.pair,
+            lambda s: (s[1] - s[0]) - np.abs(s[3] - s[2]))
+        return out
+
     checks: dict = {}
     base = {d: crossing(d) for d in (2, 3)}
     cmp_base = compare(base[2], base[3])
@@ -141,6 +173,14 @@ def robustness_study(study) -> None:
         nt = {d: (case(d, fine_dim=True) if d == dim else case_base[d]) for d in (2, 3)}
         c["case_delta"] = _case_delta(nt[2], nt[3])
         checks[name] = c
+
+    own = {} if not s.own_conclusions else {d: {"interval": per_wake(d),
+               "seeds": {sd: per_wake(d, sd) for sd in seeds if sd != base_seed}}
+           for d in (2, 3)}
+    for d in own:
+        own[d]["seeds"][base_seed] = own[d]["interval"]
+        if d in fine:
+            own[d][f"finer {d}D wake"] = per_wake(d, fine_dim=True)
 
     rows = []
     for key, claim, sign, mkey, offset, scale, unit in CONCLUSIONS:
@@ -167,6 +207,28 @@ def robustness_study(study) -> None:
                                    "value": None if v is None else scale * v,
                                    "ci": None if ci is None else [scale * c for c in ci]}
         rows.append(row)
+    for key, claim, sign, unit in PER_WAKE if own else ():
+        for d in (2, 3):
+            row = {"key": f"{key}_{d}d", "claim": f"{claim}, {d}D", "unit": unit, "cells": {}}
+            for check in CHECKS:
+                if check == "seeds":
+                    vals = [own[d]["seeds"][sd][key][0] for sd in seeds]
+                    row["cells"][check] = {"verdict": seeds_verdict(sign, vals),
+                                           "values": [None if v is None else 100 * v
+                                                      for v in vals]}
+                elif check == f"finer {5 - d}D wake":
+                    row["cells"][check] = {"verdict": "not this wake"}
+                elif check not in own[d]:
+                    row["cells"][check] = {"verdict": "not run",
+                                           "why": "no finer wake of this dimension in "
+                                           "study.fine_wakes yet"}
+                else:
+                    v, ci = own[d][check][key]
+                    row["cells"][check] = {
+                        "verdict": verdict(sign, v, ci),
+                        "value": None if v is None else 100 * v,
+                        "ci": None if ci is None else [100 * c for c in ci]}
+            rows.append(row)
     out = {"seeds": seeds, "fine_wakes": {f"{d}D": str(p) for d, p in fine.items()},
            "rows": rows,
            # the full 2D-against-3D comparison behind each column (intervals, paired tests)
@@ -185,8 +247,8 @@ def _num(v) -> str:
 
 
 def _cell(c: dict) -> str:
-    if c["verdict"] == "not run":
-        return "not run"
+    if c["verdict"] in ("not run", "not this wake"):
+        return {"not run": "not run", "not this wake": "-"}[c["verdict"]]
     if "values" in c:
         v = [x for x in c["values"] if x is not None and np.isfinite(x)]
         rng = f"{_num(min(v))} to {_num(max(v))}" if v else "-"
@@ -205,6 +267,7 @@ def markdown(out: dict) -> str:
     for r in out["rows"]:
         lines.append(f"| {r['claim']} ({r['unit']}) | "
                      + " | ".join(_cell(r["cells"][c]) for c in CHECKS) + " |")
-    for claim in NOT_COVERED:
+    covered = {r["key"].rsplit("_", 1)[0] for r in out["rows"]}
+    for claim in NOT_COVERED + tuple(c for k, c, *_ in PER_WAKE if k not in covered):
         lines.append(f"| {claim} | " + " | ".join("not in this study" for _ in CHECKS) + " |")
     return "\n".join(lines)

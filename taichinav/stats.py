@@ -131,6 +131,28 @@ def _ci(iv) -> list | None:
     return None if not np.all(np.isfinite(iv)) else [float(iv[0]), float(iv[1])]
 
 
+def success_contrast(statuses, pairs: np.ndarray, combine) -> tuple[float | None,
+                                                                    list | None]:
+    """A contrast of the success fractions of several runs of the same scenarios (a horizon
+    or bounds sweep) and its 95% interval, every run resampled with the same drawn pairs.
+
+    statuses : list of (R,) status arrays, row i the same scenario in every run
+    combine : f(list of (b,) success fractions) -> (b,), e.g. lambda s: s[1] - s[0]
+    Returns (value, [low, high] or None)."""
+    idx = PairIndex(pairs)
+    n = idx.sums(np.ones(len(pairs)))
+    reached = [idx.sums(np.asarray(st) == 1) for st in statuses]
+    if n.sum() == 0:
+        return None, None
+
+    def stat(c):
+        return np.asarray(combine([(c @ r) / (c @ n) for r in reached]))[None, :]
+
+    value = float(stat(np.ones((1, idx.n)))[0, 0])
+    iv, _ = bootstrap(pairs, stat)
+    return value, _ci(iv[0])
+
+
 # ---- one run --------------------------------------------------------------------------------
 GROUP_KEYS = ("success", "nav_time_median", "energy_mean", "energy_median")
 

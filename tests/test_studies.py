@@ -347,7 +347,7 @@ def test_robustness_table(tmp_path, small_wakes):
     cfg = study_cfg(small_wakes, "robustness", seeds=[0, 1],
                     fine_wakes=[str(fine3), str(small_wakes / "absent.h5")],
                     case_start=[2.0, -1.0, 1.0], case_target=[3.0, 0.5, 1.0],
-                    case_max_time=6.0).replace(
+                    case_max_time=6.0, own_conclusions=False).replace(
         scenarios={"count": 3, "phases": 1})
     s = run_study(cfg, tmp_path, progress=False)
     rob = s["robustness"]
@@ -374,6 +374,36 @@ def test_robustness_table(tmp_path, small_wakes):
     assert (out / "robustness.md").read_text().count("\n") == 2 + len(rob["rows"]) + len(
         NOT_COVERED)
     assert rows["case_sign"]["cells"]["interval"]["verdict"] == "one scenario"
+    assert (out / "robustness.md").read_text().count("not in this study") == 4 * (
+        len(NOT_COVERED) + 2)  # each wake's own conclusions: off here, below
+
+
+def test_robustness_own_conclusions(tmp_path, small_wakes):
+    """Each wake's own conclusions: the horizon contrast is the success at H minus at H / 2
+    on the same scenarios (with its interval), and a finer wake of the other dimension is no
+    check of a claim about one wake. (No finer wake here: five more runs each.)"""
+    cfg = study_cfg(small_wakes, "robustness", seeds=[0],
+                    case_start=[2.0, -1.0, 1.0], case_target=[3.0, 0.5, 1.0],
+                    case_max_time=6.0).replace(scenarios={"count": 3, "phases": 1})
+    rob = run_study(cfg, tmp_path, progress=False)["robustness"]
+    rows = {r["key"]: r for r in rob["rows"]}
+    from taichinav.results import read_results
+
+    out = tmp_path / "robustness"
+    r2, r3 = (read_results(out / f"crossing_{d}d.h5") for d in (2, 3))
+    h = int(cfg.controller.horizon) // 2
+    for d, r in ((2, r2), (3, r3)):
+        low = read_results(out / f"horizon_H{h}_{d}d.h5")
+        assert np.array_equal(low.start, r.start)
+        cell = rows[f"horizon_{d}d"]["cells"]["interval"]
+        assert cell["value"] == pytest.approx(100 * ((r.status == 1).mean()
+                                                     - (low.status == 1).mean()))
+        assert cell["ci"] is None or cell["ci"][0] <= cell["value"] <= cell["ci"][1]
+    assert rows["eta1_2d"]["cells"]["finer 3D wake"]["verdict"] == "not this wake"
+    assert rows["eta1_3d"]["cells"]["finer 3D wake"]["verdict"] == "not run"
+    assert rows["eta1_2d"]["cells"]["interval"]["verdict"] in ("holds", "weakens", "flips",
+                                                               "undecided")
+    assert len(rows["horizon_3d"]["cells"]["seeds"]["values"]) == 1
 
 
 def test_verdicts():
