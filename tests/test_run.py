@@ -173,7 +173,7 @@ def test_bad_config_exits_2_with_one_sentence(tmp_path):
 
 
 def test_reach_phases_flag(tmp_path):
-    from taichinav.cli import _phases_override
+    from taichinav.cli_study import _phases_override
     from taichinav.config import ConfigError, load
 
     cfg = load(Path(__file__).parents[1] / "experiments" / "reach_start.toml")
