@@ -326,23 +326,34 @@ def check_experiment(cfg, wake, release_time=None) -> None:
 
 
 def check_lbm(cfg) -> None:
-    """Refuse an LBM run (a wakegen.GenerateConfig) whose lattice the device cannot hold:
-    kernels.lbm keeps both population copies, the flags and the velocity in one SNode tree,
-    one buffer (it is not split yet), and loops over the lattice with a constant bound."""
+    """Refuse an LBM run (a wakegen.GenerateConfig) whose lattice the device cannot hold.
+
+    kernels.lbm splits each population copy by direction into buffers under the device's
+    limit when the lattice's fields pass it (one direction, the velocity: a buffer each at
+    most), and loops over the lattice with a constant bound."""
     import math
+
+    from .kernels.lbm.populations import direction_groups
+    from .kernels.lbm.solver import lattice_bytes
 
     lim = limits()
     if lim is None:
         return
     cells = math.prod(cfg.shape)
     q, d = (9, 2) if cfg.dim == 2 else (19, 3)
-    tree = cells * (2 * q * 4 + d * 4 + 1)
     what = (f"the {cfg.dim}D LBM lattice at {cfg.resolution} cells/D "
             f"({cells / 1e6:.2f} M cells)")
     fix = "generate the wake with --arch cpu or cuda, or at a lower --resolution"
     check_loop(what, cells, fix)
-    if tree > lim.max_buffer:
-        raise _error(f"{what} keeps its populations in one {_mib(tree)} buffer, more than the "
-                     f"{_mib(lim.max_buffer)} one buffer may hold on {lim.device} "
-                     f"(maxStorageBufferRange; the LBM is not split into several buffers yet); "
-                     f"{fix}")
+    if lattice_bytes(cfg.shape, q, d) <= lim.max_buffer:
+        return
+    largest = cells * 4 * d  # the velocity, in its own buffer; one direction: cells * 4
+    if largest > lim.max_buffer:
+        raise _error(f"{what} needs buffers of {_mib(largest)} (its velocity field), more "
+                     f"than the {_mib(lim.max_buffer)} one buffer may hold on {lim.device} "
+                     f"(maxStorageBufferRange); {fix}")
+    buffers = 2 * len(direction_groups(q, cells, lim.max_buffer)) + 2  # + velocity, flags
+    if buffers + RESERVED_BUFFERS > lim.max_buffers:
+        raise _error(f"{what} needs {buffers} buffers of at most {_mib(lim.max_buffer)}, and "
+                     f"a kernel may bind only {lim.max_buffers} on {lim.device} "
+                     f"(maxPerStageDescriptorStorageBuffers); {fix}")

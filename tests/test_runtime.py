@@ -116,11 +116,18 @@ def test_a_job_past_the_device_limits_is_one_sentence_before_any_file(tmp_path, 
     assert not (tmp_path / "r.h5").exists()
 
 
-def test_an_lbm_lattice_past_the_buffer_limit_is_refused_before_any_file(tmp_path, tiny_device):
+def test_the_3d_lbm_lattice_is_split_on_lavapipe_and_past_the_limits_refused(tmp_path,
+                                                                            tiny_device):
     from taichinav import wakegen
 
-    tiny_device(max_buffer=1 << 27)
-    cfg = wakegen.default_config(3)
-    with pytest.raises(device.DeviceLimitError, match="LBM is not split"):
-        wakegen.generate(cfg, tmp_path / "w.h5")
-    assert list(tmp_path.iterdir()) == []
+    cfg = wakegen.default_config(3)  # 3.76 M cells, 572 MB of populations
+    tiny_device(max_buffer=1 << 27)  # lavapipe's 128 MiB: split by direction, no refusal
+    device.check_lbm(cfg)
+    for limit, words in [(dict(max_buffer=1 << 24), "its velocity field"),
+                         (dict(max_buffers=8), "maxPerStageDescriptorStorageBuffers"),
+                         (dict(max_loop=1 << 20), "more than one loop may cover")]:
+        tiny_device(**limit)
+        with pytest.raises(device.DeviceLimitError, match=words) as e:
+            wakegen.generate(cfg, tmp_path / "w.h5")
+        assert "\n" not in str(e.value) and "--arch cpu" in str(e.value)
+        assert list(tmp_path.iterdir()) == []

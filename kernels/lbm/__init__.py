@@ -4,6 +4,10 @@ lattice      D2Q9 / D3Q19 velocity sets as compile-time constants
 equilibrium  third-order Hermite equilibrium, moments, population reconstruction (@ti.func)
 collision    recursive-regularized (default) and BGK collision (@ti.func)
 boundary     Bouzidi interpolated bounce-back and the link/cylinder intersection (@ti.func)
+geometry     the cell kinds (fluid, solid, boundary-adjacent, inlet) of a configuration
+layers       the outlet sponge and the absorbing layers (@ti.func)
+populations  one copy of the populations: one field, or split by direction into buffers
+             under a device's limit (Vulkan)
 solver       SolverConfig + LBMSolver: fused pull-stream/collide step, velocity inlet,
              extrapolated outlet with sponge and absorbing layers, slip/no-slip/periodic
              lateral boundaries, momentum-exchange force

@@ -18,17 +18,22 @@ Cylinder (optional): axis along z, Bouzidi interpolated bounce-back, force by mo
 """
 
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import taichi as ti
 
+from ..chunked import max_bytes as device_max_bytes
 from .boundary import bouzidi, circle_link_fraction
 from .collision import Collision, make_collision
 from .equilibrium import make_equilibrium, make_moments
+from .geometry import EDGE, FLUID, INLET, SOLID, cell_flags
 from .lattice import get_lattice
+from .layers import make_absorb_rate, make_omega
+from .populations import Populations, direction_groups
 
-FLUID, SOLID, EDGE, INLET = 0, 1, 2, 3
+__all__ = ["EDGE", "FLUID", "INLET", "SOLID", "LBMSolver", "SolverConfig", "lattice_bytes"]
 X_KINDS = ("inflow", "periodic")
 Y_KINDS = ("slip", "noslip", "periodic")
 
@@ -77,15 +82,26 @@ class SolverConfig:
         Collision.parse(self.collision)
 
 
+def lattice_bytes(shape, q: int, d: int) -> int:
+    """Bytes of the solver's lattice fields in one buffer: two population copies, the
+    velocity and the cell flags."""
+    return math.prod(shape) * (2 * q * 4 + d * 4 + 1)
+
+
 @ti.data_oriented
 class LBMSolver:
     """Fields and compiled kernels for one :class:`SolverConfig`.
 
     Runtime parameters (no recompilation): ``tau`` (bulk relaxation time), ``tau_sponge``
     (at the outlet end of the sponge), ``u_inlet`` (lattice inlet velocity along +x).
+
+    max_buffer : bytes one device buffer may hold (default: the device's, from
+        ``kernels.chunked``; None on the CPU and CUDA). A lattice whose fields pass it keeps
+        each population copy split by direction into buffers under it, and the velocity in a
+        buffer of its own (:mod:`.populations`); the arithmetic is the same.
     """
 
-    def __init__(self, cfg: SolverConfig):
+    def __init__(self, cfg: SolverConfig, max_buffer: "int | None | str" = "device"):
         self.cfg = cfg
         lat = self.lat = get_lattice(cfg.lattice)
         self.d, self.q = lat.d, lat.q
@@ -100,12 +116,18 @@ class LBMSolver:
         self._absorb = self._inflow and cfg.absorb > 0 and (
             cfg.sponge_start >= 0 or cfg.inlet_layer > 0 or cfg.lateral_layer > 0)
         self.shape = tuple(int(s) for s in cfg.shape)
-        self.f = [ti.Vector.field(self.q, ti.f32) for _ in range(2)]
-        # array of structures, cells in row-major order
-        for fb in self.f:
-            ti.root.dense(ti.ijk if self.d == 3 else ti.ij, self.shape).place(fb)
+        limit = device_max_bytes() if max_buffer == "device" else max_buffer
+        split = limit is not None and lattice_bytes(self.shape, self.q, self.d) > limit
+        groups = direction_groups(self.q, math.prod(self.shape), limit) if split else None
+        self.f = [Populations(self.shape, self.q, groups) for _ in range(2)]
         self.flag = ti.field(ti.u8, shape=self.shape)
-        self.vel = ti.Vector.field(self.d, ti.f32, shape=self.shape)
+        if split:
+            self.vel = ti.Vector.field(self.d, ti.f32)
+            fb = ti.FieldsBuilder()
+            fb.dense(ti.ijk if self.d == 3 else ti.ij, self.shape).place(self.vel)
+            fb.finalize()
+        else:
+            self.vel = ti.Vector.field(self.d, ti.f32, shape=self.shape)
         self.force_hist = ti.Vector.field(self.d, ti.f32, shape=max(int(cfg.force_batch), 1))
         self.stats = ti.field(ti.f32, shape=3)  # n_bad, max |u|, total mass
         self.params = ti.field(ti.f32, shape=3)  # omega, omega_sponge, u_inlet
@@ -114,6 +136,8 @@ class LBMSolver:
         self._collide = make_collision(lat, cfg.collision)
         self._equilibrium = make_equilibrium(lat)
         self._moments = make_moments(lat)
+        self._omega = make_omega(cfg, self.shape, self._sponge)
+        self._absorb_rate = make_absorb_rate(cfg, self.shape)
         self.set_params(tau=0.6, u_inlet=0.0)
         self._build_flags()
 
@@ -126,30 +150,7 @@ class LBMSolver:
         self.params.from_numpy(np.array([1.0 / tau, 1.0 / ts, u_inlet], dtype=np.float32))
 
     def _build_flags(self) -> None:
-        cfg = self.cfg
-        nx, ny = self.shape[0], self.shape[1]
-        ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-        solid = np.zeros((nx, ny), dtype=bool)
-        if cfg.cylinder is not None:
-            cx, cy, r = cfg.cylinder
-            solid = (ii - cx) ** 2 + (jj - cy) ** 2 < r * r
-        flag = np.full((nx, ny), FLUID, dtype=np.uint8)
-        # any fluid cell with a solid neighbour (2D footprint; the cylinder is z-invariant)
-        near = np.zeros_like(solid)
-        for c in self.lat.c:
-            near |= np.roll(np.roll(solid, -c[0], 0), -c[1], 1)
-        flag[near & ~solid] = EDGE
-        if cfg.x_boundary != "periodic":
-            flag[-1, :] = EDGE
-        if cfg.y_boundary != "periodic":
-            flag[:, 0] = EDGE
-            flag[:, -1] = EDGE
-        if cfg.x_boundary == "inflow":
-            flag[0, :] = INLET
-        flag[solid] = SOLID
-        self.solid2d = solid.astype(np.uint8)
-        if self.d == 3:
-            flag = np.repeat(flag[:, :, None], self.shape[2], axis=2)
+        flag, self.solid2d = cell_flags(self.cfg, self.lat, self.shape)
         self.flag.from_numpy(flag)
 
     def solid_mask(self) -> np.ndarray:
@@ -245,9 +246,9 @@ class LBMSolver:
             if s[1] < 0 or s[1] > ny - 1:
                 if ti.static(self._slip):
                     s[1] = I[1]
-                    val = src[s][mir[q]]
+                    val = src.get(s, mir[q])
                 else:
-                    val = src[I][opp[q]]
+                    val = src.get(I, opp[q])
             elif self.flag[s] == SOLID:
                 if ti.static(self._has_cyl and (c[q][0] != 0 or c[q][1] != 0)):
                     cx, cy, r = ti.static(self.cfg.cylinder)
@@ -260,52 +261,18 @@ class LBMSolver:
                     f_next = 0.0
                     if self.flag[nb] != SOLID:
                         has_next = 1
-                        f_next = src[nb][opp[q]]
-                    f_out = src[I][opp[q]]
-                    val = bouzidi(frac, f_out, f_next, src[I][q], has_next)
+                        f_next = src.get(nb, opp[q])
+                    f_out = src.get(I, opp[q])
+                    val = bouzidi(frac, f_out, f_next, src.get(I, q), has_next)
                     for a in ti.static(range(self.d)):
                         if ti.static(c[q][a] != 0):
                             force[a] += ti.static(float(-c[q][a])) * (f_out + val)
             else:
-                val = src[s][q]
+                val = src.get(s, q)
             f[q] = val
         if ti.static(self._has_cyl):
             self.force_hist[slot] += force
         return f
-
-    @ti.func
-    def _omega(self, I):
-        om = self.params[0]
-        if ti.static(self._sponge):
-            i0 = ti.static(self.cfg.sponge_start)
-            span = ti.static(float(max(self.shape[0] - 1 - self.cfg.sponge_start, 1)))
-            if I[0] > i0:
-                s = ti.min((I[0] - i0) / span, 1.0)
-                tau = 1.0 / self.params[0]
-                tau_s = 1.0 / self.params[1]
-                om = 1.0 / (tau + (tau_s - tau) * s * s)
-        return om
-
-    @ti.func
-    def _absorb_rate(self, I):
-        nx, ny = ti.static(self.shape[0], self.shape[1])
-        i_s, n_in, n_lat = ti.static(self.cfg.sponge_start, self.cfg.inlet_layer,
-                                     self.cfg.lateral_layer)
-        r = 0.0
-        if ti.static(i_s >= 0):
-            span = ti.static(float(max(nx - 1 - i_s, 1)))
-            r = ti.max(r, (I[0] - i_s) / span)
-        if ti.static(n_in > 0):
-            r = ti.max(r, 1.0 - I[0] / ti.static(float(n_in)))
-        if ti.static(n_lat > 0):
-            w = ti.static(float(n_lat))
-            r = ti.max(r, 1.0 - I[1] / w)
-            r = ti.max(r, 1.0 - (ny - 1 - I[1]) / w)
-        r = ti.min(r, 1.0)
-        sig = 0.0
-        if r > 0.0:
-            sig = ti.static(float(self.cfg.absorb)) * r * r
-        return sig
 
     @ti.kernel
     def _step(self, src: ti.template(), dst: ti.template(), slot: ti.i32):
@@ -313,22 +280,22 @@ class LBMSolver:
         for I in ti.grouped(self.flag):
             fl = self.flag[I]
             if fl == SOLID:
-                dst[I] = src[I]
+                dst.store(I, src.load(I))
             elif fl == INLET:
                 ex = ti.Vector.unit(self.d, 0, dt=ti.i32)
-                rho_n = src[I + ex].sum()
+                rho_n = src.load(I + ex).sum()
                 u = ti.Vector.zero(ti.f32, self.d)
                 u[0] = self.params[2]
-                dst[I] = self._equilibrium(rho_n, u)
+                dst.store(I, self._equilibrium(rho_n, u))
             else:
                 f = ti.Vector.zero(ti.f32, self.q)
                 if fl == FLUID:
                     for q in ti.static(range(self.q)):
                         cq = ti.Vector(ti.static(list(c[q])), dt=ti.i32)
-                        f[q] = src[self._wrap(I - cq)][q]
+                        f[q] = src.get(self._wrap(I - cq), q)
                 else:
                     f = self._gather_edge(src, I, slot)
-                fpost, rho, u = self._collide(f, self._omega(I))
+                fpost, rho, u = self._collide(f, self._omega(I, self.params))
                 if ti.static(self._absorb):
                     sig = self._absorb_rate(I)
                     if sig > 0.0:
@@ -338,19 +305,19 @@ class LBMSolver:
                 if ti.static(self._has_force):
                     g = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
                     fpost += self._equilibrium(rho, u + g / rho) - self._equilibrium(rho, u)
-                dst[I] = fpost
+                dst.store(I, fpost)
 
     @ti.kernel
     def _init_eq(self, dst: ti.template(), rho: ti.template()):
         for I in ti.grouped(self.flag):
-            dst[I] = self._equilibrium(rho[I], self.vel[I])
+            dst.store(I, self._equilibrium(rho[I], self.vel[I]))
 
     @ti.kernel
     def _macro(self, src: ti.template()):
         for I in ti.grouped(self.flag):
             u = ti.Vector.zero(ti.f32, self.d)
             if self.flag[I] != SOLID:
-                rho, uu, _ = self._moments(src[I])
+                rho, uu, _ = self._moments(src.load(I))
                 u = uu
                 if ti.static(self._has_force):
                     g = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
@@ -364,11 +331,11 @@ class LBMSolver:
         self.stats[2] = 0.0
         for I in ti.grouped(self.flag):
             if self.flag[I] != SOLID:
-                rho = src[I].sum()
+                rho = src.load(I).sum()
                 bad = not (rho > 0.0 and rho < 1e6)  # catches NaN too
                 umax = 0.0
                 if not bad:
-                    _, u, _ = self._moments(src[I])
+                    _, u, _ = self._moments(src.load(I))
                     umax = u.norm()
                     bad = not (umax < 1e3)
                 if bad:
