@@ -3,9 +3,8 @@
 Taichi's Vulkan backend runs on any Vulkan driver, software ones included (Mesa's lavapipe,
 SwiftShader): those are CPU devices, 5 to 11 times slower than Taichi's own CPU backend on the
 same cores, so ``--arch auto`` must never pick them. :func:`vulkan_devices` asks the loader
-itself (``libvulkan.so.1`` through ctypes: vkCreateInstance, vkEnumeratePhysicalDevices,
-vkGetPhysicalDeviceProperties, vkGetPhysicalDeviceMemoryProperties) for each device's type,
-name and the limits that matter here:
+itself (``libvulkan.so.1`` through ctypes, :mod:`taichinav.vulkan_loader`) for each device's
+type, name, whether it has half precision (a float16 wake) and the limits that matter here:
 
 - ``maxStorageBufferRange``: the largest array one kernel can address in one buffer (a Taichi
   field tree or an ndarray is one buffer): 128 MiB on lavapipe, 2-4 GiB on most GPUs;
@@ -20,56 +19,13 @@ No import of Taichi here: it is asked before ``ti.init``.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import os
 from dataclasses import dataclass
 
 from .runtime import BackendError
+from .vulkan_loader import TYPE_CPU, TYPE_NAMES, VulkanDevice, query_devices
 
-# VkPhysicalDeviceType
-TYPE_NAMES = {0: "other", 1: "integrated GPU", 2: "discrete GPU", 3: "virtual GPU", 4: "CPU"}
-TYPE_CPU = 4
-
-_PROPS_SIZE = 4096  # sizeof(VkPhysicalDeviceProperties) is 824; room to spare
-_OFF_TYPE = 16
-_OFF_NAME = 20
-_OFF_LIMITS = 296  # 20 + 256 (name) + 16 (UUID), aligned to 8
-_OFF_MAX_STORAGE_RANGE = _OFF_LIMITS + 7 * 4
-_OFF_MAX_STORAGE_BUFFERS = _OFF_LIMITS + 76  # after two VkDeviceSize and five uint32
-_OFF_MAX_GROUPS_X = _OFF_LIMITS + 220  # maxComputeWorkGroupCount[0]
-_MEM_SIZE = 1024  # sizeof(VkPhysicalDeviceMemoryProperties) is 520
-_OFF_HEAP_COUNT = 4 + 32 * 8
-_OFF_HEAPS = 264
-_HEAP_DEVICE_LOCAL = 1
-
-
-@dataclass(frozen=True)
-class VulkanDevice:
-    """One Vulkan physical device, in the loader's order (Taichi's TI_VISIBLE_DEVICE index)."""
-
-    index: int
-    name: str
-    type: int
-    api_version: tuple[int, int, int]
-    max_storage_buffer_range: int  # bytes
-    max_storage_buffers: int  # per shader stage
-    device_memory: int  # bytes, the largest device-local heap
-    max_groups: int = 65535  # maxComputeWorkGroupCount[0]
-
-    @property
-    def software(self) -> bool:
-        """A CPU device: lavapipe/llvmpipe, SwiftShader."""
-        return self.type == TYPE_CPU
-
-    @property
-    def type_name(self) -> str:
-        return TYPE_NAMES.get(self.type, "other")
-
-    def describe(self) -> str:
-        return (f"'{self.name}' ({'software, ' if self.software else ''}{self.type_name}, "
-                f"Vulkan {'.'.join(map(str, self.api_version))})")
-
+__all__ = ["TYPE_CPU", "TYPE_NAMES", "VulkanDevice"]
 
 _CACHE: dict = {}
 
@@ -78,79 +34,10 @@ def vulkan_devices() -> list[VulkanDevice]:
     """Every Vulkan physical device the loader reports; [] without a loader or a driver."""
     if "devices" not in _CACHE:
         try:
-            _CACHE["devices"] = _query()
+            _CACHE["devices"] = query_devices()
         except Exception:  # noqa: BLE001 - no loader, a broken driver: no Vulkan device
             _CACHE["devices"] = []
     return _CACHE["devices"]
-
-
-def _load_loader():
-    for name in ("libvulkan.so.1", ctypes.util.find_library("vulkan"), "libvulkan.1.dylib",
-                 "vulkan-1.dll"):
-        if not name:
-            continue
-        try:
-            return ctypes.CDLL(name)
-        except OSError:
-            continue
-    return None
-
-
-class _InstanceCreateInfo(ctypes.Structure):
-    _fields_ = [("sType", ctypes.c_int32), ("pNext", ctypes.c_void_p),
-                ("flags", ctypes.c_uint32), ("pApplicationInfo", ctypes.c_void_p),
-                ("enabledLayerCount", ctypes.c_uint32),
-                ("ppEnabledLayerNames", ctypes.c_void_p),
-                ("enabledExtensionCount", ctypes.c_uint32),
-                ("ppEnabledExtensionNames", ctypes.c_void_p)]
-
-
-def _query() -> list[VulkanDevice]:
-    vk = _load_loader()
-    if vk is None:
-        return []
-    vk.vkCreateInstance.restype = ctypes.c_int32
-    vk.vkCreateInstance.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-    vk.vkEnumeratePhysicalDevices.restype = ctypes.c_int32
-    vk.vkEnumeratePhysicalDevices.argtypes = [ctypes.c_void_p, ctypes.c_void_p,
-                                              ctypes.c_void_p]
-    vk.vkGetPhysicalDeviceProperties.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    vk.vkGetPhysicalDeviceMemoryProperties.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    vk.vkDestroyInstance.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    info = _InstanceCreateInfo(sType=1)  # VK_STRUCTURE_TYPE_INSTANCE_CREATE_INFO
-    instance = ctypes.c_void_p()
-    if vk.vkCreateInstance(ctypes.byref(info), None, ctypes.byref(instance)) != 0:
-        return []
-    try:
-        count = ctypes.c_uint32(0)
-        if vk.vkEnumeratePhysicalDevices(instance, ctypes.byref(count), None) != 0:
-            return []
-        handles = (ctypes.c_void_p * count.value)()
-        if vk.vkEnumeratePhysicalDevices(instance, ctypes.byref(count), handles) not in (0, 5):
-            return []
-        out = []
-        for i in range(count.value):
-            props = ctypes.create_string_buffer(_PROPS_SIZE)
-            vk.vkGetPhysicalDeviceProperties(handles[i], props)
-            mem = ctypes.create_string_buffer(_MEM_SIZE)
-            vk.vkGetPhysicalDeviceMemoryProperties(handles[i], mem)
-            raw, m = props.raw, mem.raw
-            u32 = lambda b, o: int.from_bytes(b[o:o + 4], "little")  # noqa: E731
-            api = u32(raw, 0)
-            name = raw[_OFF_NAME:_OFF_NAME + 256].split(b"\0", 1)[0].decode("utf-8", "replace")
-            heaps = [(int.from_bytes(m[_OFF_HEAPS + 16 * h:_OFF_HEAPS + 16 * h + 8], "little"),
-                      u32(m, _OFF_HEAPS + 16 * h + 8))
-                     for h in range(min(u32(m, _OFF_HEAP_COUNT), 16))]
-            local = [s for s, flags in heaps if flags & _HEAP_DEVICE_LOCAL] or [0]
-            out.append(VulkanDevice(
-                index=i, name=name, type=u32(raw, _OFF_TYPE),
-                api_version=((api >> 22) & 0x7F, (api >> 12) & 0x3FF, api & 0xFFF),
-                max_storage_buffer_range=u32(raw, _OFF_MAX_STORAGE_RANGE),
-                max_storage_buffers=u32(raw, _OFF_MAX_STORAGE_BUFFERS),
-                device_memory=max(local), max_groups=u32(raw, _OFF_MAX_GROUPS_X)))
-        return out
-    finally:
-        vk.vkDestroyInstance(instance, None)
 
 
 def _rank(d: VulkanDevice) -> tuple:
@@ -259,8 +146,13 @@ def check_wake(wake, dtype: str, time_to_go_slices: int = 0) -> None:
     nodes = int(np.prod(grid))
     row = nodes * wake.dim * (2 if dtype == "float16" else 4)
     fix = "run it with --arch cpu or cuda"
+    this = "this wake"
+    if dtype == "float32" and wake.velocity.dtype == np.float16 and not vulkan_half_precision():
+        d = selected()
+        this = (f"this float16 wake as float32 (the device{'' if d is None else ' ' + repr(d.name)}"
+                " has no half precision)")
     if row > lim.max_buffer:
-        raise _error(f"one snapshot of this wake takes {_mib(row)}, more than the "
+        raise _error(f"one snapshot of {this} takes {_mib(row)}, more than the "
                      f"{_mib(lim.max_buffer)} one buffer may hold on {lim.device} "
                      f"(maxStorageBufferRange); {fix}, or use a coarser grid")
     check_loop("the wake's grid nodes", nodes, fix)
@@ -271,15 +163,32 @@ def check_wake(wake, dtype: str, time_to_go_slices: int = 0) -> None:
         buffers += _layout(time_to_go_slices, tau_row, lim)
         total += time_to_go_slices * tau_row
     if buffers + RESERVED_BUFFERS > lim.max_buffers:
-        raise _error(f"this wake{' and its time to go' if time_to_go_slices else ''} need "
+        raise _error(f"{this}{' and its time to go' if time_to_go_slices else ''} need "
                      f"{buffers} buffers of at most {_mib(lim.max_buffer)}, and a kernel may "
                      f"bind only {lim.max_buffers} on {lim.device} "
                      f"(maxPerStageDescriptorStorageBuffers, {RESERVED_BUFFERS} taken by the "
                      f"swarm); {fix}, or use a wake with fewer snapshots")
     if lim.memory is not None and total > 0.9 * lim.memory:
-        raise _error(f"this wake takes {_mib(total)} on the device, more than the "
-                     f"{_mib(lim.memory)} of {lim.device}; {fix}, or store it as float16 "
-                     "(wake.dtype)")
+        raise _error(f"{this} takes {_mib(total)} on the device, more than the "
+                     f"{_mib(lim.memory)} of {lim.device}; {fix}"
+                     + ("" if this != "this wake" else ", or store it as float16 (wake.dtype)"))
+
+
+def vulkan_half_precision() -> bool:
+    """Whether the Vulkan device Taichi runs on stores and computes float16 (shaderFloat16 and
+    storageBuffer16BitAccess); False where the loader could not say."""
+    d = selected()
+    return d is not None and d.float16
+
+
+def no_half_precision(name: str) -> DeviceLimitError:
+    """The refusal of a float16 device storage on a Vulkan device without half precision."""
+    d = selected()
+    where = f"the Vulkan device '{d.name}'" if d is not None else "this Vulkan device"
+    return _error(f"{name} = \"float16\" asks for half precision on the device, but {where} "
+                  "has none (shaderFloat16 and storageBuffer16BitAccess); set it to \"auto\" "
+                  "(a float16 wake is then uploaded as float32, exactly), or run it with --arch "
+                  "cpu or cuda")
 
 
 def check_controllers(cfg) -> None:
@@ -295,13 +204,23 @@ def check_controllers(cfg) -> None:
             raise _error(NO_AUTODIFF.format(arch="vulkan"))
 
 
+def check_config(cfg) -> None:
+    """Refuse, before any run, what a config asks of a Vulkan device that it lacks: gradient
+    MPC (no autodiff stack), wake.dtype = "float16" without half precision."""
+    if limits() is None:
+        return
+    check_controllers(cfg)
+    if cfg.wake.dtype == "float16" and not vulkan_half_precision():
+        raise no_half_precision("wake.dtype")
+
+
 def check_experiment(cfg, wake, release_time=None) -> None:
     """Refuse, in one sentence and before any file is written, an experiment the Vulkan
     device cannot run (a no-op on the CPU and CUDA). release_time : (N,) the scenarios'."""
     lim = limits()
     if lim is None:
         return
-    check_controllers(cfg)
+    check_config(cfg)
     from .field import device_dtype
 
     slices = 0

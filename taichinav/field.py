@@ -45,10 +45,19 @@ def device_dtype(wake: Wake, dtype: str, arch: str | None) -> str:
     on a CPU when twice its float32 size fits in 70% of the free memory (the upload makes one
     transient copy): the upcast is exact, so results are the same bit for bit, and CPU MPPI
     runs 19-47% faster without the half-precision conversions (bench/swarm.py --wake).
-    On a GPU it stays float16, where half-precision loads are native and memory is scarcer.
+    On a GPU it stays float16, where half-precision loads are native and memory is scarcer,
+    except on a Vulkan device without half precision (taichinav.device.vulkan_half_precision):
+    there "auto" is float32 and "float16" is refused in one sentence (DeviceLimitError).
     """
     if dtype not in ("auto", "float32", "float16"):
         raise ValueError(f"field dtype must be auto, float32 or float16, got {dtype!r}")
+    if arch == "vulkan" and dtype != "float32":
+        from . import device
+
+        if not device.vulkan_half_precision():
+            if dtype == "float16":
+                raise device.no_half_precision("wake.dtype")
+            return "float32"
     if dtype != "auto":
         return dtype
     if wake.velocity.dtype != np.float16:

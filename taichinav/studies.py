@@ -60,7 +60,7 @@ class Study:
                            "path (one file per dimension) or pass --dims")
         from . import device
 
-        device.check_controllers(self.cfg)  # gradient MPC on Vulkan: before any run
+        device.check_config(self.cfg)  # gradient MPC, float16 on Vulkan: before any run
 
     # ---- helpers ----------------------------------------------------------------------
     def config(self, dim: int, **changes) -> ExperimentConfig:
