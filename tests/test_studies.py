@@ -369,10 +369,11 @@ def test_robustness_table(tmp_path, small_wakes):
         None if cf["faster_2d_fraction"] is None else 100 * (cf["faster_2d_fraction"] - 0.5))
     assert all(r["cells"]["finer 2D wake"]["verdict"] == "not run" for r in rob["rows"])
     assert len(rows["median_nt_3d"]["cells"]["seeds"]["values"]) == 2
-    from taichinav.robustness import NOT_COVERED
+    from taichinav.robustness import NOT_COVERED, PER_WAKE
 
+    # with own_conclusions off, each wake's own conclusions are listed as not in this study
     assert (out / "robustness.md").read_text().count("\n") == 2 + len(rob["rows"]) + len(
-        NOT_COVERED)
+        NOT_COVERED) + len(PER_WAKE)
     assert rows["case_sign"]["cells"]["interval"]["verdict"] == "one scenario"
     assert (out / "robustness.md").read_text().count("not in this study") == 4 * (
         len(NOT_COVERED) + 2)  # each wake's own conclusions: off here, below
