@@ -46,7 +46,8 @@ from taichinav import device
 ds = device.vulkan_devices()
 print("\n".join(f"{d.index}: {d.describe()}, maxStorageBufferRange {d.max_storage_buffer_range}, "
                 f"buffers/stage {d.max_storage_buffers}, groups {d.max_groups}, "
-                f"memory {d.device_memory}" for d in ds) or "no Vulkan loader or device")
+                f"memory {d.device_memory}, float16 {d.float16}" for d in ds)
+      or "no Vulkan loader or device")
 raise SystemExit(0 if device.pick_vulkan(allow_software=False) else 3)
 PY
 if [ $? -eq 0 ]; then
