@@ -54,8 +54,10 @@ def test_device_storage_follows_the_devices_half_precision(pretend):
 
 
 def _cfg(tmp_path, dtype):
+    """(config, its TOML file) of a short run in a float16 wake."""
     write_wake(tmp_path / "k16.h5", _wake16())
-    return config.loads(f"""
+    path = tmp_path / "h.toml"
+    path.write_text(f"""
 name = "h"
 [wake]
 source = "file"
@@ -67,13 +69,14 @@ max_time = 2.0
 count = 2
 phases = 1
 """)
+    return config.load(path), path
 
 
 def test_float16_asked_of_a_device_without_it_is_one_sentence_before_any_file(tmp_path,
                                                                               pretend):
     from taichinav.navigate import run_experiment
 
-    cfg = _cfg(tmp_path, "float16")
+    cfg, _ = _cfg(tmp_path, "float16")
     pretend(NO_HALF)
     with pytest.raises(device.DeviceLimitError, match="shaderFloat16") as e:
         run_experiment(cfg, tmp_path / "r.h5", progress=False)
@@ -85,10 +88,21 @@ def test_float16_asked_of_a_device_without_it_is_one_sentence_before_any_file(tm
     device.check_config(cfg)
 
 
+def test_the_command_line_says_it_in_one_sentence_and_exits_2(tmp_path, pretend, capsys):
+    from taichinav import cli
+
+    _, path = _cfg(tmp_path, "float16")
+    pretend(NO_HALF)
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "r.h5"), "--quiet"]) == 2
+    err = [x for x in capsys.readouterr().err.splitlines() if x.startswith("taichinav: error")]
+    assert len(err) == 1 and "shaderFloat16" in err[0] and "Traceback" not in err[0]
+    assert not (tmp_path / "r.h5").exists()
+
+
 def test_auto_on_a_device_without_half_precision_checks_the_float32_upload(tmp_path, pretend):
     from taichinav.navigate import run_experiment
 
-    cfg = _cfg(tmp_path, "auto")
+    cfg, _ = _cfg(tmp_path, "auto")
     wake = _wake16()
     f16_bytes = wake.velocity.nbytes
     # room for the float16 wake, not for its float32 upcast
