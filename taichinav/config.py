@@ -210,6 +210,11 @@ class StudyConfig:
     # robustness study: also each wake's own conclusions (the horizon threshold, eta_1 over
     # eta_2), five more crossings per wake, seed and finer wake
     own_conclusions: bool = True
+    # robustness study: also the reachability findings (taichinav.robustness_reach), from
+    # maps on a reach_grid grid over reach_region [x0, x1, y0, y1] (D), the first phase
+    reachability: bool = True
+    reach_grid: tuple = (40, 20)
+    reach_region: tuple = (-2.0, 12.0, -4.0, 4.0)
 
     def validate(self):
         _choice("study.kind", self.kind, ("crossing", "case", "horizon", "bounds",
@@ -227,6 +232,14 @@ class StudyConfig:
         if any(isinstance(x, bool) or not isinstance(x, int) or x < 0 for x in self.seeds):
             raise ConfigError(f"study.seeds must be non-negative integers, got "
                               f"{list(self.seeds)}")
+        if len(self.reach_grid) != 2 or any(isinstance(n, bool) or not isinstance(n, int)
+                                            or n < 2 for n in self.reach_grid):
+            raise ConfigError(f"study.reach_grid must be [nx, ny], at least 2 nodes each, got "
+                              f"{list(self.reach_grid)}")
+        r = self.reach_region
+        if len(r) != 4 or not (float(r[0]) < float(r[1]) and float(r[2]) < float(r[3])):
+            raise ConfigError(f"study.reach_region must be [x0, x1, y0, y1] with x0 < x1 and "
+                              f"y0 < y1, got {list(r)}")
         for name in ("horizons", "forecast_horizons"):
             hs = getattr(self, name)
             if any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in hs):

@@ -93,18 +93,20 @@ def _map_summaries(study, maps_by_phase: dict, gx, gy, stem: str, prefix: str,
                                                study.out / f"{stem}_phases.png", sc.mode))
 
 
-def time_optimal_limit(study, dim: int, cfg: ExperimentConfig):
-    """T* of every row of a reach config in the wake of `dim` (limit_<dim>d.h5, reused
-    while the wake, the grid, the bounds and the times are the same)."""
+def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None = None):
+    """T* of every row of a reach config in its wake of `dim` (<name>.h5, by default
+    limit_<dim>d.h5, reused while the wake, the grid, the bounds and the times are the
+    same)."""
     from . import runtime
     from .hj import LimitSettings
-    from .navigate import _device_field, load_wake_cached
+    from .navigate import _device_field, load_wake_cached, resolve_wake
 
     runtime.require_init()
-    wake, sha = load_wake_cached(study.wake_path(dim))
+    wake, sha = load_wake_cached(resolve_wake(cfg, progress=study.progress))
     sc = build_scenarios(cfg.scenarios, wake)
     settings = LimitSettings()
-    path = study.out / f"limit_{dim}d.h5"
+    name = name or f"limit_{dim}d"
+    path = study.out / f"{name}.h5"
     ident = limit_mod.identity(cfg, sha, settings)
     lim = limit_mod.cached(path, ident)
     if lim is None:
@@ -112,7 +114,7 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig):
                                 settings, progress=study.progress)
         study.out.mkdir(parents=True, exist_ok=True)
         limit_mod.write_limit(path, lim)
-    study.summary.setdefault("limit_files", {})[f"{dim}D"] = {
+    study.summary.setdefault("limit_files", {})[name] = {
         "path": str(path), "wall_seconds": float(lim.attrs.get("wall_seconds", 0.0)),
         "margin": lim.margin, "certified_unreachable":
         int(lim.certified_unreachable().sum())}

@@ -43,9 +43,6 @@ PER_WAKE = (
     ("eta1", "eta_1 sets success: its range moves it more than eta_2's", +1, "points"),
 )
 CHECKS = ("interval", "seeds", "finer 3D wake", "finer 2D wake")
-# conclusions of the README that this study does not rerun yet (their own studies would have
-# to run at every seed and on the finer wakes): listed so that the table says so
-NOT_COVERED = ("reachability: 3D expands the set to a target, shrinks it from a start",)
 
 
 def verdict(sign: int, value, ci=None) -> str:
@@ -229,6 +226,10 @@ def robustness_study(study) -> None:
                         "value": None if v is None else 100 * v,
                         "ci": None if ci is None else [100 * c for c in ci]}
             rows.append(row)
+    if s.reachability:
+        from .robustness_reach import reach_rows
+
+        rows += reach_rows(study, fine)
     out = {"seeds": seeds, "fine_wakes": {f"{d}D": str(p) for d, p in fine.items()},
            "rows": rows,
            # the full 2D-against-3D comparison behind each column (intervals, paired tests)
@@ -247,8 +248,9 @@ def _num(v) -> str:
 
 
 def _cell(c: dict) -> str:
-    if c["verdict"] in ("not run", "not this wake"):
-        return {"not run": "not run", "not this wake": "-"}[c["verdict"]]
+    if c["verdict"] in ("not run", "not this wake", "no controller"):
+        return {"not run": "not run", "not this wake": "-",
+                "no controller": "- (no controller)"}[c["verdict"]]
     if "values" in c:
         v = [x for x in c["values"] if x is not None and np.isfinite(x)]
         rng = f"{_num(min(v))} to {_num(max(v))}" if v else "-"
@@ -267,7 +269,11 @@ def markdown(out: dict) -> str:
     for r in out["rows"]:
         lines.append(f"| {r['claim']} ({r['unit']}) | "
                      + " | ".join(_cell(r["cells"][c]) for c in CHECKS) + " |")
-    covered = {r["key"].rsplit("_", 1)[0] for r in out["rows"]}
-    for claim in NOT_COVERED + tuple(c for k, c, *_ in PER_WAKE if k not in covered):
+    from .robustness_reach import REACH_ROWS
+
+    keys = {r["key"] for r in out["rows"]}
+    missing = [c for k, c, *_ in PER_WAKE if f"{k}_2d" not in keys] + [
+        c for k, c, *_ in REACH_ROWS if k not in keys]
+    for claim in missing:
         lines.append(f"| {claim} | " + " | ".join("not in this study" for _ in CHECKS) + " |")
     return "\n".join(lines)

@@ -341,13 +341,15 @@ def test_crossing_seeds_spread(tmp_path, small_wakes):
 
 def test_robustness_table(tmp_path, small_wakes):
     """Each conclusion against each check: the verdicts follow from the numbers the runs give
-    (recomputed here from the files), and a missing finer wake leaves its column not run."""
+    (recomputed here from the files), and a missing finer wake leaves its column not run. The
+    reachability rows come from the limit's and MPC's maps, and MPC never beats the limit."""
     fine3 = small_wakes / "k3d_fine.h5"
     write_wake(fine3, analytic.karman3d(extent=((-2, 8), (-3, 3)), spacing=0.15))
     cfg = study_cfg(small_wakes, "robustness", seeds=[0, 1],
                     fine_wakes=[str(fine3), str(small_wakes / "absent.h5")],
                     case_start=[2.0, -1.0, 1.0], case_target=[3.0, 0.5, 1.0],
-                    case_max_time=6.0, own_conclusions=False).replace(
+                    case_max_time=6.0, own_conclusions=False, reach_grid=[6, 5],
+                    reach_region=[0.0, 6.0, -2.0, 2.0]).replace(
         scenarios={"count": 3, "phases": 1})
     s = run_study(cfg, tmp_path, progress=False)
     rob = s["robustness"]
@@ -369,14 +371,59 @@ def test_robustness_table(tmp_path, small_wakes):
         None if cf["faster_2d_fraction"] is None else 100 * (cf["faster_2d_fraction"] - 0.5))
     assert all(r["cells"]["finer 2D wake"]["verdict"] == "not run" for r in rob["rows"])
     assert len(rows["median_nt_3d"]["cells"]["seeds"]["values"]) == 2
-    from taichinav.robustness import NOT_COVERED, PER_WAKE
+    from taichinav.limit import read_limit
+    from taichinav.robustness import PER_WAKE
 
+    # the reachability rows, recomputed from the maps' files (30 nodes, the first phase)
+    for mode in ("to_target", "from_start"):
+        for tag in ("2d", "3d", "3d_fine"):
+            lim = read_limit(out / f"limit_{mode}_{tag}.h5")
+            res = read_results(out / f"map_{mode}_{tag}.h5")
+            assert res.n == 30 and res.attrs["wake_path"] == str(
+                fine3 if tag == "3d_fine" else small_wakes / f"k{tag}.h5")
+            # pruned exactly where the limit rules a node out; MPC never beats the limit
+            assert np.array_equal(res.status == 5, ~np.isfinite(lim.t_star))
+            hit = res.status == 1
+            assert np.all(res.nav_time[hit] >= lim.t_star[hit] - lim.margin_at(
+                lim.t_star[hit]))
+    lims = {t: read_limit(out / f"limit_to_target_{t}.h5") for t in ("2d", "3d")}
+    cell = rows["limit_to_target"]["cells"]["interval"]
+    assert cell["value"] == pytest.approx(100 * (np.mean(lims["3d"].t_star <= 6.0)
+                                                 - np.mean(lims["2d"].t_star <= 6.0)))
+    assert cell["ci"][0] <= cell["value"] <= cell["ci"][1]
+    maps = {t: read_results(out / f"map_from_start_{t}.h5") for t in ("2d", "3d_fine")}
+    cell = rows["planner_from_start"]["cells"]["finer 3D wake"]
+    assert cell["value"] == pytest.approx(100 * (np.mean(maps["3d_fine"].status == 1)
+                                                 - np.mean(maps["2d"].status == 1)))
+    assert rows["limit_from_start"]["cells"]["seeds"]["verdict"] == "no controller"
+    assert rows["planner_to_target"]["cells"]["seeds"]["verdict"] == "not run"
     # with own_conclusions off, each wake's own conclusions are listed as not in this study
-    assert (out / "robustness.md").read_text().count("\n") == 2 + len(rob["rows"]) + len(
-        NOT_COVERED) + len(PER_WAKE)
+    text = (out / "robustness.md").read_text()
+    assert text.count("\n") == 2 + len(rob["rows"]) + len(PER_WAKE)
     assert rows["case_sign"]["cells"]["interval"]["verdict"] == "one scenario"
-    assert (out / "robustness.md").read_text().count("not in this study") == 4 * (
-        len(NOT_COVERED) + 2)  # each wake's own conclusions: off here, below
+    assert text.count("not in this study") == 4 * len(PER_WAKE)
+    assert text.count("- (no controller)") == 2
+
+
+def test_reachability_intervals_on_constructed_maps():
+    """The limit's intervals count a node one way only where its error allows, and the
+    planner's bootstrap resamples blocks of neighbouring nodes."""
+    from taichinav.robustness_reach import QuickMap, blocks, limit_faster, limit_reach
+
+    inf = np.inf
+    e = np.full(4, 1.0)
+    m2 = QuickMap(np.array([5.0, 9.5, inf, 3.0]), e, np.zeros(4, int), 10.0)
+    m3 = QuickMap(np.array([4.5, 8.0, 10.5, 0.5]), e, np.zeros(4, int), 10.0)
+    v, ci = limit_reach(m2, m3)
+    # 3 of 4 in time in each; low end: 3 sure in 3D, 3 possible in 2D; high end: 4 possible
+    # in 3D (10.5 - 1 <= 10), 2 sure in 2D (9.5 + 1 > 10)
+    assert v == 0.0 and ci == [pytest.approx(3 / 4 - 3 / 4), pytest.approx(4 / 4 - 2 / 4)]
+    v, ci = limit_faster(m2, m3)
+    # both reach at nodes 0, 1, 3; 3D lower at all three; beyond both errors only at 3
+    assert v == pytest.approx(0.5) and ci == [pytest.approx(1 / 3 - 0.5), pytest.approx(0.5)]
+    b = blocks((5, 6))
+    assert b.shape == (30,) and b[0] == b[3 * 6 + 3] and b[0] != b[4] and b[0] != b[4 * 6]
+    assert len(np.unique(b)) == 4
 
 
 def test_robustness_own_conclusions(tmp_path, small_wakes):
@@ -385,7 +432,8 @@ def test_robustness_own_conclusions(tmp_path, small_wakes):
     check of a claim about one wake. (No finer wake here: five more runs each.)"""
     cfg = study_cfg(small_wakes, "robustness", seeds=[0],
                     case_start=[2.0, -1.0, 1.0], case_target=[3.0, 0.5, 1.0],
-                    case_max_time=6.0).replace(scenarios={"count": 3, "phases": 1})
+                    case_max_time=6.0, reachability=False).replace(
+        scenarios={"count": 3, "phases": 1})
     rob = run_study(cfg, tmp_path, progress=False)["robustness"]
     rows = {r["key"]: r for r in rob["rows"]}
     from taichinav.results import read_results
