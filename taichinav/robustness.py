@@ -229,7 +229,7 @@ def robustness_study(study) -> None:
     if s.reachability:
         from .robustness_reach import reach_rows
 
-        rows += reach_rows(study, fine)
+        rows += reach_rows(study, fine, seeds, base_seed)
     out = {"seeds": seeds, "fine_wakes": {f"{d}D": str(p) for d, p in fine.items()},
            "rows": rows,
            # the full 2D-against-3D comparison behind each column (intervals, paired tests)

@@ -16,7 +16,8 @@ Intervals. The limit has no sampling: its interval is its stated error (hj.error
 node counted one way only where its arrival time is certain that way, and no controller seed
 moves it. The planner's is a bootstrap over blocks of BLOCK x BLOCK nodes (neighbouring
 starts share their fate: on the default quick grid a block is 1.4 x 1.6 D, about one vortex
-across); its seeds are not rerun (four more maps per seed).
+across), and its maps are rerun at every controller seed of the study (the limit's are not:
+they do not depend on it).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ class QuickMap:
                    status=res.status[order], max_time=float(lim.max_time))
 
 
-def map_config(study, dim: int, mode: str, path=None):
+def map_config(study, dim: int, mode: str, path=None, seed=None):
     s = study.cfg.study
     x0, x1, y0, y1 = (float(v) for v in s.reach_region)
     anchor = s.case_target if mode == "to_target" else s.case_start
@@ -68,18 +69,22 @@ def map_config(study, dim: int, mode: str, path=None):
         "kind": "reach_grid", "grid_shape": tuple(int(n) for n in s.reach_grid),
         "grid_x": (x0, x1), "grid_y": (y0, y1), "anchor": tuple(anchor), "mode": mode,
         "phases": 1}, swimmer={"save_every": 100})
+    if seed is not None:
+        c = c.replace(run={"seed": int(seed)})
     if path is not None:
         c = c.replace(wake={"source": "file", "path": str(path), "dim": dim})
     return c
 
 
-def quick_map(study, dim: int, mode: str, path=None) -> QuickMap:
-    """The limit (limit_<mode>_<dim>d[_fine].h5) and MPC's map (map_...h5, the rows the limit
-    rules out pruned) of one wake, reused when already there."""
-    cfg = map_config(study, dim, mode, path)
+def quick_map(study, dim: int, mode: str, path=None, seed=None) -> QuickMap:
+    """The limit (limit_<mode>_<dim>d[_fine].h5) and MPC's map (map_...[_seed<n>].h5, the
+    rows the limit rules out pruned; seed: another controller seed than run.seed) of one
+    wake, reused when already there."""
+    cfg = map_config(study, dim, mode, path, seed)
     tag = f"{mode}_{dim}d" + ("_fine" if path is not None else "")
     lim = time_optimal_limit(study, dim, cfg, name=f"limit_{tag}")
-    res = study.run(f"map_{tag}", cfg, prune=lim.certified_unreachable())
+    res = study.run(f"map_{tag}" + (f"_seed{seed}" if seed is not None else ""), cfg,
+                    prune=lim.certified_unreachable())
     return QuickMap.of(lim, res)
 
 
@@ -121,10 +126,11 @@ def planner_reach(m2: QuickMap, m3: QuickMap, shape):
                                   lambda s: s[1] - s[0])
 
 
-def reach_rows(study, fine: dict) -> list[dict]:
+def reach_rows(study, fine: dict, seeds=(), base_seed: int = 0) -> list[dict]:
     """The four rows (robustness.py's row format), computing or reusing the quick maps of the
-    base wakes and of each finer wake in `fine` ({dim: path})."""
-    from .robustness import verdict
+    base wakes (at each controller seed for the planner's) and of each finer wake in `fine`
+    ({dim: path})."""
+    from .robustness import seeds_verdict, verdict
 
     shape = tuple(int(n) for n in study.cfg.study.reach_grid)
     modes = ("to_target", "from_start")
@@ -139,9 +145,16 @@ def reach_rows(study, fine: dict) -> list[dict]:
         row = {"key": key, "claim": claim, "unit": unit, "cells": {}}
         for check in ("interval", "seeds", "finer 3D wake", "finer 2D wake"):
             if check == "seeds":
-                row["cells"][check] = ({"verdict": "no controller"} if on_limit else
-                                       {"verdict": "not run", "why": "four more maps per "
-                                        "seed; the crossing's seeds move success by 1 point"})
+                if on_limit:
+                    row["cells"][check] = {"verdict": "no controller"}
+                    continue
+                vals = []
+                for sd in seeds:
+                    pair = [base[(d, mode)] if sd == base_seed else
+                            quick_map(study, d, mode, seed=sd) for d in (2, 3)]
+                    v = planner_reach(*pair, shape)[0]
+                    vals.append(None if v is None else 100 * v)
+                row["cells"][check] = {"verdict": seeds_verdict(sign, vals), "values": vals}
                 continue
             if check not in wakes:
                 row["cells"][check] = {"verdict": "not run", "why": "no finer wake of this "

@@ -396,7 +396,11 @@ def test_robustness_table(tmp_path, small_wakes):
     assert cell["value"] == pytest.approx(100 * (np.mean(maps["3d_fine"].status == 1)
                                                  - np.mean(maps["2d"].status == 1)))
     assert rows["limit_from_start"]["cells"]["seeds"]["verdict"] == "no controller"
-    assert rows["planner_to_target"]["cells"]["seeds"]["verdict"] == "not run"
+    # the planner's maps at each seed, the limit's once
+    seed1 = {t: read_results(out / f"map_to_target_{t}_seed1.h5") for t in ("2d", "3d")}
+    assert rows["planner_to_target"]["cells"]["seeds"]["values"][1] == pytest.approx(
+        100 * (np.mean(seed1["3d"].status == 1) - np.mean(seed1["2d"].status == 1)))
+    assert not list(out.glob("limit_*seed*"))
     # with own_conclusions off, each wake's own conclusions are listed as not in this study
     text = (out / "robustness.md").read_text()
     assert text.count("\n") == 2 + len(rob["rows"]) + len(PER_WAKE)
