@@ -117,5 +117,6 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None 
     study.summary.setdefault("limit_files", {})[name] = {
         "path": str(path), "wall_seconds": float(lim.attrs.get("wall_seconds", 0.0)),
         "margin": lim.margin, "certified_unreachable":
-        int(lim.certified_unreachable().sum())}
+        int(lim.certified_unreachable().sum()),
+        "reachable_fraction": float(np.mean(lim.t_star <= lim.max_time))}
     return lim

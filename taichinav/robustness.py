@@ -66,6 +66,24 @@ def seeds_verdict(sign: int, values) -> str:
     return "weakens" if agree > len(v) / 2 else "flips"
 
 
+def cell(sign: int, value, ci=None, scale: float = 100, verdict_: str | None = None) -> dict:
+    """A table cell from a signed value and its interval (in the value's units, shown times
+    scale); verdict_ overrides the verdict."""
+    return {"verdict": verdict_ or verdict(sign, value, ci),
+            "value": None if value is None else scale * value,
+            "ci": None if ci is None else [scale * c for c in ci]}
+
+
+def seeds_cell(sign: int, values, scale: float = 100) -> dict:
+    """The seeds column's cell: the verdict over every seed's value and the values."""
+    return {"verdict": seeds_verdict(sign, values),
+            "values": [None if v is None else scale * v for v in values]}
+
+
+# a check without its finer wake
+NOT_RUN = {"verdict": "not run", "why": "no finer wake of this dimension in study.fine_wakes yet"}
+
+
 def _metric(cmp_: dict, key: str, offset: float):
     v = cmp_.get(key)
     ci = cmp_.get(f"{key}_ci")
@@ -184,25 +202,17 @@ def robustness_study(study) -> None:
         row = {"key": key, "claim": claim, "unit": unit, "cells": {}}
         for check in CHECKS:
             if check not in checks:
-                row["cells"][check] = {"verdict": "not run",
-                                       "why": "no finer wake of this dimension in "
-                                       "study.fine_wakes yet"}
+                row["cells"][check] = dict(NOT_RUN)
                 continue
             if check == "seeds":
                 vals = [_metric(checks["seeds"][sd], mkey, offset)[0] for sd in seeds]
-                row["cells"][check] = {"verdict": seeds_verdict(sign, vals),
-                                       "values": [None if v is None else scale * v
-                                                  for v in vals]}
+                row["cells"][check] = seeds_cell(sign, vals, scale)
                 continue
             v, ci = _metric(checks[check], mkey, offset)
             if key == "case_sign":
                 ci = None  # one scenario: no interval
-            v_ = verdict(sign, v, ci)
-            if key == "case_sign" and check == "interval":
-                v_ = "one scenario"  # no interval to exclude anything
-            row["cells"][check] = {"verdict": v_,
-                                   "value": None if v is None else scale * v,
-                                   "ci": None if ci is None else [scale * c for c in ci]}
+            one = key == "case_sign" and check == "interval"  # no interval to exclude anything
+            row["cells"][check] = cell(sign, v, ci, scale, "one scenario" if one else None)
         rows.append(row)
     for key, claim, sign, unit in PER_WAKE if own else ():
         for d in (2, 3):
@@ -210,21 +220,13 @@ def robustness_study(study) -> None:
             for check in CHECKS:
                 if check == "seeds":
                     vals = [own[d]["seeds"][sd][key][0] for sd in seeds]
-                    row["cells"][check] = {"verdict": seeds_verdict(sign, vals),
-                                           "values": [None if v is None else 100 * v
-                                                      for v in vals]}
+                    row["cells"][check] = seeds_cell(sign, vals)
                 elif check == f"finer {5 - d}D wake":
                     row["cells"][check] = {"verdict": "not this wake"}
                 elif check not in own[d]:
-                    row["cells"][check] = {"verdict": "not run",
-                                           "why": "no finer wake of this dimension in "
-                                           "study.fine_wakes yet"}
+                    row["cells"][check] = dict(NOT_RUN)
                 else:
-                    v, ci = own[d][check][key]
-                    row["cells"][check] = {
-                        "verdict": verdict(sign, v, ci),
-                        "value": None if v is None else 100 * v,
-                        "ci": None if ci is None else [100 * c for c in ci]}
+                    row["cells"][check] = cell(sign, *own[d][check][key])
             rows.append(row)
     if s.reachability:
         from .robustness_reach import reach_rows

@@ -120,6 +120,11 @@ def blocks(shape) -> np.ndarray:
     return (ix * (-(-ny // BLOCK)) + iy).ravel()
 
 
+def planner_gap(m2: QuickMap, m3: QuickMap) -> float:
+    """success(3D) - success(2D) over the nodes (a seed's value: no interval needed)."""
+    return float(np.mean(m3.status == 1) - np.mean(m2.status == 1))
+
+
 def planner_reach(m2: QuickMap, m3: QuickMap, shape):
     """success(3D) - success(2D) over the nodes, with a block bootstrap interval."""
     return stats.success_contrast([m2.status, m3.status], blocks(shape),
@@ -130,7 +135,7 @@ def reach_rows(study, fine: dict, seeds=(), base_seed: int = 0) -> list[dict]:
     """The four rows (robustness.py's row format), computing or reusing the quick maps of the
     base wakes (at each controller seed for the planner's) and of each finer wake in `fine`
     ({dim: path})."""
-    from .robustness import seeds_verdict, verdict
+    from .robustness import CHECKS, NOT_RUN, cell, seeds_cell
 
     shape = tuple(int(n) for n in study.cfg.study.reach_grid)
     modes = ("to_target", "from_start")
@@ -143,22 +148,18 @@ def reach_rows(study, fine: dict, seeds=(), base_seed: int = 0) -> list[dict]:
     rows = []
     for key, claim, sign, unit, mode, on_limit in REACH_ROWS:
         row = {"key": key, "claim": claim, "unit": unit, "cells": {}}
-        for check in ("interval", "seeds", "finer 3D wake", "finer 2D wake"):
+        for check in CHECKS:
             if check == "seeds":
                 if on_limit:
                     row["cells"][check] = {"verdict": "no controller"}
                     continue
-                vals = []
-                for sd in seeds:
-                    pair = [base[(d, mode)] if sd == base_seed else
-                            quick_map(study, d, mode, seed=sd) for d in (2, 3)]
-                    v = planner_reach(*pair, shape)[0]
-                    vals.append(None if v is None else 100 * v)
-                row["cells"][check] = {"verdict": seeds_verdict(sign, vals), "values": vals}
+                vals = [planner_gap(*[base[(d, mode)] if sd == base_seed else
+                                      quick_map(study, d, mode, seed=sd) for d in (2, 3)])
+                        for sd in seeds]
+                row["cells"][check] = seeds_cell(sign, vals)
                 continue
             if check not in wakes:
-                row["cells"][check] = {"verdict": "not run", "why": "no finer wake of this "
-                                       "dimension in study.fine_wakes yet"}
+                row["cells"][check] = dict(NOT_RUN)
                 continue
             m2, m3 = wakes[check][(2, mode)], wakes[check][(3, mode)]
             if not on_limit:
@@ -167,8 +168,6 @@ def reach_rows(study, fine: dict, seeds=(), base_seed: int = 0) -> list[dict]:
                 v, ci = limit_reach(m2, m3)
             else:
                 v, ci = limit_faster(m2, m3)
-            row["cells"][check] = {"verdict": verdict(sign, v, ci),
-                                   "value": None if v is None else 100 * v,
-                                   "ci": None if ci is None else [100 * c for c in ci]}
+            row["cells"][check] = cell(sign, v, ci)
         rows.append(row)
     return rows
