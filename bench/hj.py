@@ -1,12 +1,14 @@
 """Time-optimal limit (HJ level sets): wall time and node-updates/s of a forward map.
 
-    python bench/hj.py [--threads N] [--arch cpu] [--quick] [--max-time 40]
+    python bench/hj.py [--threads N] [--arch cpu] [--quick] [--max-time 40] [--repeat 3]
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
 over one shedding period of departures; a 3D forward map on a 141 x 81 x 40 grid (0.1 D):
 the default 3D wake when it is cached, else the analytic karman3d street on that grid (the
-JSON says which). A node-update is one node advanced by one TVD-RK3 step (three stages).
+JSON says which). The 2D forward map is solved --repeat times and the fastest reported (all
+are in wall_seconds_each): on a shared 2-core machine one solve's time varies by 20%.
+A node-update is one node advanced by one TVD-RK3 step (three stages).
 The 2D case also reports how far the forward and backward solves disagree on five pairs.
 Prints one JSON object per case and writes them all to bench/results/hj.json.
 """
@@ -37,7 +39,7 @@ def _wake(dim: int, allow_generate: bool):
     return analytic.karman3d(), "analytic karman3d street (no default 3D wake cached)"
 
 
-def forward_case(dim, wake, label, max_time, threads, arch):
+def forward_case(dim, wake, label, max_time, threads, arch, repeat=1):
     from taichinav.field import to_device
     from taichinav.hj import Limit
     from taichinav.scenarios import phase_origin
@@ -47,13 +49,17 @@ def forward_case(dim, wake, label, max_time, threads, arch):
     t0 = phase_origin(wake) if len(wake.t) > 1 else 0.0
     start = np.asarray(CASE_START[:dim])
     lim.from_start(start, t0, 0.5, 1 / 3)  # compile
-    am = lim.from_start(start, t0, max_time, 1 / 3)
+    walls = []
+    for _ in range(repeat):  # the fastest of a few: the others wait on the machine
+        am = lim.from_start(start, t0, max_time, 1 / 3)
+        walls.append(am.wall_seconds)
+    am.wall_seconds = min(walls)
     nodes = int(np.prod(am.arrival.shape))
     reached = np.isfinite(am.arrival)
     out = {"what": f"HJ forward map ({dim}D), HJ-WENO5 + TVD-RK3, cfl {lim.settings.cfl}",
            "wake": label, "grid": list(am.arrival.shape), "spacing": list(lim.spacing),
            "max_time": max_time, "steps": am.steps, "nodes": nodes,
-           "wall_seconds": am.wall_seconds,
+           "wall_seconds": am.wall_seconds, "wall_seconds_each": walls,
            "node_updates_per_s": nodes * am.steps / am.wall_seconds,
            "reached_node_fraction": float(reached.mean()),
            "median_arrival": float(np.median(am.arrival[reached])) if reached.any() else None,
@@ -94,6 +100,8 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all)")
     p.add_argument("--max-time", type=float, default=40.0, help="D/U to solve (default 40)")
     p.add_argument("--quick", action="store_true", help="10 D/U and no 3D case")
+    p.add_argument("--repeat", type=int, default=3,
+                   help="solves of the 2D forward map; the fastest is reported (default 3)")
     p.add_argument("--no-generate", action="store_true",
                    help="do not make the default 2D wake if it is missing (skip the 2D cases)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
@@ -107,7 +115,7 @@ def main(argv=None):
 
     if not a.no_generate or (data_dir() / "wakes" / "cylinder2d_re300.h5").exists():
         wake2, label2 = _wake(2, not a.no_generate)
-        r, lim, am, t0 = forward_case(2, wake2, label2, max_time, a.threads, arch)
+        r, lim, am, t0 = forward_case(2, wake2, label2, max_time, a.threads, arch, a.repeat)
         results.append(r)
         print(json.dumps(r), flush=True)
         r = backward_case(lim, wake2, t0, max_time, a.threads, arch, am)

@@ -121,6 +121,16 @@ class LevelSet:
         self.ring_offsets = [o for o in _offsets(ring)]
         self.tile_state = ti.field(ti.u8, self.tiles)
         self.active = ti.field(ti.u8, self.tiles)
+        n_tiles = 1
+        for n in self.tiles:
+            n_tiles *= n
+        self.tile_volume = 1
+        for n in self.tile:
+            self.tile_volume *= n
+        self.active_list = ti.Vector.field(self.dim, ti.i32, n_tiles)  # the active tiles
+        self.n_active = ti.field(ti.i32, ())
+        self.near = ti.field(ti.u8, self.shape)  # 1 within the band around the front
+        self.near_tmp = ti.field(ti.u8, self.shape)
 
     # ---- geometry -------------------------------------------------------------------
     @ti.func
@@ -185,11 +195,19 @@ class LevelSet:
         return same
 
     @ti.func
-    def tile_of(self, I):
-        T = I
-        for d in ti.static(range(self.dim)):
-            T[d] = I[d] // self.tile[d]
-        return T
+    def active_node(self, k, m):
+        """Node m (row-major within the tile) of the k-th active tile, and 1 if it lies in
+        the grid (an edge tile overhangs it)."""
+        T = self.active_list[k]
+        I = T
+        inside = 1
+        r = m
+        for d in ti.static(range(self.dim - 1, -1, -1)):
+            I[d] = T[d] * self.tile[d] + r % self.tile[d]
+            r = r // self.tile[d]
+            if I[d] >= self.shape[d]:
+                inside = 0
+        return I, inside
 
     @ti.func
     def rate(self, f: ti.template(), I, t: ti.f32, i0, i1, w) -> ti.f32:
@@ -297,7 +315,9 @@ class LevelSet:
     # ---- marching -------------------------------------------------------------------
     @ti.kernel
     def mark_active(self, cap: ti.f32):
-        """The tiles a step must visit, from phi at the step's start (see tile_state)."""
+        """The tiles a step must visit, from phi at the step's start (see tile_state), and
+        their list (in no set order: each node's update is its own)."""
+        self.n_active[None] = 0
         for T in ti.grouped(self.tile_state):
             n = 0
             n_plus = 0
@@ -338,6 +358,8 @@ class LevelSet:
                 if s != s0:
                     act = 1
             self.active[T] = ti.cast(act, ti.u8)
+            if act:
+                self.active_list[ti.atomic_add(self.n_active[None], 1)] = T
 
     @ti.kernel
     def stage(self, src: ti.template(), dst: ti.template(), t: ti.f32, dt: ti.f32,
@@ -347,8 +369,9 @@ class LevelSet:
         forward and [0, cap] backward. A tile left out holds the same plateau in phi, the
         stages and dst (commit keeps them equal), which is what this would compute there."""
         i0, i1, w, flag = self.field.time_weights(t)
-        for I in ti.grouped(self.blocked):
-            if self.active[self.tile_of(I)] == 0:
+        for k, m in ti.ndrange(self.n_active[None], self.tile_volume):
+            I, inside = self.active_node(k, m)
+            if not inside:
                 continue
             J = self.padded(I)
             c = src[J]
@@ -375,8 +398,9 @@ class LevelSet:
     def commit(self, new: ti.template(), t_new: ti.f32, dt: ti.f32):
         """phi <- new (and the other stage, so that a tile going quiet holds one value in
         all three); forward: record each node's first crossing of 0 (linear in time)."""
-        for I in ti.grouped(self.blocked):
-            if self.active[self.tile_of(I)] == 0:
+        for k, m in ti.ndrange(self.n_active[None], self.tile_volume):
+            I, inside = self.active_node(k, m)
+            if not inside:
                 continue
             J = self.padded(I)
             old = self.phi[J]
@@ -389,6 +413,55 @@ class LevelSet:
                     self.arrival[I] = t_new - dt + frac * dt
             self.phi[J] = cur
             self.stage_b[J] = cur
+
+    # ---- narrow band (forward) -------------------------------------------------------
+    @ti.kernel
+    def mark_front(self):
+        """near = 1 at the nodes where phi changes sign to an axis neighbour (the front)."""
+        for I in ti.grouped(self.near):
+            inside = ti.cast(self.phi[self.padded(I)] <= 0.0, ti.i32)
+            hit = 0
+            for d in ti.static(range(self.dim)):
+                e = ti.Vector.unit(self.dim, d, ti.i32)
+                for k in ti.static((-1, 1)):
+                    K = I + k * e
+                    if ti.static(self.periodic[d]) or (K[d] >= 0 and K[d] < self.shape[d]):
+                        if ti.cast(self.phi[self.padded(K)] <= 0.0, ti.i32) != inside:
+                            hit = 1
+            self.near[I] = ti.cast(hit, ti.u8)
+
+    @ti.kernel
+    def dilate(self, src: ti.template(), dst: ti.template(), d: ti.template(),
+               reach: ti.template()):
+        """dst = max of src over +-reach nodes along axis d (a periodic span wraps)."""
+        for I in ti.grouped(src):
+            m = 0
+            for k in ti.static(range(-reach, reach + 1)):
+                K = I
+                K[d] = I[d] + k
+                if ti.static(self.periodic[d]):
+                    K[d] = (K[d] + self.shape[d]) % self.shape[d]
+                if K[d] >= 0 and K[d] < self.shape[d]:
+                    m = ti.max(m, ti.cast(src[K], ti.i32))
+            dst[I] = ti.cast(m, ti.u8)
+
+    @ti.kernel
+    def flatten_far(self, cap: ti.f32):
+        """Inside the reached set and beyond the band, phi (and both stages) -> -cap.
+
+        The zero level set moves by a geometric law (H is homogeneous of degree 1 in
+        grad phi), so values far from it do not change where it goes; flat they are a
+        plateau the tiles skip. Left alone they are not: inside a set the flow stretches,
+        phi flattens to about -0.1 D and every node of it would be updated every step.
+        Outside the set phi is kept: a positive dip there is a filament thinner than the
+        grid that may still widen into a reached set (flattening it made T* late by up to
+        4 D/U on 5% of the default 2D wake's nodes)."""
+        for I in ti.grouped(self.near):
+            J = self.padded(I)
+            if self.near[I] == 0 and self.phi[J] <= 0.0:
+                self.phi[J] = -cap
+                self.stage_a[J] = -cap
+                self.stage_b[J] = -cap
 
     @ti.kernel
     def save_slice(self, k: ti.i32):

@@ -29,7 +29,9 @@ class LimitSettings:
     """How the HJ solver discretises (the grid is the field's own).
 
     scheme : "weno5" (fifth-order HJ-WENO) or "upwind1" (first order; for checks)
-    cfl : Courant number of the TVD-RK3 step (0.8 default; 0.5 and 0.9 give the same times)
+    cfl : Courant number of the TVD-RK3 step (default 1, the strong-stability limit of
+        TVD-RK3 with a monotone flux; on the default 2D wake 0.5 gives the same times to
+        0.01 D/U at the 99th percentile)
     save_interval : D/U between the saved slices of the backward time to go
     start_cells : radius of the forward start disk in grid steps (a point is not resolved);
         the success radius is reduced by as much, which is exact in a uniform flow
@@ -41,7 +43,7 @@ class LimitSettings:
     """
 
     scheme: str = "weno5"
-    cfl: float = 0.8
+    cfl: float = 1.0
     save_interval: float = 0.1
     start_cells: float = 2.0
     band_cells: float = 6.0
@@ -57,6 +59,15 @@ class LimitSettings:
         if int(self.refine) < 1:
             raise ValueError("limit refine must be a positive integer")
 
+
+# The forward solve keeps phi as it is within BAND_NODES nodes of its front and flattens the
+# reached set beyond to -cap (kernels.hj.LevelSet.flatten_far), every BAND_EVERY steps: the
+# front moves under a node per step (CFL <= 1), so the WENO stencil (3 nodes) of every node
+# the front reaches before the next flattening holds values as the scheme left them. On the
+# default 2D wake this halves the forward map's cost; its times move by under 0.15 D/U at
+# 99.8% of the nodes (a third of the stated error's floor).
+BAND_NODES = 8
+BAND_EVERY = 4
 
 RELATIVE_ERROR = 0.1  # the part of the stated error that grows with the arrival time
 
@@ -266,6 +277,17 @@ class Limit:
             self._max_rate = 1.01 * ls.max_rate()  # margin for the f32 sum
         return self.settings.cfl / self._max_rate
 
+    def _narrow_band(self, ls, cap):
+        """Flatten the forward level set beyond BAND_NODES of its front (kernels.hj)."""
+        ls.mark_front()
+        src, dst = ls.near, ls.near_tmp
+        for d in range(self.dim):
+            ls.dilate(src, dst, d, BAND_NODES)
+            src, dst = dst, src
+        if src is not ls.near:  # an odd number of axes: the band is in near_tmp
+            ls.dilate(src, ls.near, 0, 0)
+        ls.flatten_far(cap)
+
     def _march(self, ls, t, dt, sign, cap):
         """One TVD-RK3 step of ls from wake time t (sign -1: backward in wake time)."""
         ls.mark_active(cap)
@@ -306,6 +328,8 @@ class Limit:
         steps = 0
         for k in range(n):
             t = release + k * dt
+            if k % BAND_EVERY == 0:
+                self._narrow_band(ls, cap)
             self._march(ls, t, dt, +1.0, cap)
             ls.commit(ls.stage_a, (k + 1) * dt, dt)
             steps += 1
