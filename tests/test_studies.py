@@ -342,13 +342,16 @@ def test_crossing_seeds_spread(tmp_path, small_wakes):
 def test_robustness_table(tmp_path, small_wakes):
     """Each conclusion against each check: the verdicts follow from the numbers the runs give
     (recomputed here from the files), and a missing finer wake leaves its column not run. The
-    reachability rows come from the limit's and MPC's maps, and MPC never beats the limit."""
+    reachability rows come from the limit's and MPC's maps, and MPC never beats the limit.
+    Each wake's own conclusions: the horizon contrast is the success at H minus at H / 2 on
+    the same scenarios (with its interval), and a finer wake of the other dimension is no
+    check of a claim about one wake. (One test: the runs are shared, and compiling dominates.)"""
     fine3 = small_wakes / "k3d_fine.h5"
     write_wake(fine3, analytic.karman3d(extent=((-2, 8), (-3, 3)), spacing=0.15))
     cfg = study_cfg(small_wakes, "robustness", seeds=[0, 1],
                     fine_wakes=[str(fine3), str(small_wakes / "absent.h5")],
                     case_start=[2.0, -1.0, 1.0], case_target=[3.0, 0.5, 1.0],
-                    case_max_time=6.0, own_conclusions=False, reach_grid=[6, 5],
+                    case_max_time=6.0, reach_grid=[6, 5],
                     reach_region=[0.0, 6.0, -2.0, 2.0]).replace(
         scenarios={"count": 3, "phases": 1})
     s = run_study(cfg, tmp_path, progress=False)
@@ -369,10 +372,10 @@ def test_robustness_table(tmp_path, small_wakes):
     cf = analysis.compare_2d_3d(r2, f3)
     assert rows["faster_2d"]["cells"]["finer 3D wake"]["value"] == pytest.approx(
         None if cf["faster_2d_fraction"] is None else 100 * (cf["faster_2d_fraction"] - 0.5))
-    assert all(r["cells"]["finer 2D wake"]["verdict"] == "not run" for r in rob["rows"])
+    assert all(r["cells"]["finer 2D wake"]["verdict"] in ("not run", "not this wake")
+               for r in rob["rows"])
     assert len(rows["median_nt_3d"]["cells"]["seeds"]["values"]) == 2
     from taichinav.limit import read_limit
-    from taichinav.robustness import PER_WAKE
 
     # the reachability rows, recomputed from the maps' files (30 nodes, the first phase)
     for mode in ("to_target", "from_start"):
@@ -401,12 +404,24 @@ def test_robustness_table(tmp_path, small_wakes):
     assert rows["planner_to_target"]["cells"]["seeds"]["values"][1] == pytest.approx(
         100 * (np.mean(seed1["3d"].status == 1) - np.mean(seed1["2d"].status == 1)))
     assert not list(out.glob("limit_*seed*"))
-    # with own_conclusions off, each wake's own conclusions are listed as not in this study
-    text = (out / "robustness.md").read_text()
-    assert text.count("\n") == 2 + len(rob["rows"]) + len(PER_WAKE)
     assert rows["case_sign"]["cells"]["interval"]["verdict"] == "one scenario"
-    assert text.count("not in this study") == 4 * len(PER_WAKE)
-    assert text.count("- (no controller)") == 2
+    # each wake's own conclusions
+    h = int(cfg.controller.horizon) // 2
+    for d, r in ((2, r2), (3, r3)):
+        low = read_results(out / f"horizon_H{h}_{d}d.h5")
+        assert np.array_equal(low.start, r.start)
+        cell = rows[f"horizon_{d}d"]["cells"]["interval"]
+        assert cell["value"] == pytest.approx(100 * ((r.status == 1).mean()
+                                                     - (low.status == 1).mean()))
+        assert cell["ci"] is None or cell["ci"][0] <= cell["value"] <= cell["ci"][1]
+        assert len(rows[f"horizon_{d}d"]["cells"]["seeds"]["values"]) == 2
+    assert rows["eta1_2d"]["cells"]["finer 3D wake"]["verdict"] == "not this wake"
+    assert rows["eta1_3d"]["cells"]["finer 3D wake"]["verdict"] in ("holds", "weakens",
+                                                                    "flips", "undecided")
+    assert rows["eta1_2d"]["cells"]["interval"]["verdict"] in ("holds", "weakens", "flips",
+                                                               "undecided")
+    text = (out / "robustness.md").read_text()
+    assert "not in this study" not in text and text.count("- (no controller)") == 2
 
 
 def test_reachability_intervals_on_constructed_maps():
@@ -428,35 +443,6 @@ def test_reachability_intervals_on_constructed_maps():
     b = blocks((5, 6))
     assert b.shape == (30,) and b[0] == b[3 * 6 + 3] and b[0] != b[4] and b[0] != b[4 * 6]
     assert len(np.unique(b)) == 4
-
-
-def test_robustness_own_conclusions(tmp_path, small_wakes):
-    """Each wake's own conclusions: the horizon contrast is the success at H minus at H / 2
-    on the same scenarios (with its interval), and a finer wake of the other dimension is no
-    check of a claim about one wake. (No finer wake here: five more runs each.)"""
-    cfg = study_cfg(small_wakes, "robustness", seeds=[0],
-                    case_start=[2.0, -1.0, 1.0], case_target=[3.0, 0.5, 1.0],
-                    case_max_time=6.0, reachability=False).replace(
-        scenarios={"count": 3, "phases": 1})
-    rob = run_study(cfg, tmp_path, progress=False)["robustness"]
-    rows = {r["key"]: r for r in rob["rows"]}
-    from taichinav.results import read_results
-
-    out = tmp_path / "robustness"
-    r2, r3 = (read_results(out / f"crossing_{d}d.h5") for d in (2, 3))
-    h = int(cfg.controller.horizon) // 2
-    for d, r in ((2, r2), (3, r3)):
-        low = read_results(out / f"horizon_H{h}_{d}d.h5")
-        assert np.array_equal(low.start, r.start)
-        cell = rows[f"horizon_{d}d"]["cells"]["interval"]
-        assert cell["value"] == pytest.approx(100 * ((r.status == 1).mean()
-                                                     - (low.status == 1).mean()))
-        assert cell["ci"] is None or cell["ci"][0] <= cell["value"] <= cell["ci"][1]
-    assert rows["eta1_2d"]["cells"]["finer 3D wake"]["verdict"] == "not this wake"
-    assert rows["eta1_3d"]["cells"]["finer 3D wake"]["verdict"] == "not run"
-    assert rows["eta1_2d"]["cells"]["interval"]["verdict"] in ("holds", "weakens", "flips",
-                                                               "undecided")
-    assert len(rows["horizon_3d"]["cells"]["seeds"]["values"]) == 1
 
 
 def test_verdicts():
