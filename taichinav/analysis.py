@@ -107,7 +107,54 @@ def format_summary(res: Results, title: str = "") -> str:
                  "energy and path" + ("; success over the finished swimmers (the file is "
                                       "still being run)" if a["finished"] < a["n"] else ""))
     lines += _format_intervals(s)
+    lines += _format_limit(res)
     return "\n".join(lines)
+
+
+def limit_against_run(res: Results) -> dict | None:
+    """The run against the time-optimal limit its controller solved (res.t_star; None when
+    it solved none), over the finished rows: how many the limit puts within the time
+    allowed, how many of those the run reached, N_T / T* where both arrive, and the rows
+    that arrived before T* (the limit is a lower bound up to its stated error)."""
+    if res.t_star is None:
+        return None
+    import tomllib
+
+    max_time = tomllib.loads(res.attrs["config"])["swimmer"]["max_time"] \
+        if "config" in res.attrs else 40.0
+    done = res.status != 0
+    ts, nt = res.t_star[done], res.nav_time[done]
+    reachable = np.isfinite(ts) & (ts <= max_time)
+    reached = res.status[done] == 1
+    both = reached & np.isfinite(ts) & (ts > 0)
+    ratio = nt[both] / ts[both]
+    early = both & (nt < ts)
+    out = {"finished": int(done.sum()), "reachable": int(reachable.sum()),
+           "reached_of_reachable": int((reached & reachable).sum()),
+           "arrived_before_t_star": int(early.sum()),
+           "most_before_t_star": float((ts - nt)[early].max()) if early.any() else 0.0}
+    if ratio.size:
+        out["ratio_median"] = float(np.median(ratio))
+        out["ratio_quartiles"] = [float(np.percentile(ratio, 25)),
+                                  float(np.percentile(ratio, 75))]
+    return out
+
+
+def _format_limit(res: Results) -> list[str]:
+    c = limit_against_run(res)
+    if c is None or not c["finished"]:
+        return []
+    line = (f"the time-optimal limit (T* of each row): {c['reachable']} of the "
+            f"{c['finished']} finished rows reachable in the time allowed, "
+            f"{c['reached_of_reachable']} of them reached "
+            f"({100 * c['reached_of_reachable'] / max(c['reachable'], 1):.1f}%)")
+    if "ratio_median" in c:
+        q = c["ratio_quartiles"]
+        line += f"; N_T / T* median {c['ratio_median']:.3f} (quartiles {q[0]:.3f}, {q[1]:.3f})"
+    line += (f"; {c['arrived_before_t_star']} arrived before T*"
+             + (f" (by at most {c['most_before_t_star']:.2f} D/U)"
+                if c["arrived_before_t_star"] else ""))
+    return [line]
 
 
 def _format_intervals(s: dict) -> list[str]:

@@ -225,3 +225,24 @@ def test_reference_comparison_has_intervals_and_tests():
     assert lo <= c["median_delta_nav_time"] <= hi
     assert c["tests"]["mcnemar"]["only_ref"] == c["only_ref"]
     assert c["tests"]["mcnemar"]["only_other"] == c["only_other"]
+
+
+def test_summary_sets_a_run_against_its_limit():
+    """The rows the limit puts in reach, how many the run reached, N_T / T* where both arrive
+    and the arrivals before T*, over the finished rows only."""
+    import dataclasses
+
+    nav = [10.0, 12.0, np.inf, 9.0, np.inf, 5.0]
+    r = results(nav, [0, 1, 2, 3, 4, 5], [0] * 6)
+    status = r.status.copy()
+    status[5] = 0  # still running: left out
+    r = dataclasses.replace(r, status=status,
+                            t_star=np.array([8.0, 12.0, 30.0, 10.0, np.inf, 1.0]),
+                            attrs={"config": "[swimmer]\nmax_time = 20.0\n"})
+    c = analysis.limit_against_run(r)
+    # reachable within 20: rows 0, 1, 3 (row 2's T* = 30 is beyond, row 4 never)
+    assert c["finished"] == 5 and c["reachable"] == 3 and c["reached_of_reachable"] == 3
+    assert c["ratio_median"] == pytest.approx(1.0)  # ratios 1.25, 1.0, 0.9
+    assert c["arrived_before_t_star"] == 1 and c["most_before_t_star"] == pytest.approx(1.0)
+    assert "3 of the 5 finished rows reachable" in analysis.format_summary(r)
+    assert analysis.limit_against_run(results(nav, list(range(6)), [0] * 6)) is None
