@@ -40,6 +40,8 @@ class LimitSettings:
     refine : HJ grid steps per step of the wake's grid (1: its nodes). A reachable set
         thinner than about three grid steps is lost by the scheme (docs/reachability.md);
         refine 2 halves that width at 2^(dim+1) times the cost
+    reset_interior : the forward solve resets the reached set beyond BAND_NODES of its front
+        to the clamp (below); False updates every node, for checks
     """
 
     scheme: str = "weno5"
@@ -48,6 +50,7 @@ class LimitSettings:
     start_cells: float = 2.0
     band_cells: float = 6.0
     refine: int = 1
+    reset_interior: bool = True
 
     def __post_init__(self):
         if self.scheme not in ("weno5", "upwind1"):
@@ -328,7 +331,7 @@ class Limit:
         steps = 0
         for k in range(n):
             t = release + k * dt
-            if k % BAND_EVERY == 0:
+            if self.settings.reset_interior and k % BAND_EVERY == 0:
                 self._narrow_band(ls, cap)
             self._march(ls, t, dt, +1.0, cap)
             ls.commit(ls.stage_a, (k + 1) * dt, dt)

@@ -196,3 +196,28 @@ def test_no_mpc_beats_the_limit(karman_limit, tmp_path):
     assert np.isfinite(t_star[reached]).all()
     moved = reached & (t_star > 0)
     assert np.median(out["nav_time"][moved] / t_star[moved]) < 3.0
+
+
+def test_resetting_the_reached_interior_keeps_the_arrival_times(karman_limit):
+    """The forward solve resets the reached set far from its front to the clamp: the same
+    arrival times (within a tenth of the stated error's floor at 99% of the nodes) and under
+    half as many nodes left to update inside the set."""
+    wake, field, lim = karman_limit
+    full = Limit(field, (0.9, 0.2), LimitSettings(reset_interior=False))
+    start, release, t_max = np.array([4.0, -2.5]), 1.3, 16.0
+    a = lim.from_start(start, release, t_max, RADIUS).arrival
+    inside_reset = np.sum((lim.last_value() < 0) & (lim.last_value() > -lim_cap(lim)))
+    b = full.from_start(start, release, t_max, RADIUS).arrival
+    inside_full = np.sum((full.last_value() < 0) & (full.last_value() > -lim_cap(full)))
+    # the reached sets differ only at nodes reached in the last moments of the time allowed
+    differ = np.isfinite(a) != np.isfinite(b)
+    assert np.all(np.where(np.isfinite(a), a, b)[differ] > t_max - 0.1)
+    both = np.isfinite(a) & np.isfinite(b)
+    assert np.percentile(np.abs(a - b)[both], 99) < 0.1 * lim.margin
+    assert np.abs(a - b)[both].max() < 0.2 * lim.margin
+    assert inside_reset < 0.5 * inside_full, (inside_reset, inside_full)
+
+
+def lim_cap(lim):
+    """The forward level set's clamp (LimitSettings.band_cells grid steps)."""
+    return lim.settings.band_cells * max(lim.spacing) * (1 - 1e-6)
