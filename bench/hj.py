@@ -9,7 +9,10 @@ the default 3D wake when it is cached, else the analytic karman3d street on that
 JSON says which). The 2D forward map is solved --repeat times and the fastest reported (all
 are in wall_seconds_each): on a shared 2-core machine one solve's time varies by 20%.
 A node-update is one node advanced by one TVD-RK3 step (three stages).
-The 2D case also reports how far the forward and backward solves disagree on five pairs.
+The 2D case also reports how far the forward and backward solves disagree on five pairs;
+a 3D backward solve to a target beside the body follows the 3D map. Both backward cases
+count the nodes whose time to go beats a straight line at the largest flow plus swimmer
+speed (nodes_below_speed_bound: it must be 0).
 Prints one JSON object per case and writes them all to bench/results/hj.json.
 """
 
@@ -93,6 +96,43 @@ def backward_case(lim, wake, t0, max_time, threads, arch, am):
             else None, "arch": arch, "threads": threads, "cpu": cpu_model()}
 
 
+def below_speed_bound(ttg, wake, bounds) -> dict:
+    """Nodes whose time to go beats a straight line at the largest flow speed plus the
+    largest swimmer speed (none may: such a value is a spurious target)."""
+    axes = [np.asarray(wake.x), np.asarray(wake.y)] + ([np.asarray(wake.z)] if wake.dim == 3
+                                                       else [])
+    grid = np.meshgrid(*axes, indexing="ij")
+    sep = [g - c for g, c in zip(grid, ttg.target)]
+    if wake.dim == 3 and wake.span_periodic:
+        sep[2] = sep[2] - np.round(sep[2] / wake.span) * wake.span
+    dist = np.sqrt(sum(s * s for s in sep))
+    speed = float(np.sqrt((np.asarray(wake.velocity) ** 2).sum(-1)).max()
+                  + np.linalg.norm(bounds))
+    fluid = np.asarray(wake.solid) == 0 if wake.solid is not None else np.ones(dist.shape, bool)
+    floor = np.maximum(dist - ttg.radius, 0.0) / speed
+    bad = (ttg.tau < floor[None] - 1e-3) & fluid[None]
+    return {"nodes_below_speed_bound": int(bad.sum()),
+            "node_slices": int(fluid.sum()) * len(ttg.tau),
+            "worst_below": float(np.max(floor[None] - ttg.tau, where=fluid[None], initial=0.0))}
+
+
+def backward_3d_case(lim, wake, label, max_time, threads, arch):
+    """The 3D backward time to go to a target beside the cylinder (a crossing target,
+    (1.12, 1.44, 0.70)), one departure, and its check against the speed bound."""
+    from taichinav.scenarios import phase_origin
+
+    t0 = phase_origin(wake)
+    target = np.array([1.12, 1.44, 0.70])
+    ttg = lim.to_target(target, t0, t0, max_time, 1 / 3)
+    nodes = int(np.prod(ttg.tau.shape[1:]))
+    return {"what": "HJ backward time to go (3D), one departure, target beside the body",
+            "wake": label, "grid": list(ttg.tau.shape[1:]), "target": target.tolist(),
+            "steps": ttg.steps, "wall_seconds": ttg.wall_seconds,
+            "node_updates_per_s": nodes * ttg.steps / ttg.wall_seconds,
+            **below_speed_bound(ttg, wake, lim.bounds), "arch": arch, "threads": threads,
+            "cpu": cpu_model()}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -119,11 +159,16 @@ def main(argv=None):
         results.append(r)
         print(json.dumps(r), flush=True)
         r = backward_case(lim, wake2, t0, max_time, a.threads, arch, am)
+        r.update(below_speed_bound(lim.to_target(np.asarray(CASE_TARGET[:2]), t0, t0,
+                                                 max_time, 1 / 3), wake2, lim.bounds))
         results.append(r)
         print(json.dumps(r), flush=True)
     if not a.quick:
         wake3, label3 = _wake(3, False)
-        r, *_ = forward_case(3, wake3, label3, max_time, a.threads, arch)
+        r, lim3, *_ = forward_case(3, wake3, label3, max_time, a.threads, arch)
+        results.append(r)
+        print(json.dumps(r), flush=True)
+        r = backward_3d_case(lim3, wake3, label3, max_time, a.threads, arch)
         results.append(r)
         print(json.dumps(r), flush=True)
     a.out.parent.mkdir(parents=True, exist_ok=True)

@@ -111,6 +111,7 @@ class LevelSet:
         self.stage_a = ti.field(ti.f32, padded)
         self.stage_b = ti.field(ti.f32, padded)
         self.blocked = ti.field(ti.u8, self.shape)
+        self.walls = ti.field(ti.u8, self.shape)  # mark_walls
         self.arrival = ti.field(ti.f32, self.shape)
         self.n_slices = max(int(n_slices), 1)
         self.slices = (Chunked(self.n_slices, self.shape, ti.f32, name="time to go W(x, s)")
@@ -153,24 +154,43 @@ class LevelSet:
     @ti.func
     def slopes(self, f: ti.template(), I, d: ti.template()):
         """(d^- f, d^+ f) along axis d at node I (the scheme's one-sided derivatives)."""
-        e = ti.Vector.unit(self.dim, d, ti.i32)
-        ih = self.inv_spacing[d]
         pm = 0.0
         pp = 0.0
         if ti.static(self.scheme == UPWIND1):
-            f0 = f[self.padded(I)]
-            pm = (f0 - f[self.padded(I - e)]) * ih
-            pp = (f[self.padded(I + e)] - f0) * ih
+            pm, pp = self.slopes_upwind1(f, I, d)
+        elif ti.static(self.backward):
+            # beside the body and the field's edges, which hold the cap (the time allowed, a
+            # jump of up to 40 D/U), WENO's one-sided slopes overshoot and the Godunov flux
+            # then drives tau to 0 there: spurious targets (found in the 3D wake, where 0.4%
+            # of the nodes came out below any path's time). The monotone first-order slopes
+            # cannot overshoot.
+            if (ti.cast(self.walls[I], ti.i32) >> d) & 1:
+                pm, pp = self.slopes_upwind1(f, I, d)
+            else:
+                pm, pp = self.slopes_weno5(f, I, d)
         else:
-            g = ti.Vector([0.0] * 7, ti.f32)  # f at I - 3e .. I + 3e
-            for k in ti.static(range(7)):
-                g[k] = f[self.padded(I + (k - 3) * e)]
-            dd = ti.Vector([0.0] * 6, ti.f32)  # dd[k] = (g[k+1] - g[k]) / h
-            for k in ti.static(range(6)):
-                dd[k] = (g[k + 1] - g[k]) * ih
-            pm = weno5(dd[0], dd[1], dd[2], dd[3], dd[4])
-            pp = weno5(dd[5], dd[4], dd[3], dd[2], dd[1])
+            pm, pp = self.slopes_weno5(f, I, d)
         return pm, pp
+
+    @ti.func
+    def slopes_upwind1(self, f: ti.template(), I, d: ti.template()):
+        e = ti.Vector.unit(self.dim, d, ti.i32)
+        f0 = f[self.padded(I)]
+        return ((f0 - f[self.padded(I - e)]) * self.inv_spacing[d],
+                (f[self.padded(I + e)] - f0) * self.inv_spacing[d])
+
+    @ti.func
+    def slopes_weno5(self, f: ti.template(), I, d: ti.template()):
+        e = ti.Vector.unit(self.dim, d, ti.i32)
+        ih = self.inv_spacing[d]
+        g = ti.Vector([0.0] * 7, ti.f32)  # f at I - 3e .. I + 3e
+        for k in ti.static(range(7)):
+            g[k] = f[self.padded(I + (k - 3) * e)]
+        dd = ti.Vector([0.0] * 6, ti.f32)  # dd[k] = (g[k+1] - g[k]) / h
+        for k in ti.static(range(6)):
+            dd[k] = (g[k + 1] - g[k]) * ih
+        return (weno5(dd[0], dd[1], dd[2], dd[3], dd[4]),
+                weno5(dd[5], dd[4], dd[3], dd[2], dd[1]))
 
     @ti.func
     def node_velocity(self, I, i0, i1, w):
@@ -235,6 +255,26 @@ class LevelSet:
     def mark_body(self):
         for I in ti.grouped(self.blocked):
             self.blocked[I] = ti.cast(self.field.in_body(self.node(I)), ti.u8)
+
+    @ti.kernel
+    def mark_walls(self):
+        """walls: bit d set where node I's WENO stencil along axis d (3 nodes either side)
+        reaches a body node or a ghost layer (the field's edge)."""
+        for I in ti.grouped(self.blocked):
+            bits = 0
+            for d in ti.static(range(self.dim)):
+                hit = 0
+                for k in ti.static(range(-3, 4)):
+                    K = I
+                    K[d] = I[d] + k
+                    if ti.static(self.periodic[d]):
+                        K[d] = (K[d] + self.shape[d]) % self.shape[d]
+                    if K[d] < 0 or K[d] >= self.shape[d]:
+                        hit = 1
+                    elif self.blocked[K] != 0:
+                        hit = 1
+                bits |= hit << d
+            self.walls[I] = ti.cast(bits, ti.u8)
 
     @ti.kernel
     def init_forward(self, start: ti.types.ndarray(), radius: ti.f32, cap: ti.f32):

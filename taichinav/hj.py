@@ -259,6 +259,7 @@ class Limit:
                           backward=backward, scheme=self.settings.scheme, n_slices=n_slices,
                           on_field_nodes=self.settings.refine == 1)
             ls.mark_body()
+            ls.mark_walls()
             self._solvers[key] = ls
         return self._solvers[key]
 

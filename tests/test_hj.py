@@ -221,3 +221,26 @@ def test_resetting_the_reached_interior_keeps_the_arrival_times(karman_limit):
 def lim_cap(lim):
     """The forward level set's clamp (LimitSettings.band_cells grid steps)."""
     return lim.settings.band_cells * max(lim.spacing) * (1 - 1e-6)
+
+
+def test_no_time_to_go_beats_the_fastest_straight_line():
+    """Nowhere is the backward time to go below the time of a straight line at the largest
+    flow speed plus the largest swimmer speed: a value below it would be a spurious target.
+    (WENO's slopes beside the body, which holds the cap, once drove tau to 0 there in the LBM
+    3D wake, at 0.4% of its nodes; this analytic street did not show it, so the check runs
+    on the LBM wake too: docs/reachability.md, "How accurate it is".)"""
+    wake = analytic.karman3d(extent=((-2, 6), (-3, 3)), span=2.0, spacing=0.15)
+    bounds = (0.9, 0.2, 0.5)
+    lim = Limit(to_device(wake, "float32"), bounds)
+    target = np.array([1.2, 1.4, 0.7])
+    ttg = lim.to_target(target, 0.0, 0.0, 12.0, RADIUS)
+    X, Y, Z = np.meshgrid(wake.x, wake.y, wake.z, indexing="ij")
+    dz = Z - target[2]
+    dz -= np.round(dz / wake.span) * wake.span
+    dist = np.sqrt((X - target[0]) ** 2 + (Y - target[1]) ** 2 + dz ** 2)
+    speed = np.sqrt((np.asarray(wake.velocity) ** 2).sum(-1)).max() + np.linalg.norm(bounds)
+    fluid = wake.solid == 0
+    tau = ttg.tau[0]
+    reached = fluid & (tau < ttg.cap)
+    assert reached.mean() > 0.3  # the bound is checked over much of the grid
+    assert np.all(tau[fluid] >= (dist[fluid] - RADIUS) / speed - 1e-3)
