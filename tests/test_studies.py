@@ -339,6 +339,7 @@ def test_crossing_seeds_spread(tmp_path, small_wakes):
     assert any(str(f).endswith("seeds.png") for f in s["figures"])
 
 
+@pytest.mark.slow  # about 100 s warm, more on a cold kernel cache: run with -m slow
 def test_robustness_table(tmp_path, small_wakes):
     """Each conclusion against each check: the verdicts follow from the numbers the runs give
     (recomputed here from the files), and a missing finer wake leaves its column not run. The
