@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from taichinav.limit import below_speed_bound
 from taichinav.provenance import cpu_model
 
 CASE_START = (4.34, -2.65, 1.0)
@@ -93,27 +94,8 @@ def backward_case(lim, wake, t0, max_time, threads, arch, am):
             "pairs": [list(p) for p in PAIRS], "t_star_forward": fwd.tolist(),
             "t_star_backward": bwd.tolist(),
             "max_abs_difference": float(np.abs(fwd[both] - bwd[both]).max()) if both.any()
-            else None, "arch": arch, "threads": threads, "cpu": cpu_model()}
-
-
-def below_speed_bound(ttg, wake, bounds) -> dict:
-    """Nodes whose time to go beats a straight line at the largest flow speed plus the
-    largest swimmer speed (none may: such a value is a spurious target)."""
-    axes = [np.asarray(wake.x), np.asarray(wake.y)] + ([np.asarray(wake.z)] if wake.dim == 3
-                                                       else [])
-    grid = np.meshgrid(*axes, indexing="ij")
-    sep = [g - c for g, c in zip(grid, ttg.target)]
-    if wake.dim == 3 and wake.span_periodic:
-        sep[2] = sep[2] - np.round(sep[2] / wake.span) * wake.span
-    dist = np.sqrt(sum(s * s for s in sep))
-    speed = float(np.sqrt((np.asarray(wake.velocity) ** 2).sum(-1)).max()
-                  + np.linalg.norm(bounds))
-    fluid = np.asarray(wake.solid) == 0 if wake.solid is not None else np.ones(dist.shape, bool)
-    floor = np.maximum(dist - ttg.radius, 0.0) / speed
-    bad = (ttg.tau < floor[None] - 1e-3) & fluid[None]
-    return {"nodes_below_speed_bound": int(bad.sum()),
-            "node_slices": int(fluid.sum()) * len(ttg.tau),
-            "worst_below": float(np.max(floor[None] - ttg.tau, where=fluid[None], initial=0.0))}
+            else None, **below_speed_bound(ttg, wake, lim.bounds), "arch": arch,
+            "threads": threads, "cpu": cpu_model()}
 
 
 def backward_3d_case(lim, wake, label, max_time, threads, arch):
@@ -159,8 +141,6 @@ def main(argv=None):
         results.append(r)
         print(json.dumps(r), flush=True)
         r = backward_case(lim, wake2, t0, max_time, a.threads, arch, am)
-        r.update(below_speed_bound(lim.to_target(np.asarray(CASE_TARGET[:2]), t0, t0,
-                                                 max_time, 1 / 3), wake2, lim.bounds))
         results.append(r)
         print(json.dumps(r), flush=True)
     if not a.quick:

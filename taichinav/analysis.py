@@ -120,24 +120,20 @@ def limit_against_run(res: Results) -> dict | None:
         return None
     import tomllib
 
+    from .limit import nav_time_ratio, ratio_stats
+
     max_time = tomllib.loads(res.attrs["config"])["swimmer"]["max_time"] \
         if "config" in res.attrs else 40.0
     done = res.status != 0
     ts, nt = res.t_star[done], res.nav_time[done]
     reachable = np.isfinite(ts) & (ts <= max_time)
     reached = res.status[done] == 1
-    both = reached & np.isfinite(ts) & (ts > 0)
-    ratio = nt[both] / ts[both]
-    early = both & (nt < ts)
-    out = {"finished": int(done.sum()), "reachable": int(reachable.sum()),
-           "reached_of_reachable": int((reached & reachable).sum()),
-           "arrived_before_t_star": int(early.sum()),
-           "most_before_t_star": float((ts - nt)[early].max()) if early.any() else 0.0}
-    if ratio.size:
-        out["ratio_median"] = float(np.median(ratio))
-        out["ratio_quartiles"] = [float(np.percentile(ratio, 25)),
-                                  float(np.percentile(ratio, 75))]
-    return out
+    early = reached & np.isfinite(ts) & (nt < ts)
+    return {"finished": int(done.sum()), "reachable": int(reachable.sum()),
+            "reached_of_reachable": int((reached & reachable).sum()),
+            "arrived_before_t_star": int(early.sum()),
+            "most_before_t_star": float((ts - nt)[early].max()) if early.any() else 0.0,
+            **ratio_stats(nav_time_ratio(res.status[done], nt, ts))}
 
 
 def _format_limit(res: Results) -> list[str]:

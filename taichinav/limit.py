@@ -140,8 +140,7 @@ def compare(status, nav_time, lim: LimitResult, mask=None) -> dict:
     st, nt, ts = status[mask], nav_time[mask], lim.t_star[mask]
     reachable = ts <= lim.max_time
     reached = st == 1
-    both = reached & np.isfinite(ts) & (ts > 0)
-    ratio = nt[both] / ts[both]
+    ratio = nav_time_ratio(st, nt, ts)
     out = {"n": int(mask.sum()), "reachable_limit": float(reachable.mean()),
            "reached_mpc": float(reached.mean()),
            "mpc_share_of_reachable": float((reached & reachable).sum() / max(reachable.sum(),
@@ -151,13 +150,46 @@ def compare(status, nav_time, lim: LimitResult, mask=None) -> dict:
                               & (nt < np.where(np.isfinite(ts), ts - lim.margin_at(
                                   np.where(np.isfinite(ts), ts, 0.0)), -np.inf))).sum()),
            "margin": lim.margin}
-    if ratio.size:
-        out.update(ratio_median=float(np.median(ratio)),
-                   ratio_quartiles=[float(np.percentile(ratio, 25)),
-                                    float(np.percentile(ratio, 75))])
+    out.update(ratio_stats(ratio))
     if reachable.any():
         out["t_star_median"] = float(np.median(ts[reachable]))
     return out
+
+
+def nav_time_ratio(status, nav_time, t_star) -> np.ndarray:
+    """N_T / T* of the rows MPC reached that the limit puts at a positive finite time."""
+    both = (status == 1) & np.isfinite(t_star) & (t_star > 0)
+    return nav_time[both] / t_star[both]
+
+
+def ratio_stats(ratio) -> dict:
+    """Median and quartiles of N_T / T* ({} when no row has one)."""
+    if not len(ratio):
+        return {}
+    return {"ratio_median": float(np.median(ratio)),
+            "ratio_quartiles": [float(np.percentile(ratio, 25)),
+                                float(np.percentile(ratio, 75))]}
+
+
+def below_speed_bound(ttg, wake, bounds) -> dict:
+    """The nodes of a backward time to go (hj.TimeToGoMap) below a straight line to the target
+    at the largest flow speed of the wake plus the largest swimmer speed |eta|: no path is that
+    fast, so such a value is a spurious target. Returns their count (it must be 0), the
+    node-slices checked and how far below the worst lies (D/U)."""
+    axes = [np.asarray(wake.x), np.asarray(wake.y)] + ([np.asarray(wake.z)] if wake.dim == 3
+                                                       else [])
+    sep = [g - c for g, c in zip(np.meshgrid(*axes, indexing="ij"), ttg.target)]
+    if wake.dim == 3 and wake.span_periodic:
+        sep[2] = sep[2] - np.round(sep[2] / wake.span) * wake.span
+    dist = np.sqrt(sum(e * e for e in sep))
+    speed = float(np.sqrt((np.asarray(wake.velocity) ** 2).sum(-1)).max()
+                  + np.linalg.norm(bounds))
+    fluid = (np.asarray(wake.solid) == 0 if wake.solid is not None
+             else np.ones(dist.shape, bool))[None]
+    floor = (np.maximum(dist - ttg.radius, 0.0) / speed)[None]
+    return {"nodes_below_speed_bound": int(((ttg.tau < floor - 1e-3) & fluid).sum()),
+            "node_slices": int(fluid.sum()) * len(ttg.tau),
+            "worst_below": float(np.max(floor - ttg.tau, where=fluid, initial=0.0))}
 
 
 def write_limit(path, lim: LimitResult) -> Path:

@@ -244,3 +244,17 @@ def test_no_time_to_go_beats_the_fastest_straight_line():
     reached = fluid & (tau < ttg.cap)
     assert reached.mean() > 0.3  # the bound is checked over much of the grid
     assert np.all(tau[fluid] >= (dist[fluid] - RADIUS) / speed - 1e-3)
+    # limit.below_speed_bound (what bench/hj.py reports on the LBM wakes) agrees, and finds a
+    # spurious target planted far from the real one
+    from dataclasses import replace
+
+    from taichinav.limit import below_speed_bound
+
+    check = below_speed_bound(ttg, wake, bounds)
+    assert check["nodes_below_speed_bound"] == 0 and check["node_slices"] == fluid.sum()
+    far = np.unravel_index(np.argmax(np.where(fluid, dist, 0.0)), dist.shape)
+    planted = ttg.tau.copy()
+    planted[(0, *far)] = 0.0
+    check = below_speed_bound(replace(ttg, tau=planted), wake, bounds)
+    assert check["nodes_below_speed_bound"] == 1
+    assert check["worst_below"] == pytest.approx((dist[far] - RADIUS) / speed, rel=1e-5)
