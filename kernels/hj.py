@@ -83,14 +83,10 @@ class LevelSet:
     arrival : (shape) f32, forward: first time phi <= 0 (D/U after release; inf: never)
     slices : (n_slices, shape) f32 (a kernels.chunked.Chunked), backward: saved tau at the
         saved departure times
-    tile_state : per tile of TILE nodes a side (a periodic axis is one tile): 1 if every
-        node is at +cap, 2 at -cap, 0 else
-    active_list, n_active : the tiles a step visits: all but those that, with every tile
-        within HALO nodes, are uniform at the same value, so a whole step leaves them as they
-        are (the plateaus, which are most of the grid, are then not even read)
-    walls : per node, bit d set where its WENO stencil along axis d reaches the body or the
-        field's edge (the backward solve takes first-order slopes there)
-    near, near_tmp : the forward solve's band around its front (flatten_far)
+    tile_state, active : per tile of TILE nodes a side (a periodic axis is one tile): 1 if
+        every node is at +cap, 2 at -cap, 0 else; active 0 where the tile and every tile
+        within HALO nodes are uniform at the same value, so a whole step leaves it as it is
+        (the plateaus, which are most of the grid, are then not even read)
     """
 
     def __init__(self, field, shape, origin, spacing, bounds, backward=False,
@@ -125,6 +121,7 @@ class LevelSet:
         ring = tuple(0 if self.periodic[d] else -(-HALO // TILE) for d in range(self.dim))
         self.ring_offsets = [o for o in _offsets(ring)]
         self.tile_state = ti.field(ti.u8, self.tiles)
+        self.active = ti.field(ti.u8, self.tiles)
         n_tiles = 1
         for n in self.tiles:
             n_tiles *= n
@@ -384,7 +381,7 @@ class LevelSet:
             elif n_minus == n:
                 state = 2
             self.tile_state[T] = ti.cast(state, ti.u8)
-        for T in ti.grouped(self.tile_state):
+        for T in ti.grouped(self.active):
             s0 = self.tile_state[T]
             act = 0
             if s0 == 0:
@@ -400,6 +397,7 @@ class LevelSet:
                     s = self.tile_state[U]
                 if s != s0:
                     act = 1
+            self.active[T] = ti.cast(act, ti.u8)
             if act:
                 self.active_list[ti.atomic_add(self.n_active[None], 1)] = T
 
@@ -488,7 +486,7 @@ class LevelSet:
             dst[I] = ti.cast(m, ti.u8)
 
     @ti.kernel
-    def flatten_far(self, band: ti.template(), cap: ti.f32):
+    def flatten_far(self, cap: ti.f32):
         """Inside the reached set and beyond the band, phi (and both stages) -> -cap.
 
         The zero level set moves by a geometric law (H is homogeneous of degree 1 in
@@ -498,9 +496,9 @@ class LevelSet:
         Outside the set phi is kept: a positive dip there is a filament thinner than the
         grid that may still widen into a reached set (flattening it made T* late by up to
         4 D/U on 5% of the default 2D wake's nodes)."""
-        for I in ti.grouped(band):
+        for I in ti.grouped(self.near):
             J = self.padded(I)
-            if band[I] == 0 and self.phi[J] <= 0.0:
+            if self.near[I] == 0 and self.phi[J] <= 0.0:
                 self.phi[J] = -cap
                 self.stage_a[J] = -cap
                 self.stage_b[J] = -cap

@@ -288,7 +288,9 @@ class Limit:
         for d in range(self.dim):
             ls.dilate(src, dst, d, BAND_NODES)
             src, dst = dst, src
-        ls.flatten_far(src, cap)  # src: the band after the last axis
+        if src is not ls.near:  # an odd number of axes: the band is in near_tmp
+            ls.dilate(src, ls.near, 0, 0)
+        ls.flatten_far(cap)
 
     def _march(self, ls, t, dt, sign, cap):
         """One TVD-RK3 step of ls from wake time t (sign -1: backward in wake time)."""
