@@ -113,7 +113,7 @@ def format_summary(res: Results, title: str = "") -> str:
 
 def limit_against_run(res: Results) -> dict | None:
     """The run against the time-optimal limit its controller solved (res.t_star; None when
-    it solved none), over the finished rows: how many the limit puts within the time
+    it solved none), over the finished rows that have a T*: how many the limit puts within the time
     allowed, how many of those the run reached, N_T / T* where both arrive, and the rows
     that arrived before T* (the limit is a lower bound up to its stated error)."""
     if res.t_star is None:
@@ -124,7 +124,9 @@ def limit_against_run(res: Results) -> dict | None:
 
     max_time = tomllib.loads(res.attrs["config"])["swimmer"]["max_time"] \
         if "config" in res.attrs else 40.0
-    done = res.status != 0
+    # finished rows with a solved limit (T* is NaN where none was solved, e.g. the rows of
+    # a limit file still being run)
+    done = (res.status != 0) & ~np.isnan(res.t_star)
     ts, nt = res.t_star[done], res.nav_time[done]
     reachable = np.isfinite(ts) & (ts <= max_time)
     reached = res.status[done] == 1
@@ -132,8 +134,45 @@ def limit_against_run(res: Results) -> dict | None:
     return {"finished": int(done.sum()), "reachable": int(reachable.sum()),
             "reached_of_reachable": int((reached & reachable).sum()),
             "arrived_before_t_star": int(early.sum()),
-            "most_before_t_star": float((ts - nt)[early].max()) if early.any() else 0.0,
+            "most_before_t_star": float((ts[early] - nt[early]).max()) if early.any() else 0.0,
             **ratio_stats(nav_time_ratio(res.status[done], nt, ts))}
+
+
+def with_limit_of(res: Results, other: Results) -> Results:
+    """res with the T* of another run on the same scenarios, wake, bounds, success radius
+    and time allowed (the limit depends on nothing else): puts a run whose controller solved
+    no limit, the paper's MPPI say, against the limit another run solved. ValueError names
+    the first thing that differs."""
+    import dataclasses
+    import tomllib
+
+    if other.t_star is None:
+        raise ValueError("the limit file holds no T* (its controller solved no limit: "
+                         "controller.terminal = 'time_to_go' or kind = 'time_optimal' do)")
+    if res.start.shape != other.start.shape:
+        raise ValueError(f"the limit file has {other.n} rows of dimension {other.dim}, the "
+                         f"results {res.n} of dimension {res.dim}: not the same scenarios")
+    for name in ("start", "target", "release_time"):
+        if not np.allclose(getattr(res, name), getattr(other, name), atol=1e-5):
+            raise ValueError(f"the limit file's {name} differs from the results': not the "
+                             "same scenarios")
+    sha = (res.attrs.get("wake_sha256"), other.attrs.get("wake_sha256"))
+    if sha[0] != sha[1]:
+        raise ValueError(f"the limit file was solved in another wake (sha256 {sha[1]}, the "
+                         f"results' {sha[0]})")
+
+    def limit_settings(r: Results) -> tuple:
+        cfg = tomllib.loads(r.attrs.get("config", ""))
+        sw, ct = cfg.get("swimmer", {}), cfg.get("controller", {})
+        return (tuple(ct.get("bounds", ()))[:r.dim], sw.get("max_time"),
+                sw.get("success_radius"))
+
+    mine, theirs = limit_settings(res), limit_settings(other)
+    for what, a, b in zip(("bounds", "max_time", "success_radius"), mine, theirs):
+        if a != b:
+            raise ValueError(f"the limit file's {what} is {b}, the results' {a}: its T* is "
+                             "another problem's")
+    return dataclasses.replace(res, t_star=np.asarray(other.t_star, np.float64).copy())
 
 
 def _format_limit(res: Results) -> list[str]:

@@ -57,7 +57,11 @@ def _cmd_summary(args) -> int:
     from .results import read_results
 
     res = read_results(args.results)
-    print(analysis.format_summary(res, title=str(args.results)))
+    title = str(args.results)
+    if args.limit_from:
+        res = analysis.with_limit_of(res, read_results(args.limit_from))
+        title += f" (T* from {args.limit_from})"
+    print(analysis.format_summary(res, title=title))
     return 0
 
 
@@ -120,6 +124,9 @@ def add_results_parsers(sub) -> None:
     """The summary and view commands."""
     s = sub.add_parser("summary", help="success fraction and N_T statistics of a results file")
     s.add_argument("results", help="a results file (HDF5) written by run, study or reach")
+    s.add_argument("--limit-from", metavar="FILE",
+                   help="put the run against the time-optimal limit (T*) of another results "
+                   "file on the same scenarios, wake and bounds, e.g. a time-to-go run")
     s.set_defaults(func=_cmd_summary)
 
     v = sub.add_parser("view", help="a Rerun recording of a results file (and its wake)")

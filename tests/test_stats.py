@@ -246,3 +246,42 @@ def test_summary_sets_a_run_against_its_limit():
     assert c["arrived_before_t_star"] == 1 and c["most_before_t_star"] == pytest.approx(1.0)
     assert "3 of the 5 finished rows reachable" in analysis.format_summary(r)
     assert analysis.limit_against_run(results(nav, list(range(6)), [0] * 6)) is None
+
+
+def test_summary_takes_the_limit_of_another_run_on_the_same_problem(tmp_path, capsys):
+    """`summary --limit-from` puts a run that solved no limit against another run's T*; it
+    refuses, in one sentence and with exit 2, a file on other scenarios, wake or bounds, and
+    leaves out rows the other run has not solved yet."""
+    import dataclasses
+
+    from taichinav.cli import main
+    from taichinav.results import write_results
+
+    cfg = "[swimmer]\nmax_time = 20.0\n[controller]\nbounds = [0.9, 0.2, 0.5]\n"
+    attrs = {"config": cfg, "wake_sha256": "abc"}
+    mpc = dataclasses.replace(results([10.0, 24.0, np.inf, 9.0], [0, 1, 2, 3], [0] * 4),
+                              attrs=attrs)
+    ttg = dataclasses.replace(results([8.0, 12.0, 15.0, np.inf], [0, 1, 2, 3], [0] * 4),
+                              t_star=np.array([8.0, 11.0, 14.0, np.nan]), attrs=attrs)
+    c = analysis.limit_against_run(analysis.with_limit_of(mpc, ttg))
+    # row 3 has no T* yet; rows 0-2 reachable, the run reached rows 0 and 1
+    assert c["finished"] == 3 and c["reachable"] == 3 and c["reached_of_reachable"] == 2
+    assert c["ratio_median"] == pytest.approx((10 / 8 + 24 / 11) / 2)
+    write_results(tmp_path / "mpc.h5", mpc)
+    write_results(tmp_path / "ttg.h5", ttg)
+    assert main(["summary", str(tmp_path / "mpc.h5"), "--limit-from",
+                 str(tmp_path / "ttg.h5")]) == 0
+    assert "3 of the 3 finished rows reachable in the time allowed, 2 of them reached" \
+        in capsys.readouterr().out
+
+    for other, says in (
+            (dataclasses.replace(ttg, target=ttg.target + 1), "target differs"),
+            (dataclasses.replace(ttg, attrs={**attrs, "wake_sha256": "def"}), "another wake"),
+            (dataclasses.replace(ttg, attrs={**attrs, "config": cfg.replace("0.2", "0.3")}),
+             "bounds"),
+            (dataclasses.replace(ttg, t_star=None), "holds no T*")):
+        write_results(tmp_path / "other.h5", other)
+        assert main(["summary", str(tmp_path / "mpc.h5"), "--limit-from",
+                     str(tmp_path / "other.h5")]) == 2
+        err = capsys.readouterr().err
+        assert says in err and err.count("\n") == 1
