@@ -74,6 +74,11 @@ BAND_EVERY = 4
 
 RELATIVE_ERROR = 0.1  # the part of the stated error that grows with the arrival time
 
+# Raised whenever a change to the scheme changes the times it gives: a stored limit solved by
+# another revision is recomputed (limit.identity). 2: first-order slopes beside the body and
+# the edges in the backward solve (WENO overshot on the cap there and made spurious zeros).
+SOLVER_REVISION = 2
+
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:
     """The solver's stated error on an arrival time t (D/U): the time the slowest axis takes

@@ -20,7 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .hj import LimitSettings, error_margin, limit_for
+from .hj import SOLVER_REVISION, LimitSettings, error_margin, limit_for
 from .paths import atomic_output
 from .provenance import code_version
 
@@ -76,6 +76,7 @@ def identity(cfg, wake_sha: str, settings: LimitSettings) -> str:
                                                                        cfg.controller.bounds)),
         "max_time": float(cfg.swimmer.max_time),
         "success_radius": float(cfg.swimmer.success_radius), "settings": asdict(settings),
+        "solver_revision": SOLVER_REVISION,
     }, sort_keys=True)
 
 

@@ -1,5 +1,7 @@
 """The limit beside a reachability map: classes, the file, pruning and what --no-prune finds."""
 
+import json
+
 import numpy as np
 
 from taichinav import analytic, config
@@ -55,8 +57,13 @@ def test_limit_classes_pruning_and_no_prune(tmp_path):
         assert not np.any(again.status == CERTIFIED_UNREACHABLE)
         assert np.all(np.isin(again.status[pruned], (2, 3, 4)))  # ran, and none reached
         np.testing.assert_array_equal(again.status[~pruned], res.status[~pruned])
-        # the limit file is reused, not recomputed, for the same identity
+        # the limit file is reused, not recomputed, for the same identity, and not for one
+        # solved by another revision of the scheme (a fix that changes the times)
         assert limit_mod.cached(out / "reach" / "limit_2d.h5", lim.identity) is not None
+        older = json.loads(lim.identity)
+        older["solver_revision"] -= 1
+        assert limit_mod.cached(out / "reach" / "limit_2d.h5",
+                                json.dumps(older, sort_keys=True)) is None
 
 
 def test_limit_only_map_is_the_limit_file(tmp_path):
