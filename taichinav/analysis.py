@@ -111,6 +111,19 @@ def format_summary(res: Results, title: str = "") -> str:
     return "\n".join(lines)
 
 
+def controller_label(res: Results) -> str:
+    """What steered a run, in the paper's terms, from its config."""
+    import tomllib
+
+    ct = tomllib.loads(res.attrs.get("config", "")).get("controller", {})
+    kind = {"mppi": "MPPI", "gradient": "gradient MPC", "time_optimal": "time-optimal feedback",
+            "none": "no control"}.get(ct.get("kind", "mppi"), ct.get("kind", "?"))
+    if ct.get("kind", "mppi") in ("mppi", "gradient"):
+        kind += (" + time to go" if ct.get("terminal") == "time_to_go"
+                 else ", the paper's cost")
+    return f"{kind} (H = {ct.get('horizon', '?')})" if "horizon" in ct else kind
+
+
 def limit_against_run(res: Results) -> dict | None:
     """The run against the time-optimal limit its controller solved (res.t_star; None when
     it solved none), over the finished rows that have a T*: how many the limit puts within the time

@@ -54,14 +54,26 @@ def _cmd_run(args) -> int:
 
 def _cmd_summary(args) -> int:
     from . import analysis
+    from .analysis import controller_label
     from .results import read_results
 
     res = read_results(args.results)
     title = str(args.results)
+    runs = {}
     if args.limit_from:
-        res = analysis.with_limit_of(res, read_results(args.limit_from))
+        other = read_results(args.limit_from)
+        res = analysis.with_limit_of(res, other)
+        runs[f"{Path(args.limit_from).stem}: {controller_label(other)}"] = other
         title += f" (T* from {args.limit_from})"
+    runs = {f"{Path(args.results).stem}: {controller_label(res)}": res, **runs}
+    if args.plot and res.t_star is None:
+        raise ValueError(f"{args.results} holds no T* to plot against: give --limit-from "
+                         "a run on the same scenarios that solved the limit")
     print(analysis.format_summary(res, title=title))
+    if args.plot:
+        from .plots_limit import nav_time_against_limit
+
+        print(f"figure: {nav_time_against_limit(runs, args.plot, title=title)}")
     return 0
 
 
@@ -127,6 +139,9 @@ def add_results_parsers(sub) -> None:
     s.add_argument("--limit-from", metavar="FILE",
                    help="put the run against the time-optimal limit (T*) of another results "
                    "file on the same scenarios, wake and bounds, e.g. a time-to-go run")
+    s.add_argument("--plot", metavar="FILE.png",
+                   help="draw N_T against T* row by row, and the share of the rows in reach "
+                   "that arrived within each factor of T* (with --limit-from: both runs)")
     s.set_defaults(func=_cmd_summary)
 
     v = sub.add_parser("view", help="a Rerun recording of a results file (and its wake)")

@@ -58,3 +58,53 @@ def limit_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target",
         for ax in row:
             _reach_axes(ax, anchor)
     return _save(fig, path)
+
+
+def nav_time_against_limit(runs: dict, path, title: str = "") -> Path:
+    """Each run's N_T against the time-optimal limit T* of the same rows (left), and the
+    share of the rows in reach that arrived within a factor of T* (right).
+
+    runs : {label: Results with t_star}, finished rows only; rows the run did not reach sit
+    on the line of the time allowed (x), rows without a T* or out of its reach are left out."""
+    import tomllib
+
+    from .analysis import limit_against_run
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.4), layout="constrained")
+    top = 0.0
+    for (label, res), color in zip(runs.items(), ("tab:red", "tab:blue", "tab:green",
+                                                  "tab:purple")):
+        max_time = tomllib.loads(res.attrs.get("config", ""))\
+            .get("swimmer", {}).get("max_time", 40.0)
+        ts, nt = res.t_star, res.nav_time
+        rows = (res.status != 0) & np.isfinite(ts) & (ts <= max_time)
+        hit = rows & (res.status == 1)
+        c = limit_against_run(res)
+        name = (f"{label}: reached {c['reached_of_reachable']} of the {c['reachable']} in reach"
+                + (f", N_T / T* {c['ratio_median']:.2f}" if "ratio_median" in c else ""))
+        ax.scatter(ts[hit], nt[hit], s=9, color=color, alpha=0.6, label=name)
+        miss = rows & ~hit
+        ax.scatter(ts[miss], np.full(miss.sum(), max_time), s=22, marker="x", color=color,
+                   alpha=0.8)
+        top = max(top, max_time)
+        ratio = np.sort(np.where(hit, nt / np.where(hit, ts, 1.0), np.inf)[rows])
+        share = np.arange(1, len(ratio) + 1) / max(len(ratio), 1)
+        fin = np.isfinite(ratio)
+        bx.step(np.r_[1.0, ratio[fin]], np.r_[0.0, share[fin]], where="post", color=color)
+    ax.plot([0, top], [0, top], color="k", lw=1, label="N_T = T* (the limit)")
+    ax.axhline(top, color="0.5", ls=":", lw=1)
+    ax.text(top * 0.99, top * 1.01, "x: did not arrive in the time allowed", ha="right",
+            va="bottom", fontsize=8, color="0.3")
+    ax.set(xlabel="time-optimal limit T* (D/U)", ylabel="navigation time N_T (D/U)",
+           xlim=(0, top), ylim=(0, top * 1.08))
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.13))
+    bx.set(xscale="log", xlabel="N_T / T*", ylabel="share of the rows in reach",
+           xlim=(1.0, 10.0), ylim=(0, 1.02))
+    bx.set_xticks([1, 1.5, 2, 3, 5, 10], ["1", "1.5", "2", "3", "5", "10"])
+    bx.axvline(1.15, color="0.5", ls=":", lw=1)
+    bx.text(1.16, 0.5, "1.15", fontsize=8, color="0.3")
+    bx.grid(alpha=0.3)
+    bx.set_title("arrived within a factor of the limit (colours as on the left)", fontsize=9)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return _save(fig, path)

@@ -273,6 +273,13 @@ def test_summary_takes_the_limit_of_another_run_on_the_same_problem(tmp_path, ca
                  str(tmp_path / "ttg.h5")]) == 0
     assert "3 of the 3 finished rows reachable in the time allowed, 2 of them reached" \
         in capsys.readouterr().out
+    # --plot draws both runs against T*; a run with no T* of its own or given has none to draw
+    png = tmp_path / "against.png"
+    assert main(["summary", str(tmp_path / "mpc.h5"), "--limit-from", str(tmp_path / "ttg.h5"),
+                 "--plot", str(png)]) == 0
+    assert png.stat().st_size > 10_000
+    assert main(["summary", str(tmp_path / "mpc.h5"), "--plot", str(tmp_path / "no.png")]) == 2
+    assert "holds no T*" in capsys.readouterr().err and not (tmp_path / "no.png").exists()
 
     for other, says in (
             (dataclasses.replace(ttg, target=ttg.target + 1), "target differs"),
