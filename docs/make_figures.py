@@ -13,6 +13,12 @@ through `taichinav.cli.main`, so each docs page can quote the command behind its
     taichinav reach experiments/reach_target.toml --quick --dims 2    (quick)
     taichinav reach experiments/reach_start.toml --quick --dims 2     (quick)
 
+and with --limit (the wake crossing with the time-optimal time to go: one backward HJ solve per
+target, about 40 min in 2D and 2 h in 3D on a 2-core CPU; full settings):
+
+    taichinav run experiments/crossing_time_to_go.toml --resume       (and _3d, crossing_3d)
+    taichinav summary default.h5 --limit-from crossing_time_to_go.h5 --plot crossing_limit_2d.png
+
 "quick" is the studies' --quick: 12 start/target pairs x 2 shedding phases instead of 60 x 5,
 5 horizons instead of 10, a 2 x 2 bound grid instead of 3 x 5, a 40 x 20 reach grid at one
 phase instead of 200 x 100 at three. The full settings take hours on a CPU (docs/studies.md
@@ -150,6 +156,9 @@ def main(argv=None) -> int:
                    help="where the commands write their results (default results/docs)")
     p.add_argument("--threads", type=int, default=None, metavar="N",
                    help="CPU threads (default: all cores)")
+    p.add_argument("--limit", action="store_true",
+                   help="also the wake crossing with the time to go and N_T against the limit "
+                   "(crossing_limit_<dim>d.png; 40 min in 2D, 2 h more in 3D on 2 cores)")
     args = p.parse_args(argv)
     dims = sorted({int(d) for d in args.dims.split(",")})
     os.chdir(ROOT)  # the commands name experiments/ and results/ relative to the checkout
@@ -206,6 +215,22 @@ def main(argv=None) -> int:
     take(out / "reach_target-quick" / "reach_phase0.png", "reach_target_quick.png")
     cli("reach", "experiments/reach_start.toml", "--dims", d, *q)
     take(out / "reach_start-quick" / "reach_phase0.png", "reach_start_quick.png")
+    if args.limit:
+        # the main job's scenarios against the limit a time-to-go run solved on them
+        crossings = {2: ("experiments/crossing_time_to_go.toml", None)}
+        if 3 in dims:
+            crossings[3] = ("experiments/crossing_time_to_go_3d.toml",
+                            "experiments/crossing_3d.toml")
+        for k, (ttg_cfg, paper_cfg) in crossings.items():
+            ttg = out / Path(ttg_cfg).with_suffix(".h5").name
+            cli("run", ttg_cfg, "--out", str(ttg), "--resume", "--quiet")
+            paper = main_res
+            if paper_cfg is not None:
+                paper = out / Path(paper_cfg).with_suffix(".h5").name
+                cli("run", paper_cfg, "--out", str(paper), "--resume", "--quiet")
+            cli("summary", str(paper), "--limit-from", str(ttg), "--plot",
+                str(out / f"crossing_limit_{k}d.png"))
+            take(out / f"crossing_limit_{k}d.png", f"crossing_limit_{k}d.png")
 
     print(f"\n{len(made)} figures in {FIGURES.relative_to(ROOT)}/, "
           f"{time.perf_counter() - t_start:.0f} s in all:")

@@ -97,7 +97,7 @@ def nav_time_against_limit(runs: dict, path, title: str = "") -> Path:
             va="bottom", fontsize=8, color="0.3")
     ax.set(xlabel="time-optimal limit T* (D/U)", ylabel="navigation time N_T (D/U)",
            xlim=(0, top), ylim=(0, top * 1.08))
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, -0.13))
+    fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="outside lower center")
     bx.set(xscale="log", xlabel="N_T / T*", ylabel="share of the rows in reach",
            xlim=(1.0, 10.0), ylim=(0, 1.02))
     bx.set_xticks([1, 1.5, 2, 3, 5, 10], ["1", "1.5", "2", "3", "5", "10"])
