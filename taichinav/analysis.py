@@ -124,19 +124,24 @@ def controller_label(res: Results) -> str:
     return f"{kind} (H = {ct.get('horizon', '?')})" if "horizon" in ct else kind
 
 
-def limit_against_run(res: Results) -> dict | None:
-    """The run against the time-optimal limit its controller solved (res.t_star; None when
-    it solved none), over the finished rows that have a T*: how many the limit puts within the time
-    allowed, how many of those the run reached, N_T / T* where both arrive, and the rows
-    that arrived before T* (the limit is a lower bound up to its stated error)."""
-    if res.t_star is None:
-        return None
+def run_max_time(res: Results) -> float:
+    """The time allowed of a run (swimmer.max_time of its config; 40 D/U without one)."""
     import tomllib
 
+    return float(tomllib.loads(res.attrs.get("config", "")).get("swimmer", {})
+                 .get("max_time", 40.0))
+
+
+def limit_against_run(res: Results) -> dict | None:
+    """The run against the time-optimal limit its controller solved (res.t_star; None when
+    it solved none), over the finished rows that have a T*: how many the limit puts within
+    the time allowed, how many of those the run reached, N_T / T* where both arrive, and the
+    rows that arrived before T* (the limit is a lower bound up to its stated error)."""
+    if res.t_star is None:
+        return None
     from .limit import nav_time_ratio, ratio_stats
 
-    max_time = tomllib.loads(res.attrs["config"])["swimmer"]["max_time"] \
-        if "config" in res.attrs else 40.0
+    max_time = run_max_time(res)
     # finished rows with a solved limit (T* is NaN where none was solved, e.g. the rows of
     # a limit file still being run)
     done = (res.status != 0) & ~np.isnan(res.t_star)

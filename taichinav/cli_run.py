@@ -54,7 +54,6 @@ def _cmd_run(args) -> int:
 
 def _cmd_summary(args) -> int:
     from . import analysis
-    from .analysis import controller_label
     from .results import read_results
 
     res = read_results(args.results)
@@ -63,9 +62,9 @@ def _cmd_summary(args) -> int:
     if args.limit_from:
         other = read_results(args.limit_from)
         res = analysis.with_limit_of(res, other)
-        runs[f"{Path(args.limit_from).stem}: {controller_label(other)}"] = other
+        runs[f"{Path(args.limit_from).stem}: {analysis.controller_label(other)}"] = other
         title += f" (T* from {args.limit_from})"
-    runs = {f"{Path(args.results).stem}: {controller_label(res)}": res, **runs}
+    runs = {f"{Path(args.results).stem}: {analysis.controller_label(res)}": res, **runs}
     if args.plot and res.t_star is None:
         raise ValueError(f"{args.results} holds no T* to plot against: give --limit-from "
                          "a run on the same scenarios that solved the limit")

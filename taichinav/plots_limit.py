@@ -66,16 +66,13 @@ def nav_time_against_limit(runs: dict, path, title: str = "") -> Path:
 
     runs : {label: Results with t_star}, finished rows only; rows the run did not reach sit
     on the line of the time allowed (x), rows without a T* or out of its reach are left out."""
-    import tomllib
-
-    from .analysis import limit_against_run
+    from .analysis import limit_against_run, run_max_time
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.4), layout="constrained")
     top = 0.0
     for (label, res), color in zip(runs.items(), ("tab:red", "tab:blue", "tab:green",
                                                   "tab:purple")):
-        max_time = tomllib.loads(res.attrs.get("config", ""))\
-            .get("swimmer", {}).get("max_time", 40.0)
+        max_time = run_max_time(res)
         ts, nt = res.t_star, res.nav_time
         rows = (res.status != 0) & np.isfinite(ts) & (ts <= max_time)
         hit = rows & (res.status == 1)
