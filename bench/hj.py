@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from taichinav.limit import below_speed_bound
+from taichinav.limit.tstar import below_speed_bound
 from taichinav.provenance import cpu_model
 
 CASE_START = (4.34, -2.65, 1.0)
@@ -31,10 +31,10 @@ PAIRS = ((3.36, 0.29), (8.0, 2.0), (1.0, -1.0), (10.0, -3.0), (6.0, 0.5))
 
 
 def _wake(dim: int, allow_generate: bool):
-    from taichinav import analytic
-    from taichinav.defaults import default_wake
-    from taichinav.navigate import load_wake_cached
+    from taichinav.navigation.run_loop import load_wake_cached
     from taichinav.paths import data_dir
+    from taichinav.wake import analytic
+    from taichinav.wake.defaults import default_wake
 
     cached = data_dir() / "wakes" / f"cylinder{dim}d_re300.h5"
     if cached.exists() or (dim == 2 and allow_generate):
@@ -44,9 +44,9 @@ def _wake(dim: int, allow_generate: bool):
 
 
 def forward_case(dim, wake, label, max_time, threads, arch, repeat=1):
-    from taichinav.field import to_device
-    from taichinav.hj import Limit
-    from taichinav.scenarios import phase_origin
+    from taichinav.limit.hj import Limit
+    from taichinav.navigation.field import to_device
+    from taichinav.navigation.scenarios import phase_origin
 
     field = to_device(wake)
     lim = Limit(field, (0.9, 0.2, 0.5)[:dim])
@@ -72,7 +72,7 @@ def forward_case(dim, wake, label, max_time, threads, arch, repeat=1):
 
 
 def backward_case(lim, wake, t0, max_time, threads, arch, am):
-    from taichinav.scenarios import shedding_period
+    from taichinav.navigation.scenarios import shedding_period
 
     period = shedding_period(wake)
     ttg = lim.to_target(np.asarray(CASE_TARGET[:2]), t0, t0 + period, max_time, 1 / 3)
@@ -101,7 +101,7 @@ def backward_case(lim, wake, t0, max_time, threads, arch, am):
 def backward_3d_case(lim, wake, label, max_time, threads, arch):
     """The 3D backward time to go to a target beside the cylinder (a crossing target,
     (1.12, 1.44, 0.70)), one departure, and its check against the speed bound."""
-    from taichinav.scenarios import phase_origin
+    from taichinav.navigation.scenarios import phase_origin
 
     t0 = phase_origin(wake)
     target = np.array([1.12, 1.44, 0.70])
@@ -128,7 +128,7 @@ def main(argv=None):
                    help="do not make the default 2D wake if it is missing (skip the 2D cases)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)
-    from taichinav import runtime
+    from taichinav.backend import runtime
 
     arch = runtime.init(a.arch, threads=a.threads)
     max_time = 10.0 if a.quick else a.max_time

@@ -17,7 +17,7 @@ import numpy as np
 def bench_case(dim, collision, resolution, repeats, steps, threads, arch):
     from taichinav.kernels.lbm.solver import LBMSolver, SolverConfig
 
-    from taichinav.wakegen import default_config
+    from taichinav.wake.generate import default_config
 
     cfg = default_config(dim, 300.0, resolution=resolution, collision=collision)
     n = cfg.resolution
@@ -56,7 +56,7 @@ def main(argv=None):
     p.add_argument("--res3d", type=int, default=12)
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "lbm.json")
     a = p.parse_args(argv)
-    from taichinav import runtime
+    from taichinav.backend import runtime
 
     arch = runtime.init(arch=a.arch, threads=a.threads)
     rep = 3 if a.quick else 5

@@ -42,8 +42,8 @@ def _cfg(swimmers: int, batch: int):
 
 
 def _timed_run(cfg, folder, pool=None):
-    from taichinav.navigate import run_experiment
-    from taichinav.results import read_results
+    from taichinav.navigation.results import read_results
+    from taichinav.navigation.run_loop import run_experiment
 
     for tag in ("warm", "timed"):
         out = Path(folder) / f"{tag}_{'ray' if pool else 'single'}.h5"
@@ -78,9 +78,9 @@ def main(argv=None) -> int:
         print(model_table(m))
         return 0
 
-    from taichinav import runtime
-    from taichinav.cluster import RayPool
-    from taichinav.navigate import load_wake_cached, resolve_wake
+    from taichinav.backend import runtime
+    from taichinav.navigation.cluster import RayPool
+    from taichinav.navigation.run_loop import load_wake_cached, resolve_wake
 
     runtime.init("cpu", threads=2)
     cfg = _cfg(args.swimmers, args.batch)
@@ -141,7 +141,7 @@ def main(argv=None) -> int:
 
 def _map_both_ways(pool, tmp):
     from taichinav import config
-    from taichinav.studies import run_study
+    from taichinav.analysis.studies import run_study
 
     cfg = config.load(ROOT / "experiments" / "reach_target.toml")
     times = {}

@@ -30,7 +30,7 @@ def _cpu() -> float:
 
 
 def view_case(results: str, rrd: str | None, opts) -> dict:
-    from taichinav.rerun_log import record_results
+    from taichinav.rerun import record_results
 
     with tempfile.TemporaryDirectory() as d:
         out = rrd or str(Path(d) / "view.rrd")
@@ -42,8 +42,8 @@ def view_case(results: str, rrd: str | None, opts) -> dict:
 
 def live_case(config_path: str, repeats: int, arch: str) -> dict:
     from taichinav import config
-    from taichinav.navigate import run_experiment
-    from taichinav.rerun_log import LiveLogger
+    from taichinav.navigation.run_loop import run_experiment
+    from taichinav.rerun import LiveLogger
 
     cfg = config.load(config_path)
     plain, live, inside, after, sizes, cpu_plain, cpu_live = [], [], [], [], [], [], []
@@ -92,8 +92,8 @@ def main(argv=None):
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "rerun.json"))
     args = ap.parse_args(argv)
 
-    from taichinav import runtime
-    from taichinav.rerun_log import RecordingOptions
+    from taichinav.backend import runtime
+    from taichinav.rerun import RecordingOptions
 
     arch = runtime.init(args.arch, threads=args.threads)
     rows = []

@@ -116,8 +116,10 @@ def main(argv=None):
 
     from taichinav.kernels import swarm as ksw
 
-    from taichinav import analytic, config, runtime
-    from taichinav.wakefile import read_wake
+    from taichinav import config
+    from taichinav.backend import runtime
+    from taichinav.wake import analytic
+    from taichinav.wake.file import read_wake
 
     arch = runtime.init(args.arch, threads=args.threads)
     cfg = config.ExperimentConfig().validate().replace(wake={"dtype": args.dtype})
@@ -133,7 +135,7 @@ def main(argv=None):
         dims, release = [int(d) for d in args.dims.split(",")], 0.0
     source = args.wake or "analytic"
     repeats = 3 if args.quick else 5
-    from taichinav.field import to_device
+    from taichinav.navigation.field import to_device
 
     for dim in dims:
         wake = wakes[dim]

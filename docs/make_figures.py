@@ -2,7 +2,7 @@
 
 Each figure is drawn from a results file or a wake file that a taichinav command writes here;
 no number in a figure is typed in. The commands are the documented ones, run in this process
-through `taichinav.cli.main`, so each docs page can quote the command behind its figure:
+through `taichinav.cli.main.main`, so each docs page can quote the command behind its figure:
 
     taichinav run --out results/docs/default.h5                       (full: the main job)
     taichinav study experiments/controllers.toml --quick              (quick)
@@ -69,7 +69,7 @@ def shrink(src: Path, dst: Path, limit: int = LIMIT) -> Path:
 
 def cli(*argv: str) -> None:
     """Run one taichinav command in this process (Taichi is initialised once)."""
-    from taichinav.cli import main
+    from taichinav.cli.main import main
 
     print("\n$ taichinav " + " ".join(argv), flush=True)
     t0 = time.perf_counter()
@@ -85,8 +85,8 @@ def wake_and_swimmers(results: Path, dst: Path) -> Path:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from taichinav import plots
-    from taichinav.results import read_results
+    from taichinav.navigation.results import read_results
+    from taichinav.plots import figures as plots
 
     res = read_results(results)
     rows = np.flatnonzero(res.group == 0)
@@ -164,7 +164,7 @@ def main(argv=None) -> int:
     os.chdir(ROOT)  # the commands name experiments/ and results/ relative to the checkout
     t_start = time.perf_counter()
     out = Path(args.out)
-    from taichinav import runtime
+    from taichinav.backend import runtime
 
     runtime.init("auto", threads=args.threads)
     d = ",".join(str(x) for x in dims)
@@ -177,10 +177,10 @@ def main(argv=None) -> int:
     # the main job, full size (generates the default 2D wake on first use: minutes)
     main_res = out / "default.h5"
     cli("run", "--out", str(main_res), "--quiet")
-    from taichinav import plots
-    from taichinav.navigate import load_wake_cached
-    from taichinav.results import read_results
-    from taichinav.scenarios import shedding_period
+    from taichinav.navigation.results import read_results
+    from taichinav.navigation.run_loop import load_wake_cached
+    from taichinav.navigation.scenarios import shedding_period
+    from taichinav.plots import figures as plots
 
     res = read_results(main_res)
     wake2d = Path(res.attrs["wake_path"])

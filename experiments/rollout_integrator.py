@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from taichinav import config
-from taichinav.navigate import run_experiment
-from taichinav.results import read_results
+from taichinav.navigation.results import read_results
+from taichinav.navigation.run_loop import run_experiment
 
 OUT = Path("results/rollout_integrator")
 VARIANTS = [("rk4_seed0", "rk4", 0), ("rk4_seed1", "rk4", 1), ("euler_seed0", "euler", 0),

@@ -210,7 +210,7 @@ class StudyConfig:
     # robustness study: also each wake's own conclusions (the horizon threshold, eta_1 over
     # eta_2), five more crossings per wake, seed and finer wake
     own_conclusions: bool = True
-    # robustness study: also the reachability findings (taichinav.robustness_reach), from
+    # robustness study: also the reachability findings (taichinav.analysis.robustness_reach), from
     # maps on a reach_grid grid over reach_region [x0, x1, y0, y1] (D), the first phase
     reachability: bool = True
     reach_grid: tuple = (40, 20)

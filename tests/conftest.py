@@ -16,6 +16,6 @@ TEST_ARCH = os.environ.get("TAICHINAV_TEST_ARCH", "cpu")
 @pytest.fixture(scope="session", autouse=True)
 def taichi_arch():
     """Initialise Taichi once, on TAICHINAV_TEST_ARCH (default cpu)."""
-    from taichinav import runtime
+    from taichinav.backend import runtime
 
     return runtime.init(arch=TEST_ARCH)

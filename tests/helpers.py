@@ -3,7 +3,7 @@
 import numpy as np
 
 from taichinav import config
-from taichinav.scenarios import Scenarios
+from taichinav.navigation.scenarios import Scenarios
 
 
 def scenarios(starts, targets, release=None):

@@ -48,7 +48,7 @@ def test_missing_file(tmp_path):
 
 
 def test_results_identity_ignores_only_what_cannot_change_a_result():
-    from taichinav.navigate import same_results_config
+    from taichinav.navigation.run_loop import same_results_config
 
     base = config.ExperimentConfig(
         name="a", wake=config.WakeConfig(source="file", path="w.h5")).validate()

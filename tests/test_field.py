@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from taichinav.field import to_device
-from taichinav.wakefile import Wake
+from taichinav.navigation.field import to_device
+from taichinav.wake.file import Wake
 
 pytestmark = pytest.mark.vulkan  # also in the Vulkan subset (tests/test_vulkan.py)
 
@@ -123,7 +123,7 @@ def test_float16_storage():
 
 
 def test_auto_storage_upcasts_a_float16_wake_on_the_cpu_exactly(monkeypatch):
-    from taichinav import field as host_field
+    from taichinav.navigation import field as host_field
 
     w = linear_wake(2)
     w16 = dataclasses.replace(w, velocity=w.velocity.astype(np.float16))

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from taichinav.kernels import swarm as ksw
 
-from taichinav import analytic
-from taichinav.navigate import Navigator
+from taichinav.navigation.run_loop import Navigator
+from taichinav.wake import analytic
 
 from .helpers import paper_config, scenarios
 

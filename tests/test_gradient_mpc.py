@@ -7,8 +7,8 @@ import pytest
 from taichinav.kernels import swarm as ksw
 from taichinav.kernels.gradient_mpc import GradientMPC
 
-from taichinav import analytic
-from taichinav.field import to_device
+from taichinav.navigation.field import to_device
+from taichinav.wake import analytic
 
 from .helpers import paper_config
 
@@ -92,7 +92,7 @@ def test_optimum_matches_brute_force(rotation_gmpc):
 
 
 def test_gradient_controller_reaches_in_bang_bang_time():
-    from taichinav.navigate import Navigator
+    from taichinav.navigation.run_loop import Navigator
 
     from .helpers import scenarios
 
@@ -108,8 +108,8 @@ def test_gradient_controller_reaches_in_bang_bang_time():
 
 def test_gradient_rollouts_into_the_body_do_not_crash():
     """Rollouts that hit the body take a branch that once overflowed Taichi's AD stack."""
-    from taichinav.navigate import Navigator
-    from taichinav.wakefile import Wake
+    from taichinav.navigation.run_loop import Navigator
+    from taichinav.wake.file import Wake
 
     from .helpers import scenarios
 

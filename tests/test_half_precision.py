@@ -6,9 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from taichinav import analytic, config, device
-from taichinav.field import device_dtype
-from taichinav.wakefile import write_wake
+from taichinav import config
+from taichinav.backend import device
+from taichinav.navigation.field import device_dtype
+from taichinav.wake import analytic
+from taichinav.wake.file import write_wake
 
 LAVAPIPE = device.VulkanDevice(index=0, name="llvmpipe (LLVM 15.0.6, 256 bits)", type=4,
                                api_version=(1, 3, 230), max_storage_buffer_range=1 << 27,
@@ -74,7 +76,7 @@ phases = 1
 
 def test_float16_asked_of_a_device_without_it_is_one_sentence_before_any_file(tmp_path,
                                                                               pretend):
-    from taichinav.navigate import run_experiment
+    from taichinav.navigation.run_loop import run_experiment
 
     cfg, _ = _cfg(tmp_path, "float16")
     pretend(NO_HALF)
@@ -89,7 +91,7 @@ def test_float16_asked_of_a_device_without_it_is_one_sentence_before_any_file(tm
 
 
 def test_the_command_line_says_it_in_one_sentence_and_exits_2(tmp_path, pretend, capsys):
-    from taichinav import cli
+    from taichinav.cli import main as cli
 
     _, path = _cfg(tmp_path, "float16")
     pretend(NO_HALF)
@@ -100,7 +102,7 @@ def test_the_command_line_says_it_in_one_sentence_and_exits_2(tmp_path, pretend,
 
 
 def test_auto_on_a_device_without_half_precision_checks_the_float32_upload(tmp_path, pretend):
-    from taichinav.navigate import run_experiment
+    from taichinav.navigation.run_loop import run_experiment
 
     cfg, _ = _cfg(tmp_path, "auto")
     wake = _wake16()
@@ -124,7 +126,7 @@ def test_on_vulkan_a_float16_wake_goes_up_as_float32_without_half_precision(taic
         pytest.skip("needs the Vulkan session (TAICHINAV_TEST_ARCH=vulkan)")
     import taichi as ti
 
-    from taichinav.field import to_device
+    from taichinav.navigation.field import to_device
 
     real = device.selected()
     assert real is not None and real.float16

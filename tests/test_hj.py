@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from taichinav import analytic
-from taichinav.field import to_device
-from taichinav.hj import Limit, LimitSettings, error_margin
+from taichinav.limit.hj import Limit, LimitSettings, error_margin
+from taichinav.navigation.field import to_device
+from taichinav.wake import analytic
 
 RADIUS = 1.0 / 3.0
 
@@ -172,8 +172,8 @@ def test_the_body_blocks_paths_through_it():
 
 def test_no_mpc_beats_the_limit(karman_limit, tmp_path):
     """The lower-bound property: every N_T that MPPI reaches is >= T* - margin."""
-    from taichinav.navigate import Navigator
-    from taichinav.scenarios import Scenarios
+    from taichinav.navigation.run_loop import Navigator
+    from taichinav.navigation.scenarios import Scenarios
 
     from .helpers import paper_config
 
@@ -248,7 +248,7 @@ def test_no_time_to_go_beats_the_fastest_straight_line():
     # spurious target planted far from the real one
     from dataclasses import replace
 
-    from taichinav.limit import below_speed_bound
+    from taichinav.limit.tstar import below_speed_bound
 
     check = below_speed_bound(ttg, wake, bounds)
     assert check["nodes_below_speed_bound"] == 0 and check["node_slices"] == fluid.sum()

@@ -5,9 +5,9 @@ Run with ``pytest -m slow`` (about two minutes on a 2-core CPU).
 
 import pytest
 
-from taichinav import wakegen
-from taichinav.wakediag import wake_diagnostics
-from taichinav.wakefile import read_wake
+from taichinav.wake import generate as wakegen
+from taichinav.wake.diagnostics import wake_diagnostics
+from taichinav.wake.file import read_wake
 
 ST_BAND = (0.164 * 0.97, 0.166 * 1.03)
 CD_BAND = (1.33 * 0.95, 1.35 * 1.05)

@@ -1,7 +1,7 @@
 """The LBM populations split by direction into device buffers step as one field does.
 
 A tiny per-buffer limit forces the split on any backend (on Vulkan, lavapipe's real limit
-splits the default 3D lattice: taichinav.device.check_lbm, tests/test_runtime.py).
+splits the default 3D lattice: taichinav.backend.device.check_lbm, tests/test_runtime.py).
 """
 
 import math

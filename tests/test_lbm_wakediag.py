@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from taichinav.wakediag import (
+from taichinav.wake.diagnostics import (
     cl_amplitude,
     force_diagnostics,
     spanwise_wavelength,
     strouhal,
     wake_diagnostics,
 )
-from taichinav.wakefile import Wake
+from taichinav.wake.file import Wake
 
 
 def test_strouhal_of_a_sine_with_harmonic_and_noise():
@@ -99,7 +99,7 @@ def test_wake_diagnostics_reports_only_what_the_wake_supports():
 
 
 def test_spanwise_halves_show_a_changing_structure():
-    from taichinav.wakediag import near_wake_spanwise
+    from taichinav.wake.diagnostics import near_wake_spanwise
 
     x, y, z, a = _synthetic_3d(4.0, nt=6)
     _x, _y, _z, b = _synthetic_3d(0.8, nt=6)

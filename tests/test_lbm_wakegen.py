@@ -5,8 +5,8 @@ import argparse
 import numpy as np
 import pytest
 
-from taichinav import wakegen
-from taichinav.wakefile import read_wake
+from taichinav.wake import generate as wakegen
+from taichinav.wake.file import read_wake
 
 
 def _tiny(**kw):

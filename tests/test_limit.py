@@ -4,11 +4,12 @@ import json
 
 import numpy as np
 
-from taichinav import analytic, config
-from taichinav import limit as limit_mod
-from taichinav.results import CERTIFIED_UNREACHABLE, read_results
-from taichinav.studies import run_study
-from taichinav.wakefile import write_wake
+from taichinav import config
+from taichinav.analysis.studies import run_study
+from taichinav.limit import tstar as limit_mod
+from taichinav.navigation.results import CERTIFIED_UNREACHABLE, read_results
+from taichinav.wake import analytic
+from taichinav.wake.file import write_wake
 
 
 def reach_cfg(wake, mode, anchor):

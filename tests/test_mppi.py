@@ -6,8 +6,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from taichinav.kernels import swarm as ksw
 
-from taichinav import analytic
-from taichinav.navigate import Navigator
+from taichinav.navigation.run_loop import Navigator
+from taichinav.wake import analytic
 
 from .helpers import paper_config, scenarios
 

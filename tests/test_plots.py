@@ -7,7 +7,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.container import ErrorbarContainer  # noqa: E402
 
-from taichinav import plots  # noqa: E402
+from taichinav.plots import figures as plots  # noqa: E402
 
 
 def _bar_extents(ax):

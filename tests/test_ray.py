@@ -8,13 +8,14 @@ import h5py
 import numpy as np
 import pytest
 
-from taichinav import analytic, config
-from taichinav.navigate import RunError, run_experiment
-from taichinav.results import read_results
-from taichinav.wakefile import write_wake
+from taichinav import config
+from taichinav.navigation.results import read_results
+from taichinav.navigation.run_loop import RunError, run_experiment
+from taichinav.wake import analytic
+from taichinav.wake.file import write_wake
 
 ray = pytest.importorskip("ray")
-from taichinav.cluster import RayPool  # noqa: E402
+from taichinav.navigation.cluster import RayPool  # noqa: E402
 
 # attributes that may differ between two runs of the same results: the wall time
 TIMING = {"wall_seconds"}
@@ -135,7 +136,7 @@ def test_worker_that_cannot_start_says_why(pool):
 
 
 def test_cli_refuses_ray_flags_alone_and_live_rerun(cfg, tmp_path, capsys):
-    from taichinav.cli import main
+    from taichinav.cli.main import main
 
     path = tmp_path / "c.toml"
     path.write_text(cfg.to_toml())

@@ -11,9 +11,10 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from taichinav import analytic, config
-from taichinav.navigate import run_experiment
-from taichinav.rerun_log import (
+from taichinav import config
+from taichinav.navigation.results import read_results
+from taichinav.navigation.run_loop import run_experiment
+from taichinav.rerun import (
     STATUS_COLORS,
     STEP_TIMELINE,
     TIMELINE,
@@ -25,9 +26,9 @@ from taichinav.rerun_log import (
     record_results,
     release_groups,
 )
-from taichinav.rerun_log import end_index as _end_index
-from taichinav.results import read_results
-from taichinav.wakefile import write_wake
+from taichinav.rerun import end_index as _end_index
+from taichinav.wake import analytic
+from taichinav.wake.file import write_wake
 
 # ---- reading a recording back (rerun 0.41 chunk API: RrdReader -> chunks -> Arrow) ---------
 
@@ -355,7 +356,7 @@ def test_recording_of_3d_results_has_q_surfaces(run3d):
 
 
 def test_view_cli(run2d, tmp_path, capsys):
-    from taichinav.cli import main
+    from taichinav.cli.main import main
 
     out = tmp_path / "cli.rrd"
     assert main(["view", str(run2d["results"]), "--rrd", str(out), "--arch", "cpu"]) == 0
@@ -377,7 +378,7 @@ def test_view_cli(run2d, tmp_path, capsys):
 
 
 def test_run_cli_with_rerun_file(run2d, tmp_path):
-    from taichinav.cli import main
+    from taichinav.cli.main import main
 
     toml = tmp_path / "cfg.toml"
     toml.write_text(f"""name = "cli_rerun"
@@ -458,7 +459,7 @@ def test_status_legend_class_ids_and_hidden_labels(run2d, view2d):
 def test_slice_is_in_diameters(run2d, view2d):
     """The slice's space is D (y flipped on screen): points are wake coordinates, and the
     vorticity image's transform puts its pixels on the wake nodes."""
-    from taichinav.wakefile import read_wake
+    from taichinav.wake.file import read_wake
 
     res = read_results(run2d["results"])
     wake = read_wake(run2d["wake"], load_velocity=False)
@@ -517,7 +518,7 @@ def _hovered(chunks, base, p):
 def test_hover_reads_positions_in_d(run2d, view2d, reach2d):
     """Two invisible (opacity 0) images over the slice hold each pixel's x and y in D, so
     hovering anywhere on the slice reads the position there; over a map, the grid node's."""
-    from taichinav.wakefile import read_wake
+    from taichinav.wake.file import read_wake
 
     wake = read_wake(run2d["wake"], load_velocity=False)
     img_tr = np.asarray(_static_component(view2d, "slice/xy/vorticity",
@@ -614,7 +615,7 @@ def test_blueprint_opens_on_the_slice_in_2d_and_on_3d_in_3d():
     over = first3.visualizer_overrides
     assert set(over) == {f"world/trajectories/phase_{k}" for k in range(3)}
     # a map with two phases and a limit: a tab per phase, the N_T map beside the classes
-    from taichinav.rerun_log import reach_blueprint
+    from taichinav.rerun import reach_blueprint
 
     tabs = reach_blueprint([0, 1], True, region).root_container
     assert len(tabs.contents) == 2

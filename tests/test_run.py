@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from taichinav import analytic
-from taichinav.results import read_results
-from taichinav.wakefile import write_wake
+from taichinav.navigation.results import read_results
+from taichinav.wake import analytic
+from taichinav.wake.file import write_wake
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ def test_results_file_records_provenance(tmp_path, wake_file):
     # the file names the config, the wake (by content) and the code that made it
     from taichinav import config
     from taichinav.provenance import code_version
-    from taichinav.wakefile import file_sha256
+    from taichinav.wake.file import file_sha256
 
     assert config.loads(r.attrs["config"]).to_toml() == config.load(cfg).to_toml()
     assert r.attrs["wake_sha256"] == file_sha256(wake_file)
@@ -173,7 +173,7 @@ def test_bad_config_exits_2_with_one_sentence(tmp_path):
 
 
 def test_reach_phases_flag(tmp_path):
-    from taichinav.cli_study import _phases_override
+    from taichinav.cli.study import _phases_override
     from taichinav.config import ConfigError, load
 
     cfg = load(Path(__file__).parents[1] / "experiments" / "reach_start.toml")
@@ -194,8 +194,8 @@ def test_reach_phases_flag(tmp_path):
 def test_time_window_counts_the_exact_forecasts_horizon():
     """Scenarios whose exact-forecast rollouts would look past the record are refused."""
     from taichinav import config
-    from taichinav.navigate import RunError, check_time_window
-    from taichinav.scenarios import Scenarios
+    from taichinav.navigation.run_loop import RunError, check_time_window
+    from taichinav.navigation.scenarios import Scenarios
 
     k = analytic.karman(extent=((-2, 4), (-2, 2)), spacing=0.2)
     rec = k.__class__(**{**k.__dict__, "t": np.arange(201) * 0.05, "time_periodic": False,

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from taichinav import device
+from taichinav.backend import device
 
 SOFT = device.VulkanDevice(index=0, name="llvmpipe (LLVM 15.0.6, 256 bits)", type=4,
                            api_version=(1, 3, 230), max_storage_buffer_range=1 << 27,
@@ -81,8 +81,9 @@ def tiny_device(monkeypatch):
 
 
 def _tiny_run(tmp_path):
-    from taichinav import analytic, config
-    from taichinav.wakefile import write_wake
+    from taichinav import config
+    from taichinav.wake import analytic
+    from taichinav.wake.file import write_wake
 
     write_wake(tmp_path / "k.h5", analytic.karman(spacing=0.1))
     return config.loads(f"""
@@ -106,7 +107,7 @@ phases = 1
 ])
 def test_a_job_past_the_device_limits_is_one_sentence_before_any_file(tmp_path, tiny_device,
                                                                        limit, words):
-    from taichinav.navigate import run_experiment
+    from taichinav.navigation.run_loop import run_experiment
 
     cfg = _tiny_run(tmp_path)
     tiny_device(**limit)
@@ -118,7 +119,7 @@ def test_a_job_past_the_device_limits_is_one_sentence_before_any_file(tmp_path, 
 
 def test_the_3d_lbm_lattice_is_split_on_lavapipe_and_past_the_limits_refused(tmp_path,
                                                                             tiny_device):
-    from taichinav import wakegen
+    from taichinav.wake import generate as wakegen
 
     cfg = wakegen.default_config(3)  # 3.76 M cells, 572 MB of populations
     tiny_device(max_buffer=1 << 27)  # lavapipe's 128 MiB: split by direction, no refusal

@@ -1,4 +1,4 @@
-"""Bootstrap intervals over start/target pairs and the paired tests (taichinav.stats): no
+"""Bootstrap intervals over start/target pairs and the paired tests (taichinav.analysis.stats): no
 Taichi kernel runs; Results objects are built directly."""
 
 import json
@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from taichinav import analysis, stats
-from taichinav.results import Results
+from taichinav.analysis import metrics as analysis
+from taichinav.analysis import stats
+from taichinav.navigation.results import Results
 
 
 def results(nav_time, pair, group, energy=None):
@@ -254,8 +255,8 @@ def test_summary_takes_the_limit_of_another_run_on_the_same_problem(tmp_path, ca
     leaves out rows the other run has not solved yet."""
     import dataclasses
 
-    from taichinav.cli import main
-    from taichinav.results import write_results
+    from taichinav.cli.main import main
+    from taichinav.navigation.results import write_results
 
     cfg = "[swimmer]\nmax_time = 20.0\n[controller]\nbounds = [0.9, 0.2, 0.5]\n"
     attrs = {"config": cfg, "wake_sha256": "abc"}

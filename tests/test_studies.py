@@ -5,9 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from taichinav import analysis, analytic, config
-from taichinav.studies import run_study
-from taichinav.wakefile import write_wake
+from taichinav import config
+from taichinav.analysis import metrics as analysis
+from taichinav.analysis.studies import run_study
+from taichinav.wake import analytic
+from taichinav.wake.file import write_wake
 
 
 def test_classification_on_constructed_cases():
@@ -22,7 +24,7 @@ def test_classification_on_constructed_cases():
 def test_reach_map_layout():
     cfg = config.ScenarioConfig(kind="reach_grid", grid_shape=(4, 3), grid_x=(0, 3),
                                 grid_y=(-1, 1), anchor=(5, 0), phases=1)
-    from taichinav.scenarios import reach_grid
+    from taichinav.navigation.scenarios import reach_grid
 
     starts, targets = reach_grid(cfg)
     assert starts.shape == (12, 3) and np.all(targets[:, 0] == 5)
@@ -91,7 +93,7 @@ def test_crossing_study_2d_3d(tmp_path, small_wakes):
     assert saved["code_version"].startswith("0.") and set(saved["wakes"]) == {"2D", "3D"}
     assert all(len(w["sha256"]) == 64 for w in saved["wakes"].values())
     # the same pairs and phases in both wakes (3D keeps z, 2D drops it)
-    from taichinav.results import read_results
+    from taichinav.navigation.results import read_results
 
     r2 = read_results(tmp_path / "crossing" / "crossing_2d.h5")
     r3 = read_results(tmp_path / "crossing" / "crossing_3d.h5")
@@ -111,13 +113,13 @@ def test_reach_and_horizon_studies(tmp_path, small_wakes):
                    "grid_y": [0.0, 1.0], "anchor": [3.0, 0.5, 1.0], "phases": 2})
     s = run_study(cfg, tmp_path, progress=False, dims=[2])
     assert s["runs"]["reach_2d"]["swimmers"] == 30
-    from taichinav.results import read_results
+    from taichinav.navigation.results import read_results
 
     r = read_results(tmp_path / "reach" / "reach_2d.h5")
     frac = [s["reachable_fraction"][g][2] for g in (0, 1)]
     assert frac == [float(np.mean(r.status[r.group == g] == 1)) for g in (0, 1)]
     # no swimmer beats the straight line at the top speed of flow plus control
-    from taichinav.wakefile import read_wake
+    from taichinav.wake.file import read_wake
 
     vmax = float(np.linalg.norm(read_wake(small_wakes / "k2d.h5").velocity, axis=-1).max())
     umax = float(np.hypot(0.9, 0.2))
@@ -138,7 +140,7 @@ def test_reach_and_horizon_studies(tmp_path, small_wakes):
 
 def test_controllers_study(tmp_path, small_wakes):
     """MPPI against gradient MPC on the same scenarios: the summary's counts are the files'."""
-    from taichinav.results import read_results
+    from taichinav.navigation.results import read_results
 
     cfg = study_cfg(small_wakes, "controllers", controllers=["mppi", "gradient"]).replace(
         controller={"iterations": 5})
@@ -157,7 +159,7 @@ def test_controllers_study(tmp_path, small_wakes):
 
 
 def test_compare_to_reference_on_constructed_results():
-    from taichinav.results import Results
+    from taichinav.navigation.results import Results
 
     def res(status, nt, energy):
         n = len(status)
@@ -181,7 +183,7 @@ def test_compare_to_reference_on_constructed_results():
 
 
 def test_miss_distance_uses_the_periodic_span():
-    from taichinav.results import Results
+    from taichinav.navigation.results import Results
 
     # three swimmers in a 4 D periodic span: reached; timed out 0.5 D short in x; timed out at
     # z = 3.9 against a target at z = 0.1 (0.2 D away through the wrap, 3.8 D without it)
@@ -223,7 +225,7 @@ def test_forecast_study(tmp_path, small_wakes):
     n = s["runs"]["forecast_exact_2d"]["swimmers"]
     assert c["reached_ref"] == s["runs"]["forecast_exact_2d"]["reached"]
     # the row-by-row comparison with the exact forecast, recounted from the two files
-    from taichinav.results import read_results
+    from taichinav.navigation.results import read_results
 
     ex = read_results(tmp_path / "forecast" / "forecast_exact_2d.h5").status == 1
     st = read_results(tmp_path / "forecast" / "forecast_still_2d.h5").status == 1
@@ -238,7 +240,7 @@ def test_shedding_period_and_phase_origin_from_the_velocity_probe():
     and phase 0 at the probe's upward zero crossing (what LBM wakes rely on)."""
     import dataclasses
 
-    from taichinav.scenarios import _probe_series, phase_origin, shedding_period
+    from taichinav.navigation.scenarios import _probe_series, phase_origin, shedding_period
 
     k = analytic.karman(extent=((-2, 6), (-2, 2)), spacing=0.1)
     reps = 12  # about 57 D/U, like the LBM record
@@ -257,7 +259,7 @@ def test_shedding_period_and_phase_origin_from_the_velocity_probe():
 
 
 def test_reproduce_refuses_an_unknown_study_name(tmp_path):
-    from taichinav.studies import reproduce
+    from taichinav.analysis.studies import reproduce
 
     (tmp_path / "one.toml").write_text('name = "one"\n[study]\nkind = "crossing"\n')
     with pytest.raises(ValueError, match="no study named nosuch .*there are: one"):
@@ -272,7 +274,7 @@ def test_reproduce_refuses_an_unknown_study_name(tmp_path):
 
 
 def test_a_study_refuses_one_wake_file_for_two_dimensions(tmp_path, small_wakes):
-    from taichinav.navigate import RunError
+    from taichinav.navigation.run_loop import RunError
 
     cfg = study_cfg(small_wakes, "crossing").replace(wake={"path": str(small_wakes / "k2d.h5")})
     with pytest.raises(RunError, match="names one wake file but the study runs 2D and 3D"):
@@ -283,8 +285,13 @@ def test_a_study_refuses_one_wake_file_for_two_dimensions(tmp_path, small_wakes)
 def test_a_malformed_results_file_is_one_sentence(tmp_path):
     import h5py
 
-    from taichinav.cli import main
-    from taichinav.results import Results, ResultsFormatError, read_results, write_results
+    from taichinav.cli.main import main
+    from taichinav.navigation.results import (
+        Results,
+        ResultsFormatError,
+        read_results,
+        write_results,
+    )
 
     n = 4
     good = Results(start=np.zeros((n, 2)), target=np.ones((n, 2)), release_time=np.zeros(n),
@@ -305,8 +312,8 @@ def test_a_malformed_results_file_is_one_sentence(tmp_path):
 
 
 def test_the_last_sample_sits_at_the_swimmers_own_stop_time():
-    from taichinav.plots import sample_times
-    from taichinav.results import Results
+    from taichinav.navigation.results import Results
+    from taichinav.plots.figures import sample_times
 
     n = 3
     traj = np.zeros((n, 4, 2), np.float32)
@@ -325,7 +332,7 @@ def test_crossing_seeds_spread(tmp_path, small_wakes):
     s = run_study(study_cfg(small_wakes, "crossing", seeds=[0, 5]), tmp_path, progress=False,
                   dims=[2])
     assert set(s["runs"]) == {"crossing_2d", "crossing_2d_seed5"}  # seed 0 is run.seed's
-    from taichinav.results import read_results
+    from taichinav.navigation.results import read_results
 
     files = {0: "crossing_2d", 5: "crossing_2d_seed5"}
     res = {k: read_results(tmp_path / "crossing" / f"{v}.h5") for k, v in files.items()}
@@ -359,8 +366,8 @@ def test_robustness_table(tmp_path, small_wakes):
     rob = s["robustness"]
     assert rob["seeds"] == [0, 1] and set(rob["fine_wakes"]) == {"3D"}
     rows = {r["key"]: r for r in rob["rows"]}
-    from taichinav.results import read_results
-    from taichinav.robustness import verdict
+    from taichinav.analysis.robustness import verdict
+    from taichinav.navigation.results import read_results
 
     out = tmp_path / "robustness"
     r2, r3 = (read_results(out / f"crossing_{d}d.h5") for d in (2, 3))
@@ -376,7 +383,7 @@ def test_robustness_table(tmp_path, small_wakes):
     assert all(r["cells"]["finer 2D wake"]["verdict"] in ("not run", "not this wake")
                for r in rob["rows"])
     assert len(rows["median_nt_3d"]["cells"]["seeds"]["values"]) == 2
-    from taichinav.limit import read_limit
+    from taichinav.limit.tstar import read_limit
 
     # the reachability rows, recomputed from the maps' files (30 nodes, the first phase)
     for mode in ("to_target", "from_start"):
@@ -428,7 +435,7 @@ def test_robustness_table(tmp_path, small_wakes):
 def test_reachability_intervals_on_constructed_maps():
     """The limit's intervals count a node one way only where its error allows, and the
     planner's bootstrap resamples blocks of neighbouring nodes."""
-    from taichinav.robustness_reach import QuickMap, blocks, limit_faster, limit_reach
+    from taichinav.analysis.robustness_reach import QuickMap, blocks, limit_faster, limit_reach
 
     inf = np.inf
     e = np.full(4, 1.0)
@@ -447,7 +454,7 @@ def test_reachability_intervals_on_constructed_maps():
 
 
 def test_verdicts():
-    from taichinav.robustness import seeds_verdict, verdict
+    from taichinav.analysis.robustness import seeds_verdict, verdict
 
     assert verdict(+1, 0.1, [0.05, 0.2]) == "holds"
     assert verdict(+1, 0.1, [-0.05, 0.2]) == "weakens"

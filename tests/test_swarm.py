@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from taichinav.kernels import swarm as ksw
 
-from taichinav import analytic
-from taichinav.navigate import Navigator
-from taichinav.wakefile import Wake
+from taichinav.navigation.run_loop import Navigator
+from taichinav.wake import analytic
+from taichinav.wake.file import Wake
 
 from .helpers import paper_config, scenarios
 

@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
-from taichinav import analytic, config
+from taichinav import config
 from taichinav.config import ConfigError
-from taichinav.field import to_device
-from taichinav.hj import Limit
-from taichinav.navigate import load_wake_cached, run_experiment
-from taichinav.results import read_results
-from taichinav.wakefile import write_wake
+from taichinav.limit.hj import Limit
+from taichinav.navigation.field import to_device
+from taichinav.navigation.results import read_results
+from taichinav.navigation.run_loop import load_wake_cached, run_experiment
+from taichinav.wake import analytic
+from taichinav.wake.file import write_wake
 
 TARGET = [5.0, 0.5, 1.0]
 

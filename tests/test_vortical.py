@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from taichinav import analytic
-from taichinav.vortical import Vortical, isosurface, q_surfaces
-from taichinav.wakefile import Wake
+from taichinav.wake import analytic
+from taichinav.wake.file import Wake
+from taichinav.wake.vortical import Vortical, isosurface, q_surfaces
 
 pytestmark = pytest.mark.vulkan  # also in the Vulkan subset (tests/test_vulkan.py)
 
@@ -125,7 +125,7 @@ def test_plane_vorticity_equals_the_full_field():
 
 
 def test_a_header_only_wake_is_refused(tmp_path):
-    from taichinav.wakefile import read_wake, write_wake
+    from taichinav.wake.file import read_wake, write_wake
 
     p = write_wake(tmp_path / "w.h5", analytic.rotation(spacing=0.5))
     with pytest.raises(ValueError, match="velocity loaded"):

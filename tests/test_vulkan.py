@@ -12,9 +12,10 @@ import sys
 import numpy as np
 import pytest
 
-from taichinav import analytic, config
-from taichinav.results import read_results
-from taichinav.wakefile import write_wake
+from taichinav import config
+from taichinav.navigation.results import read_results
+from taichinav.wake import analytic
+from taichinav.wake.file import write_wake
 
 pytestmark = pytest.mark.vulkan
 
@@ -43,7 +44,7 @@ def _probe(f, pts, times):
 
 
 def test_a_wake_split_into_buffers_samples_as_one(small_buffers):
-    from taichinav.field import to_device
+    from taichinav.navigation.field import to_device
 
     wake = analytic.karman(spacing=0.1)
     whole = to_device(wake)
@@ -114,7 +115,7 @@ def _cli(*args):
 def test_a_short_run_equals_the_cpus_within_float32_rounding(tmp_path, small_buffers):
     """The same outcomes as the CPU backend; positions to float32 rounding (the main job's
     300 scenarios differ by at most 5e-5 D, docs/benchmarks.md)."""
-    from taichinav.navigate import run_experiment
+    from taichinav.navigation.run_loop import run_experiment
 
     wake = tmp_path / "karman.h5"
     write_wake(wake, analytic.karman(spacing=0.1))
@@ -133,7 +134,7 @@ def test_a_short_run_equals_the_cpus_within_float32_rounding(tmp_path, small_buf
 
 
 def test_the_time_to_go_controller_runs_on_split_buffers(tmp_path, small_buffers):
-    from taichinav.navigate import run_experiment
+    from taichinav.navigation.run_loop import run_experiment
 
     wake = tmp_path / "karman.h5"
     write_wake(wake, analytic.karman(spacing=0.25))
@@ -142,7 +143,7 @@ def test_the_time_to_go_controller_runs_on_split_buffers(tmp_path, small_buffers
     out = run_experiment(config.load(cfg_path), tmp_path / "t.h5", progress=False)
     r = read_results(out)
     assert r.n == 8 and np.all(r.status > 0)
-    from taichinav import navigator
+    from taichinav.navigation import navigator
 
     assert max(t.tau.n_chunks for t in navigator._TIME_TO_GO_FIELDS.values()) > 1
 

@@ -7,8 +7,8 @@ import h5py
 import numpy as np
 import pytest
 
-from taichinav import analytic
-from taichinav.wakefile import Wake, WakeFormatError, read_wake, write_wake
+from taichinav.wake import analytic
+from taichinav.wake.file import Wake, WakeFormatError, read_wake, write_wake
 
 
 def small_wake(dim=2, nt=3):

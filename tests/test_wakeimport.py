@@ -7,8 +7,8 @@ import h5py
 import numpy as np
 import pytest
 
-from taichinav.wakefile import WakeFormatError, read_wake
-from taichinav.wakeimport import ImportMapping, import_wake
+from taichinav.wake.dns_import import ImportMapping, import_wake
+from taichinav.wake.file import WakeFormatError, read_wake
 
 
 def dns_arrays():

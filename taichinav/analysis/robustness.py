@@ -1,0 +1,282 @@
+"""The robustness table: each 2D-against-3D conclusion against each check.
+
+Conclusions (README, "What we found"), each a signed number whose sign is the claim:
+- 3D reaches more often: success(3D) - success(2D) > 0;
+- median N_T lower in 3D: median N_T(3D) - median N_T(2D) < 0 (each over its reached);
+- 2D faster pair by pair more often: of the scenarios both reach, the fraction where 2D is
+  faster, minus one half, > 0;
+- case study, given study.case_max_time (55 D/U): 2D faster, N_T(3D) - N_T(2D) > 0.
+
+and two of each wake's own (the same scenarios at another horizon or other bounds):
+- the horizon threshold: success(H) - success(H / 2) > 0 at the paper's H = 10 (T_H about
+  0.1 T_p against 0.05 T_p): success arrives between the two;
+- eta_1 sets success: the success gained over study.eta_x (at the base eta_2) minus the
+  change over study.eta_y (at the base eta_1, its size) > 0.
+
+Checks: the 95% interval of the base run (a bootstrap over start/target pairs) excludes zero;
+the sign at every controller seed; the sign on a finer 3D wake (against the base 2D wake) and
+on a finer 2D wake (against the base 3D wake), each with its own interval. A cell says
+"holds" (the sign, and where there is one the interval, agree), "weakens" (the sign agrees
+but the interval takes in zero, or some seeds disagree), or "flips" (the sign turns).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import metrics as analysis
+from . import stats
+
+# (key, what it claims, the sign that makes it true, the summary key, offset, scale, unit)
+CONCLUSIONS = (
+    ("reach_3d", "3D reaches more often", +1, "success_3d_minus_2d", 0.0, 100, "points"),
+    ("median_nt_3d", "median N_T lower in 3D", -1, "nav_time_median_reached_3d_minus_2d",
+     0.0, 1, "D/U"),
+    ("faster_2d", "2D faster pair by pair more often", +1, "faster_2d_fraction", 0.5, 100,
+     "% - 50"),
+    ("case_sign", "case study: 2D faster", +1, "case_delta", 0.0, 1, "D/U"),
+)
+# each wake's own: (key, claim, sign, unit); the value is in points of success
+PER_WAKE = (
+    ("horizon", "horizon threshold: success rises from T_H = 0.05 to 0.1 T_p", +1, "points"),
+    ("eta1", "eta_1 sets success: its range moves it more than eta_2's", +1, "points"),
+)
+CHECKS = ("interval", "seeds", "finer 3D wake", "finer 2D wake")
+
+
+def verdict(sign: int, value, ci=None) -> str:
+    """holds / weakens / flips for a signed claim, from a value and its interval."""
+    if value is None or not np.isfinite(value):
+        return "undecided"
+    if np.sign(value) != sign:
+        return "flips"
+    if ci is not None and (ci[0] is None or np.sign(ci[0]) != sign or np.sign(ci[1]) != sign):
+        return "weakens"
+    return "holds"
+
+
+def seeds_verdict(sign: int, values) -> str:
+    v = [x for x in values if x is not None and np.isfinite(x)]
+    if not v:
+        return "undecided"
+    agree = sum(np.sign(x) == sign for x in v)
+    if agree == len(v):
+        return "holds"
+    return "weakens" if agree > len(v) / 2 else "flips"
+
+
+def cell(sign: int, value, ci=None, scale: float = 100, verdict_: str | None = None) -> dict:
+    """A table cell from a signed value and its interval (in the value's units, shown times
+    scale); verdict_ overrides the verdict."""
+    return {"verdict": verdict_ or verdict(sign, value, ci),
+            "value": None if value is None else scale * value,
+            "ci": None if ci is None else [scale * c for c in ci]}
+
+
+def seeds_cell(sign: int, values, scale: float = 100) -> dict:
+    """The seeds column's cell: the verdict over every seed's value and the values."""
+    return {"verdict": seeds_verdict(sign, values),
+            "values": [None if v is None else scale * v for v in values]}
+
+
+# a check without its finer wake
+NOT_RUN = {"verdict": "not run", "why": "no finer wake of this dimension in study.fine_wakes yet"}
+
+
+def _metric(cmp_: dict, key: str, offset: float):
+    v = cmp_.get(key)
+    ci = cmp_.get(f"{key}_ci")
+    if v is None:
+        return None, None
+    return v - offset, (None if ci is None else [ci[0] - offset, ci[1] - offset])
+
+
+def _case_delta(nt2: float, nt3: float):
+    if np.isfinite(nt2) and np.isfinite(nt3):
+        return nt3 - nt2
+    if np.isfinite(nt2):
+        return np.inf  # only 2D reaches: 2D faster
+    if np.isfinite(nt3):
+        return -np.inf
+    return None
+
+
+def robustness_study(study) -> None:
+    """Run (or reuse) the crossing and the long case study at each seed and on each finer
+    wake of study.fine_wakes, then write the table (summary "robustness", robustness.md)."""
+    s = study.cfg.study
+    seeds = sorted(set(s.seeds) | {int(study.cfg.run.seed)})
+    base_seed = int(study.cfg.run.seed)
+
+    def wake_cfg(dim, path=None, seed=base_seed, case=False):
+        c = study.config(dim, run={"seed": seed})
+        if path is not None:
+            c = c.replace(wake={"source": "file", "path": str(path), "dim": dim})
+        if case:
+            c = study._case_cfg(dim).replace(run={"seed": seed}, wake=c.wake,
+                                             swimmer={"max_time": s.case_max_time})
+        return c
+
+    def tag(dim, seed, fine):
+        return f"{dim}d" + (f"_seed{seed}" if seed != base_seed else "") + ("_fine" if fine
+                                                                            else "")
+
+    fine = {}
+    for p in s.fine_wakes:
+        from ..navigation.run_loop import load_wake_cached
+
+        if not Path(p).exists():
+            continue
+        fine[load_wake_cached(Path(p))[0].dim] = Path(p)
+
+    def crossing(dim, seed=base_seed, fine_dim=False):
+        path = fine[dim] if fine_dim else None
+        return study.run(f"crossing_{tag(dim, seed, fine_dim)}", wake_cfg(dim, path, seed))
+
+    def case(dim, seed=base_seed, fine_dim=False):
+        path = fine[dim] if fine_dim else None
+        r = study.run(f"case_{tag(dim, seed, fine_dim)}", wake_cfg(dim, path, seed, case=True))
+        return float(r.nav_time[0])
+
+    def compare(r2, r3):
+        return analysis.compare_2d_3d(r2, r3, period=study.period(3))
+
+    cc = study.cfg.controller
+    h_low = max(1, int(cc.horizon) // 2)
+    b1, b2, b3 = (float(b) for b in cc.bounds)
+
+    def variant(dim, seed, fine_dim, name, **controller):
+        path = fine[dim] if fine_dim else None
+        return study.run(f"{name}_{tag(dim, seed, fine_dim)}",
+                         wake_cfg(dim, path, seed).replace(controller=controller))
+
+    def per_wake(dim, seed=base_seed, fine_dim=False):
+        """The horizon and bounds contrasts of one wake (with their intervals)."""
+        base_run = crossing(dim, seed, fine_dim)
+        low = variant(dim, seed, fine_dim, f"horizon_H{h_low}", horizon=h_low)
+        out = {"horizon": stats.success_contrast([low.status, base_run.status],
+                                                 base_run.pair, lambda s: s[1] - s[0])}
+        ex, ey = sorted(s.eta_x), sorted(s.eta_y)
+        runs = [variant(dim, seed, fine_dim, f"bounds_{a:g}_{b:g}", bounds=(a, b, b3))
+                for a, b in ((ex[0], b2), (ex[-1], b2), (b1, ey[0]), (b1, ey[-1]))]
+        out["eta1"] = stats.success_contrast(
+            [r.status for r in runs], base_run.pair,
+            lambda s: (s[1] - s[0]) - np.abs(s[3] - s[2]))
+        return out
+
+    checks: dict = {}
+    base = {d: crossing(d) for d in (2, 3)}
+    cmp_base = compare(base[2], base[3])
+    case_base = {d: case(d) for d in (2, 3)}
+    cmp_base["case_delta"] = _case_delta(case_base[2], case_base[3])
+    checks["interval"] = cmp_base
+    per_seed = {}
+    for seed in seeds:
+        if seed == base_seed:
+            c = cmp_base
+        else:
+            c = compare(crossing(2, seed), crossing(3, seed))
+            c["case_delta"] = _case_delta(case(2, seed), case(3, seed))
+        per_seed[seed] = c
+    checks["seeds"] = per_seed
+    for dim, name in ((3, "finer 3D wake"), (2, "finer 2D wake")):
+        if dim not in fine:
+            continue
+        r = {d: (crossing(d, fine_dim=True) if d == dim else base[d]) for d in (2, 3)}
+        c = compare(r[2], r[3])
+        nt = {d: (case(d, fine_dim=True) if d == dim else case_base[d]) for d in (2, 3)}
+        c["case_delta"] = _case_delta(nt[2], nt[3])
+        checks[name] = c
+
+    own = {} if not s.own_conclusions else {d: {"interval": per_wake(d),
+               "seeds": {sd: per_wake(d, sd) for sd in seeds if sd != base_seed}}
+           for d in (2, 3)}
+    for d in own:
+        own[d]["seeds"][base_seed] = own[d]["interval"]
+        if d in fine:
+            own[d][f"finer {d}D wake"] = per_wake(d, fine_dim=True)
+
+    rows = []
+    for key, claim, sign, mkey, offset, scale, unit in CONCLUSIONS:
+        row = {"key": key, "claim": claim, "unit": unit, "cells": {}}
+        for check in CHECKS:
+            if check not in checks:
+                row["cells"][check] = dict(NOT_RUN)
+                continue
+            if check == "seeds":
+                vals = [_metric(checks["seeds"][sd], mkey, offset)[0] for sd in seeds]
+                row["cells"][check] = seeds_cell(sign, vals, scale)
+                continue
+            v, ci = _metric(checks[check], mkey, offset)
+            if key == "case_sign":
+                ci = None  # one scenario: no interval
+            one = key == "case_sign" and check == "interval"  # no interval to exclude anything
+            row["cells"][check] = cell(sign, v, ci, scale, "one scenario" if one else None)
+        rows.append(row)
+    for key, claim, sign, unit in PER_WAKE if own else ():
+        for d in (2, 3):
+            row = {"key": f"{key}_{d}d", "claim": f"{claim}, {d}D", "unit": unit, "cells": {}}
+            for check in CHECKS:
+                if check == "seeds":
+                    vals = [own[d]["seeds"][sd][key][0] for sd in seeds]
+                    row["cells"][check] = seeds_cell(sign, vals)
+                elif check == f"finer {5 - d}D wake":
+                    row["cells"][check] = {"verdict": "not this wake"}
+                elif check not in own[d]:
+                    row["cells"][check] = dict(NOT_RUN)
+                else:
+                    row["cells"][check] = cell(sign, *own[d][check][key])
+            rows.append(row)
+    if s.reachability:
+        from .robustness_reach import reach_rows
+
+        rows += reach_rows(study, fine, seeds, base_seed)
+    out = {"seeds": seeds, "fine_wakes": {f"{d}D": str(p) for d, p in fine.items()},
+           "rows": rows,
+           # the full 2D-against-3D comparison behind each column (intervals, paired tests)
+           "compare": {k: v for k, v in checks.items() if k != "seeds"}}
+    study.summary["robustness"] = out
+    study.out.mkdir(parents=True, exist_ok=True)
+    (study.out / "robustness.md").write_text(markdown(out) + "\n")
+
+
+def _num(v) -> str:
+    if v is None:
+        return "-"
+    if not np.isfinite(v):
+        return "only 2D reaches" if v > 0 else "only 3D reaches"
+    return f"{v:+.1f}" if abs(v) >= 1 else f"{v:+.2f}"
+
+
+def _cell(c: dict) -> str:
+    if c["verdict"] in ("not run", "not this wake", "no controller"):
+        return {"not run": "not run", "not this wake": "-",
+                "no controller": "- (no controller)"}[c["verdict"]]
+    if "values" in c:
+        v = [x for x in c["values"] if x is not None and np.isfinite(x)]
+        rng = f"{_num(min(v))} to {_num(max(v))}" if v else "-"
+        return f"{c['verdict']} ({rng})"
+    ci = c.get("ci")
+    return f"{c['verdict']} ({_num(c['value'])}" + (
+        f" [{_num(ci[0])}, {_num(ci[1])}]" if ci and ci[0] is not None else "") + ")"
+
+
+def markdown(out: dict) -> str:
+    """The table as markdown: one row per conclusion, one column per check."""
+    head = "| conclusion (its number) | " + " | ".join(
+        "95% interval excludes 0" if c == "interval" else
+        (f"{len(out['seeds'])} controller seeds" if c == "seeds" else c) for c in CHECKS) + " |"
+    lines = [head, "|---" * (len(CHECKS) + 1) + "|"]
+    for r in out["rows"]:
+        lines.append(f"| {r['claim']} ({r['unit']}) | "
+                     + " | ".join(_cell(r["cells"][c]) for c in CHECKS) + " |")
+    from .robustness_reach import REACH_ROWS
+
+    keys = {r["key"] for r in out["rows"]}
+    missing = [c for k, c, *_ in PER_WAKE if f"{k}_2d" not in keys] + [
+        c for k, c, *_ in REACH_ROWS if k not in keys]
+    for claim in missing:
+        lines.append(f"| {claim} | " + " | ".join("not in this study" for _ in CHECKS) + " |")
+    return "\n".join(lines)

@@ -1,0 +1,251 @@
+"""The time-optimal limit of a set of scenarios: T* per row, its file, and the map classes.
+
+A reachability config's rows share one anchor: every start heading for one target
+(``to_target``: one backward solve gives every start at every release phase) or one start
+released at a few phases heading for every target (``from_start``: one forward solve per
+phase). :func:`compute` returns T* per row, aligned with the results file of the same
+scenarios; :func:`write_limit` / :func:`read_limit` keep it as ``limit_<dim>d.h5`` beside the
+results (schema in docs/file-formats.md), reused while its identity is unchanged.
+
+Row classes (:func:`classes`): 1 reached by MPC, 2 reachable (T* <= max_time) but missed by
+MPC, 3 unreachable within the time allowed; 0 while the MPC row is still running.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..paths import atomic_output
+from ..provenance import code_version
+from .hj import SOLVER_REVISION, LimitSettings, error_margin, limit_for
+
+FORMAT = "taichinav.limit"
+VERSION = 1
+
+CLASS_NAMES = {0: "running", 1: "reached by MPC", 2: "reachable, missed by MPC",
+               3: "unreachable in the time allowed"}
+REACHED_BY_MPC, MISSED_BY_MPC, UNREACHABLE = 1, 2, 3
+
+
+class LimitError(ValueError):
+    """The limit cannot be computed for these scenarios (one sentence)."""
+
+
+@dataclass
+class LimitResult:
+    """T* (D/U, inf: not within max_time + margin) of each scenario row, and provenance.
+
+    t_star : (N,) float64; group : (N,) int32 (release phase); margin : the solver's stated
+    error at max_time (D/U, hj.error_margin); solve_horizon : max_time + margin, how far the
+    solves looked (D/U)
+    """
+
+    t_star: np.ndarray
+    group: np.ndarray
+    mode: str
+    anchor: np.ndarray
+    max_time: float
+    margin: float
+    solve_horizon: float
+    identity: str
+    attrs: dict = field(default_factory=dict)
+
+    def margin_at(self, t) -> np.ndarray:
+        """The stated error (D/U) of arrival times t (hj.error_margin)."""
+        return error_margin(self.attrs["grid_spacing"], self.attrs["bounds"], np.asarray(t))
+
+    def certified_unreachable(self) -> np.ndarray:
+        """(N,) bool: rows whose target the limit rules out beyond doubt (T* > max_time +
+        margin): rolling them out cannot reach it."""
+        return ~np.isfinite(self.t_star)
+
+
+def identity(cfg, wake_sha: str, settings: LimitSettings) -> str:
+    """What the limit of a config depends on (a stored limit with another one is recomputed)."""
+    sc = cfg.scenarios
+    return json.dumps({
+        "wake_sha256": wake_sha, "mode": sc.mode, "anchor": list(map(float, sc.anchor)),
+        "grid_shape": list(map(int, sc.grid_shape)), "grid_x": list(map(float, sc.grid_x)),
+        "grid_y": list(map(float, sc.grid_y)), "phases": int(sc.phases),
+        "release_offset": float(sc.release_offset), "bounds": list(map(float,
+                                                                       cfg.controller.bounds)),
+        "max_time": float(cfg.swimmer.max_time),
+        "success_radius": float(cfg.swimmer.success_radius), "settings": asdict(settings),
+        "solver_revision": SOLVER_REVISION,
+    }, sort_keys=True)
+
+
+def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None = None,
+            progress: bool = True) -> LimitResult:
+    """T* of every row of reach_grid scenarios `sc` (one anchor) in the wake on `field`."""
+    settings = settings or LimitSettings()
+    mode = cfg.scenarios.mode
+    dim = wake.dim
+    bounds = tuple(cfg.controller.bounds[:dim])
+    margin = error_margin(wake.spacing, bounds, float(cfg.swimmer.max_time))
+    max_time = float(cfg.swimmer.max_time)
+    radius = float(cfg.swimmer.success_radius)
+    rel = np.asarray(sc.release_time, float)
+    horizon = max_time + margin
+    if not (wake.time_periodic or len(wake.t) == 1):
+        # a swimmer cannot outlive the record (it leaves the field there): neither can a path
+        horizon = min(horizon, float(wake.t[-1]) - rel.max())
+    lim = limit_for(field, bounds, settings)
+    t_star = np.full(sc.n, np.inf)
+    if mode == "to_target":
+        target = np.asarray(sc.target[0], float)
+        if not np.allclose(sc.target, target):
+            raise LimitError("a to_target limit needs every row to share one target")
+        ttg = lim.to_target(target, rel.min(), rel.max(), horizon, radius, progress=progress)
+        t_star = ttg.at(np.asarray(sc.start, float), rel)
+        walls = ttg.wall_seconds
+    else:
+        start = np.asarray(sc.start[0], float)
+        if not np.allclose(sc.start, start):
+            raise LimitError("a from_start limit needs every row to share one start")
+        walls = 0.0
+        for r in np.unique(rel):
+            rows = rel == r
+            am = lim.from_start(start, float(r), horizon, radius, progress=progress)
+            t_star[rows] = am.at(np.asarray(sc.target, float)[rows])
+            walls += am.wall_seconds
+    t_star = np.where(t_star <= horizon, t_star, np.inf)
+    return LimitResult(
+        t_star=t_star, group=np.asarray(sc.group, np.int32), mode=mode,
+        anchor=np.asarray(cfg.scenarios.anchor, float), max_time=max_time, margin=margin,
+        solve_horizon=horizon, identity=identity(cfg, wake_sha, settings),
+        attrs={"wall_seconds": walls, "scheme": settings.scheme, "cfl": settings.cfl,
+               "bounds": list(bounds), "success_radius": radius,
+               "taichinav_version": code_version(), "wake_sha256": wake_sha,
+               "grid_spacing": list(wake.spacing)})
+
+
+def classes(status: np.ndarray, t_star: np.ndarray, max_time: float) -> np.ndarray:
+    """(N,) uint8 map classes from MPC statuses and T* (see the module docstring)."""
+    out = np.where(np.asarray(t_star) <= max_time, MISSED_BY_MPC, UNREACHABLE).astype(np.uint8)
+    out[status == 1] = REACHED_BY_MPC
+    out[status == 0] = 0
+    return out
+
+
+def compare(status, nav_time, lim: LimitResult, mask=None) -> dict:
+    """How MPC's map compares with the limit on a set of rows: fractions reachable (limit)
+    and reached (MPC), the share of the reachable that MPC reaches, N_T / T* where both
+    arrive, and the rows where MPC beat the limit by more than its margin (violations)."""
+    mask = np.ones(len(status), bool) if mask is None else mask
+    st, nt, ts = status[mask], nav_time[mask], lim.t_star[mask]
+    reachable = ts <= lim.max_time
+    reached = st == 1
+    ratio = nav_time_ratio(st, nt, ts)
+    out = {"n": int(mask.sum()), "reachable_limit": float(reachable.mean()),
+           "reached_mpc": float(reached.mean()),
+           "mpc_share_of_reachable": float((reached & reachable).sum() / max(reachable.sum(),
+                                                                             1)),
+           "missed_by_mpc": float((reachable & ~reached).mean()),
+           "violations": int((reached & np.isfinite(ts)
+                              & (nt < np.where(np.isfinite(ts), ts - lim.margin_at(
+                                  np.where(np.isfinite(ts), ts, 0.0)), -np.inf))).sum()),
+           "margin": lim.margin}
+    out.update(ratio_stats(ratio))
+    if reachable.any():
+        out["t_star_median"] = float(np.median(ts[reachable]))
+    return out
+
+
+def nav_time_ratio(status, nav_time, t_star) -> np.ndarray:
+    """N_T / T* of the rows MPC reached that the limit puts at a positive finite time."""
+    both = (status == 1) & np.isfinite(t_star) & (t_star > 0)
+    return nav_time[both] / t_star[both]
+
+
+def ratio_stats(ratio) -> dict:
+    """Median and quartiles of N_T / T* ({} when no row has one)."""
+    if not len(ratio):
+        return {}
+    return {"ratio_median": float(np.median(ratio)),
+            "ratio_quartiles": [float(np.percentile(ratio, 25)),
+                                float(np.percentile(ratio, 75))]}
+
+
+def below_speed_bound(ttg, wake, bounds) -> dict:
+    """The nodes of a backward time to go (hj.TimeToGoMap) below a straight line to the target
+    at the largest flow speed of the wake plus the largest swimmer speed |eta|: no path is that
+    fast, so such a value is a spurious target. Returns their count (it must be 0), the
+    node-slices checked and how far below the worst lies (D/U)."""
+    axes = [np.asarray(wake.x), np.asarray(wake.y)] + ([np.asarray(wake.z)] if wake.dim == 3
+                                                       else [])
+    sep = [g - c for g, c in zip(np.meshgrid(*axes, indexing="ij"), ttg.target)]
+    if wake.dim == 3 and wake.span_periodic:
+        sep[2] = sep[2] - np.round(sep[2] / wake.span) * wake.span
+    dist = np.sqrt(sum(e * e for e in sep))
+    speed = float(np.sqrt((np.asarray(wake.velocity) ** 2).sum(-1)).max()
+                  + np.linalg.norm(bounds))
+    fluid = (np.asarray(wake.solid) == 0 if wake.solid is not None
+             else np.ones(dist.shape, bool))[None]
+    floor = (np.maximum(dist - ttg.radius, 0.0) / speed)[None]
+    return {"nodes_below_speed_bound": int(((ttg.tau < floor - 1e-3) & fluid).sum()),
+            "node_slices": int(fluid.sum()) * len(ttg.tau),
+            "worst_below": float(np.max(floor - ttg.tau, where=fluid, initial=0.0))}
+
+
+def write_limit(path, lim: LimitResult) -> Path:
+    """Write a limit file atomically (schema: docs/file-formats.md)."""
+    path = Path(path)
+    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["version"] = VERSION
+        f.attrs["mode"] = lim.mode
+        f.attrs["anchor"] = lim.anchor
+        f.attrs["max_time"] = lim.max_time
+        f.attrs["margin"] = lim.margin
+        f.attrs["solve_horizon"] = lim.solve_horizon
+        f.attrs["identity"] = lim.identity
+        for k, v in lim.attrs.items():
+            f.attrs[k] = v
+        f.create_dataset("t_star", data=lim.t_star)
+        f.create_dataset("group", data=lim.group)
+    return path
+
+
+def add_classes(path, status: np.ndarray) -> None:
+    """Store the map classes of a finished MPC run in its limit file."""
+    with h5py.File(path, "a") as f:
+        c = classes(status, f["t_star"][()], float(f.attrs["max_time"]))
+        if "class" in f:
+            del f["class"]
+        f.create_dataset("class", data=c)
+
+
+def read_limit(path) -> LimitResult:
+    path = Path(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise LimitError(f"{path}: not a readable limit file ({e})") from None
+    with f:
+        if f.attrs.get("format") != FORMAT or int(f.attrs.get("version", -1)) != VERSION:
+            raise LimitError(f"{path}: not a taichinav limit file of version {VERSION}")
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        return LimitResult(t_star=f["t_star"][()], group=f["group"][()],
+                           mode=str(attrs.pop("mode")), anchor=np.asarray(attrs.pop("anchor")),
+                           max_time=float(attrs.pop("max_time")),
+                           margin=float(attrs.pop("margin")),
+                           solve_horizon=float(attrs.pop("solve_horizon")),
+                           identity=str(attrs.pop("identity")), attrs=attrs)
+
+
+def cached(path, ident: str) -> LimitResult | None:
+    """The limit stored at `path` if it exists and has this identity, else None."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        lim = read_limit(path)
+    except LimitError:
+        return None
+    return lim if lim.identity == ident else None

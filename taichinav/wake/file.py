@@ -1,0 +1,364 @@
+"""Wake files: HDF5, schema version 1 (see docs/file-formats.md).
+
+A wake is a time series of velocity snapshots on a uniform grid, in units of D (lengths),
+U (velocities) and D/U (time). This module writes, reads and validates them; it never imports
+Taichi. Every schema violation raises :class:`WakeFormatError` with one sentence that names the
+file, the dataset and what is wrong.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..paths import atomic_output, new_part, publish
+
+FORMAT = "taichinav.wake"
+VERSION = 1
+AXES = ("x", "y", "z")
+
+
+class WakeFormatError(ValueError):
+    """A wake file (or in-memory wake) breaks schema v1."""
+
+
+@dataclass
+class Wake:
+    """A wake in memory.
+
+    Attributes
+    ----------
+    x, y : (nx,), (ny,) float64, D
+        Uniform, strictly increasing node coordinates.
+    z : (nz,) float64 or None
+        Spanwise nodes (3D only).
+    t : (nt,) float64, D/U
+        Uniform, strictly increasing snapshot times.
+    velocity : (nt, nx, ny[, nz], dim) float32 or float16, U
+    reynolds : float
+    time_periodic : bool
+        Velocity at t equals velocity at t + period.
+    period : float or None, D/U
+        Required when time_periodic. The snapshots cover [t0, t0 + period]; the gap from the
+        last snapshot to t0 + period is at most one snapshot interval.
+    span_periodic : bool
+        3D: z wraps with span nz * dz.
+    source : str
+        Provenance (solver, resolution, collision model, code version; or what was imported).
+    solid : (nx, ny[, nz]) uint8 or None
+        1 inside the body.
+    diagnostics : dict of name -> 1D array
+        Force history from a solver: "time", "cd", "cl" (and anything else, e.g. "cl_z").
+    attrs : dict
+        Extra root attributes (kept on write, e.g. St measured by the solver).
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    t: np.ndarray
+    velocity: np.ndarray
+    z: np.ndarray | None = None
+    reynolds: float = float("nan")
+    time_periodic: bool = False
+    period: float | None = None
+    span_periodic: bool = False
+    source: str = ""
+    solid: np.ndarray | None = None
+    diagnostics: dict = field(default_factory=dict)
+    attrs: dict = field(default_factory=dict)
+
+    @property
+    def dim(self) -> int:
+        return 2 if self.z is None else 3
+
+    @property
+    def axes(self) -> list[np.ndarray]:
+        return [self.x, self.y] if self.z is None else [self.x, self.y, self.z]
+
+    @property
+    def spacing(self) -> tuple[float, ...]:
+        return tuple(float(a[1] - a[0]) if len(a) > 1 else 1.0 for a in self.axes)
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0]) if len(self.t) > 1 else 0.0
+
+    @property
+    def span(self) -> float | None:
+        """Periodic span length Lz = nz * dz (3D, span-periodic), else None."""
+        if self.z is None or not self.span_periodic:
+            return None
+        return len(self.z) * self.spacing[2]
+
+    def bounds(self) -> list[tuple[float, float]]:
+        """Per axis (lo, hi) of the sampled region, D."""
+        out = [(float(a[0]), float(a[-1])) for a in self.axes]
+        if self.span is not None:
+            out[2] = (float(self.z[0]), float(self.z[0]) + self.span)
+        return out
+
+    def validate(self, name: str = "<memory>") -> None:
+        """Raise WakeFormatError if this wake breaks schema v1."""
+        validate_arrays(name, self.axes, self.t, self.velocity, self.solid,
+                        self.time_periodic, self.period)
+
+
+def _err(name: str, dataset: str, problem: str) -> WakeFormatError:
+    return WakeFormatError(f"{name}: dataset '{dataset}' {problem}")
+
+
+def _check_axis(name: str, label: str, a: np.ndarray, min_len: int = 2) -> None:
+    if a.ndim != 1:
+        raise _err(name, label, f"must be 1-D, got shape {a.shape}")
+    if a.size < min_len:
+        raise _err(name, label, f"needs at least {min_len} values, got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise _err(name, label, "contains NaN or Inf")
+    d = np.diff(a.astype(np.float64))
+    if np.any(d <= 0):
+        raise _err(name, label, "is not strictly increasing")
+    if d.size and np.max(np.abs(d - d.mean())) > 1e-6 * max(abs(d.mean()), 1e-12) + 1e-9:
+        raise _err(name, label, f"is not uniform (spacing varies from {d.min():.6g} to "
+                   f"{d.max():.6g})")
+
+
+def validate_arrays(name, axes, t, velocity, solid, time_periodic, period) -> None:
+    dim = len(axes)
+    for label, a in zip(AXES, axes):
+        _check_axis(name, label, np.asarray(a))
+    _check_axis(name, "t", np.asarray(t), min_len=1)
+    shape = (len(t), *(len(a) for a in axes), dim)
+    if velocity.ndim != dim + 2 or tuple(velocity.shape) != shape:
+        raise _err(name, "velocity", f"has shape {tuple(velocity.shape)}, expected {shape} "
+                   f"(nt, nx, ny{', nz' if dim == 3 else ''}, {dim})")
+    if velocity.dtype not in (np.float32, np.float16):
+        raise _err(name, "velocity", f"has dtype {velocity.dtype}, expected float32 or float16")
+    if solid is not None and tuple(solid.shape) != shape[1:-1]:
+        raise _err(name, "solid", f"has shape {tuple(solid.shape)}, expected {shape[1:-1]}")
+    if time_periodic:
+        if period is None or not np.isfinite(period) or period <= 0:
+            raise _err(name, "period", "must be a positive number when time_periodic is set")
+        t = np.asarray(t, dtype=np.float64)
+        covered = t[-1] - t[0]
+        step = t[1] - t[0] if len(t) > 1 else period
+        gap = period - covered
+        if gap < -1e-6 * period or gap > step * (1 + 1e-6):
+            raise _err(name, "period", f"= {period:.6g} does not match the snapshots: they "
+                       f"cover {covered:.6g}, so the period must lie in [{covered:.6g}, "
+                       f"{covered + step:.6g}]")
+
+
+def check_finite(name: str, velocity, chunk: int = 16, progress: bool = False) -> None:
+    """Raise if any velocity value is NaN/Inf (checked snapshot-chunk by chunk; a progress
+    bar on stderr with `progress`: a 3D wake file is gigabytes)."""
+    starts = range(0, velocity.shape[0], chunk)
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        starts = tqdm(starts, desc="checking the velocity", unit="chunk", file=sys.stderr,
+                      leave=False)
+    for i in starts:
+        block = np.asarray(velocity[i:i + chunk])
+        if not np.all(np.isfinite(block)):
+            bad = i + int(np.argmax(~np.isfinite(block).reshape(block.shape[0], -1).all(axis=1)))
+            raise _err(name, "velocity", f"contains NaN or Inf (first in snapshot {bad})")
+
+
+def write_wake(path: str | os.PathLike, wake: Wake, compression: str | None = None) -> Path:
+    """Validate and write a wake atomically (temporary file, then rename).
+
+    Returns the path written. A crash leaves no half-written file at ``path``.
+    """
+    path = Path(path)
+    wake.validate(str(path))
+    check_finite(str(path), wake.velocity)
+    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
+        _write_header(f, wake)
+        snap = (1, *wake.velocity.shape[1:])
+        f.create_dataset("velocity", data=wake.velocity, chunks=snap, compression=compression)
+    return path
+
+
+def _write_header(f: h5py.File, wake: Wake) -> None:
+    f.attrs["format"] = FORMAT
+    f.attrs["version"] = VERSION
+    f.attrs["dim"] = wake.dim
+    f.attrs["reynolds"] = float(wake.reynolds)
+    f.attrs["time_periodic"] = bool(wake.time_periodic)
+    if wake.time_periodic:
+        f.attrs["period"] = float(wake.period)
+    f.attrs["span_periodic"] = bool(wake.span_periodic)
+    f.attrs["source"] = str(wake.source)
+    for k, v in wake.attrs.items():
+        f.attrs[k] = v
+    for label, a in zip(AXES, wake.axes):
+        f.create_dataset(label, data=np.asarray(a, dtype=np.float64))
+    f.create_dataset("t", data=np.asarray(wake.t, dtype=np.float64))
+    if wake.solid is not None:
+        f.create_dataset("solid", data=np.asarray(wake.solid, dtype=np.uint8))
+    if wake.diagnostics:
+        g = f.create_group("diagnostics")
+        for k, v in wake.diagnostics.items():
+            g.create_dataset(k, data=np.asarray(v))
+
+
+class WakeWriter:
+    """Stream snapshots into a wake file (for solvers whose output does not fit in memory).
+
+    Usage::
+
+        with WakeWriter(path, header_wake, nt) as w:   # header_wake.velocity may be empty
+            for snap in ...: w.append(snap)            # (nx, ny[, nz], dim)
+
+    The file appears at ``path`` only when the context exits cleanly with all nt snapshots.
+    """
+
+    def __init__(self, path, header: Wake, nt: int, dtype=np.float32, compression=None):
+        self.path = Path(path)
+        self.header = header
+        self.nt = nt
+        self.dtype = np.dtype(dtype)
+        self.compression = compression
+        self.count = 0
+
+    def __enter__(self):
+        self.tmp = new_part(self.path)
+        self.f = h5py.File(self.tmp, "w")
+        _write_header(self.f, self.header)
+        shape = (self.nt, *(len(a) for a in self.header.axes), self.header.dim)
+        self.ds = self.f.create_dataset("velocity", shape=shape, dtype=self.dtype,
+                                        chunks=(1, *shape[1:]), compression=self.compression)
+        return self
+
+    def append(self, snapshot: np.ndarray) -> None:
+        if not np.all(np.isfinite(snapshot)):
+            raise _err(str(self.path), "velocity", f"contains NaN or Inf (snapshot {self.count})")
+        self.ds[self.count] = snapshot.astype(self.dtype)
+        self.count += 1
+
+    def __exit__(self, exc_type, exc, tb):
+        self.f.close()
+        if exc_type is None and self.count != self.nt:
+            os.unlink(self.tmp)
+            raise _err(str(self.path), "velocity",
+                       f"got {self.count} snapshots, expected {self.nt}")
+        if exc_type is not None:
+            os.unlink(self.tmp)
+            return False
+        # validate the header against the streamed data before publishing
+        read_wake(self.tmp, load_velocity=False, display_name=str(self.path))
+        publish(self.tmp, self.path)
+        return False
+
+
+def read_wake(path: str | os.PathLike, load_velocity: bool = True,
+              display_name: str | None = None, check_values: bool = True) -> Wake:
+    """Read and validate a wake file.
+
+    Parameters
+    ----------
+    load_velocity : bool
+        If False, ``velocity`` is an open-free zero-size placeholder with the right dtype and
+        the header alone is validated (fast ``wake info`` on multi-GB files).
+    check_values : bool
+        Scan the velocity for NaN/Inf (only when loading it).
+    """
+    path = Path(path)
+    name = display_name or str(path)
+    if not path.exists():
+        raise WakeFormatError(f"{name}: no such file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise WakeFormatError(f"{name}: not a readable HDF5 file ({e})") from None
+    with f:
+        fmt = f.attrs.get("format")
+        if isinstance(fmt, bytes):
+            fmt = fmt.decode()
+        if fmt != FORMAT:
+            raise WakeFormatError(f"{name}: attribute 'format' is {fmt!r}, expected '{FORMAT}'")
+        version = f.attrs.get("version")
+        if version is None or int(version) != VERSION:
+            raise WakeFormatError(f"{name}: unknown wake file version {version!r} "
+                                  f"(this taichinav reads version {VERSION})")
+        dim = f.attrs.get("dim")
+        if dim is None or int(dim) not in (2, 3):
+            raise WakeFormatError(f"{name}: attribute 'dim' is {dim!r}, expected 2 or 3")
+        dim = int(dim)
+        labels = list(AXES[:dim]) + ["t", "velocity"]
+        for lab in labels:
+            if lab not in f:
+                raise _err(name, lab, "is missing")
+        if dim == 2 and "z" in f:
+            raise _err(name, "z", "is present but attribute 'dim' is 2")
+        axes = [np.asarray(f[lab][()], dtype=np.float64) for lab in AXES[:dim]]
+        t = np.asarray(f["t"][()], dtype=np.float64)
+        ds = f["velocity"]
+        time_periodic = bool(f.attrs.get("time_periodic", False))
+        period = f.attrs.get("period")
+        period = float(period) if period is not None else None
+        solid = np.asarray(f["solid"][()], dtype=np.uint8) if "solid" in f else None
+        placeholder = np.zeros((0,), dtype=ds.dtype)
+        # Validate the shape without reading the data.
+        shape_probe = np.lib.stride_tricks.as_strided(placeholder, shape=ds.shape,
+                                                      strides=(0,) * len(ds.shape))
+        validate_arrays(name, axes, t, shape_probe, solid, time_periodic, period)
+        if load_velocity:
+            velocity = ds[()]
+            if check_values:
+                check_finite(name, velocity)
+        else:
+            velocity = shape_probe
+        diagnostics = {}
+        if "diagnostics" in f:
+            for k, v in f["diagnostics"].items():
+                diagnostics[k] = np.asarray(v[()])
+        known = {"format", "version", "dim", "reynolds", "time_periodic", "period",
+                 "span_periodic", "source"}
+        attrs = {k: v for k, v in f.attrs.items() if k not in known}
+        src = f.attrs.get("source", "")
+        return Wake(x=axes[0], y=axes[1], z=axes[2] if dim == 3 else None, t=t,
+                    velocity=velocity, reynolds=float(f.attrs.get("reynolds", np.nan)),
+                    time_periodic=time_periodic, period=period,
+                    span_periodic=bool(f.attrs.get("span_periodic", False)),
+                    source=src.decode() if isinstance(src, bytes) else str(src),
+                    solid=solid, diagnostics=diagnostics, attrs=attrs)
+
+
+def file_sha256(path: str | os.PathLike, block: int = 1 << 22) -> str:
+    """SHA-256 of a file, hex."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while chunk := f.read(block):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def read_slice(path: str | os.PathLike, time: float, z: float | None = None):
+    """One snapshot's in-plane velocity without loading the whole file.
+
+    Returns (x, y, u, v, t_snap): (nx,), (ny,), (nx, ny) u and v at the snapshot nearest
+    `time` (wrapped into the period of a periodic wake), at the z-node nearest `z` in 3D.
+    """
+    head = read_wake(path, load_velocity=False)
+    t = np.asarray(head.t)
+    tt = float(time)
+    if head.time_periodic:
+        tt = t[0] + (tt - t[0]) % head.period
+    n = int(np.argmin(np.abs(t - tt)))
+    with h5py.File(path, "r") as f:
+        if head.dim == 2:
+            snap = f["velocity"][n]
+        else:
+            k = int(np.argmin(np.abs(head.z - (z if z is not None else head.z.mean()))))
+            snap = f["velocity"][n, :, :, k, :]
+    snap = np.asarray(snap, np.float32)
+    return head.x, head.y, snap[..., 0], snap[..., 1], float(t[n])
