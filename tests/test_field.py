@@ -123,17 +123,18 @@ def test_float16_storage():
 
 
 def test_auto_storage_upcasts_a_float16_wake_on_the_cpu_exactly(monkeypatch):
+    from taichinav.backend import device as host_device
     from taichinav.navigation import field as host_field
 
     w = linear_wake(2)
     w16 = dataclasses.replace(w, velocity=w.velocity.astype(np.float16))
     big, small = 1e12, 1.0
-    monkeypatch.setattr(host_field, "_free_memory_bytes", lambda: big)
+    monkeypatch.setattr(host_device, "_free_memory_bytes", lambda: big)
     assert host_field.device_dtype(w, "auto", "cpu") == "float32"
     assert host_field.device_dtype(w16, "auto", "cpu") == "float32"
     assert host_field.device_dtype(w16, "auto", "cuda") == "float16"  # native half on a GPU
     assert host_field.device_dtype(w16, "float16", "cpu") == "float16"  # asked for: kept
-    monkeypatch.setattr(host_field, "_free_memory_bytes", lambda: small)
+    monkeypatch.setattr(host_device, "_free_memory_bytes", lambda: small)
     assert host_field.device_dtype(w16, "auto", "cpu") == "float16"  # no room to upcast
     with pytest.raises(ValueError, match="dtype"):
         host_field.device_dtype(w16, "float64", "cpu")

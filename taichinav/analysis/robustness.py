@@ -28,6 +28,10 @@ import numpy as np
 
 from . import metrics as analysis
 from . import stats
+from .robustness_cells import CHECKS, NOT_RUN, cell, seeds_cell, seeds_verdict, verdict
+from .robustness_reach import REACH_ROWS, reach_rows
+
+__all__ = ["markdown", "robustness_study", "seeds_verdict", "verdict"]
 
 # (key, what it claims, the sign that makes it true, the summary key, offset, scale, unit)
 CONCLUSIONS = (
@@ -43,48 +47,6 @@ PER_WAKE = (
     ("horizon", "horizon threshold: success rises from T_H = 0.05 to 0.1 T_p", +1, "points"),
     ("eta1", "eta_1 sets success: its range moves it more than eta_2's", +1, "points"),
 )
-CHECKS = ("interval", "seeds", "finer 3D wake", "finer 2D wake")
-
-
-def verdict(sign: int, value, ci=None) -> str:
-    """holds / weakens / flips for a signed claim, from a value and its interval."""
-    if value is None or not np.isfinite(value):
-        return "undecided"
-    if np.sign(value) != sign:
-        return "flips"
-    if ci is not None and (ci[0] is None or np.sign(ci[0]) != sign or np.sign(ci[1]) != sign):
-        return "weakens"
-    return "holds"
-
-
-def seeds_verdict(sign: int, values) -> str:
-    v = [x for x in values if x is not None and np.isfinite(x)]
-    if not v:
-        return "undecided"
-    agree = sum(np.sign(x) == sign for x in v)
-    if agree == len(v):
-        return "holds"
-    return "weakens" if agree > len(v) / 2 else "flips"
-
-
-def cell(sign: int, value, ci=None, scale: float = 100, verdict_: str | None = None) -> dict:
-    """A table cell from a signed value and its interval (in the value's units, shown times
-    scale); verdict_ overrides the verdict."""
-    return {"verdict": verdict_ or verdict(sign, value, ci),
-            "value": None if value is None else scale * value,
-            "ci": None if ci is None else [scale * c for c in ci]}
-
-
-def seeds_cell(sign: int, values, scale: float = 100) -> dict:
-    """The seeds column's cell: the verdict over every seed's value and the values."""
-    return {"verdict": seeds_verdict(sign, values),
-            "values": [None if v is None else scale * v for v in values]}
-
-
-# a check without its finer wake
-NOT_RUN = {"verdict": "not run", "why": "no finer wake of this dimension in study.fine_wakes yet"}
-
-
 def _metric(cmp_: dict, key: str, offset: float):
     v = cmp_.get(key)
     ci = cmp_.get(f"{key}_ci")
@@ -230,8 +192,6 @@ def robustness_study(study) -> None:
                     row["cells"][check] = cell(sign, *own[d][check][key])
             rows.append(row)
     if s.reachability:
-        from .robustness_reach import reach_rows
-
         rows += reach_rows(study, fine, seeds, base_seed)
     out = {"seeds": seeds, "fine_wakes": {f"{d}D": str(p) for d, p in fine.items()},
            "rows": rows,
@@ -272,7 +232,6 @@ def markdown(out: dict) -> str:
     for r in out["rows"]:
         lines.append(f"| {r['claim']} ({r['unit']}) | "
                      + " | ".join(_cell(r["cells"][c]) for c in CHECKS) + " |")
-    from .robustness_reach import REACH_ROWS
 
     keys = {r["key"] for r in out["rows"]}
     missing = [c for k, c, *_ in PER_WAKE if f"{k}_2d" not in keys] + [

@@ -28,6 +28,7 @@ import numpy as np
 
 from . import stats
 from .reach import time_optimal_limit
+from .robustness_cells import CHECKS, NOT_RUN, cell, seeds_cell
 
 BLOCK = 4
 # (key, claim, the sign that makes it true, unit, map mode, on the limit)
@@ -135,7 +136,6 @@ def reach_rows(study, fine: dict, seeds=(), base_seed: int = 0) -> list[dict]:
     """The four rows (robustness.py's row format), computing or reusing the quick maps of the
     base wakes (at each controller seed for the planner's) and of each finer wake in `fine`
     ({dim: path})."""
-    from .robustness import CHECKS, NOT_RUN, cell, seeds_cell
 
     shape = tuple(int(n) for n in study.cfg.study.reach_grid)
     modes = ("to_target", "from_start")

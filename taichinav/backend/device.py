@@ -22,7 +22,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 
-from .runtime import BackendError
+from .state import BackendError, current_arch
 from .vulkan_loader import TYPE_CPU, TYPE_NAMES, VulkanDevice, query_devices
 
 __all__ = ["TYPE_CPU", "TYPE_NAMES", "VulkanDevice"]
@@ -76,9 +76,7 @@ class Limits:
 
 def limits() -> Limits | None:
     """The limits of the Vulkan device Taichi runs on; None on the CPU and CUDA."""
-    from . import runtime
-
-    if runtime.current_arch() != "vulkan":
+    if current_arch() != "vulkan":
         return None
     d = selected()
     if d is None:  # the loader could not be asked: the least every Vulkan device offers
@@ -222,8 +220,6 @@ def check_experiment(cfg, wake, release_time=None) -> None:
     if lim is None:
         return
     check_config(cfg)
-    from ..navigation.field import device_dtype
-
     slices = 0
     if cfg.controller.kind == "time_optimal" or cfg.controller.terminal == "time_to_go":
         import numpy as np
@@ -277,3 +273,46 @@ def check_lbm(cfg) -> None:
         raise _error(f"{what} needs {buffers} buffers of at most {_mib(lim.max_buffer)}, and "
                      f"a kernel may bind only {lim.max_buffers} on {lim.device} "
                      f"(maxPerStageDescriptorStorageBuffers); {fix}")
+
+
+# ---- the wake's storage on the device -----------------------------------------------------
+def device_dtype(wake, dtype: str, arch: str | None) -> str:
+    """The storage a wake gets on the device: float32 or float16.
+
+    "auto" keeps float32 wakes float32. A float16 wake (the 3D LBM wake) is upcast to float32
+    on a CPU when twice its float32 size fits in 70% of the free memory (the upload makes one
+    transient copy): the upcast is exact, so results are the same bit for bit, and CPU MPPI
+    runs 19-47% faster without the half-precision conversions (bench/swarm.py --wake).
+    On a GPU it stays float16, where half-precision loads are native and memory is scarcer,
+    except on a Vulkan device without half precision
+    (:func:`vulkan_half_precision`):
+    there "auto" is float32 and "float16" is refused in one sentence (DeviceLimitError).
+    """
+    if dtype not in ("auto", "float32", "float16"):
+        raise ValueError(f"field dtype must be auto, float32 or float16, got {dtype!r}")
+    if arch == "vulkan" and dtype != "float32":
+        if not vulkan_half_precision():
+            if dtype == "float16":
+                raise no_half_precision("wake.dtype")
+            return "float32"
+    if dtype != "auto":
+        return dtype
+    import numpy as np
+
+    if wake.velocity.dtype != np.float16:
+        return "float32"
+    if arch == "cpu" and 2 * 4 * wake.velocity.size <= 0.7 * _free_memory_bytes():
+        return "float32"
+    return "float16"
+
+
+def _free_memory_bytes() -> float:
+    """MemAvailable of /proc/meminfo (0 where it cannot be read: then nothing is upcast)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0.0

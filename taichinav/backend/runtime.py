@@ -10,13 +10,12 @@ from __future__ import annotations
 import os
 import sys
 
-_STATE: dict = {"arch": None, "threads": None}
+from . import device
+from .state import _STATE, BackendError, current_arch
+
+__all__ = ["ARCH_CHOICES", "BackendError", "current_arch", "init", "require_init"]
 
 ARCH_CHOICES = ("auto", "cpu", "cuda", "vulkan")
-
-
-class BackendError(RuntimeError):
-    """Taichi could not be initialised as asked."""
 
 
 def init(arch: str = "auto", threads: int | None = None, debug: bool = False,
@@ -53,8 +52,6 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False,
                   offline_cache=True, ad_stack_size=1024)
     if threads is not None:
         kwargs["cpu_max_num_threads"] = int(threads)
-    from . import device
-
     why = f"--arch {arch}"
     # the device Taichi's Vulkan backend is to use, never a software one for auto (lavapipe,
     # SwiftShader run on the same cores as the CPU backend, 5 to 11 times slower); Taichi reads
@@ -126,11 +123,6 @@ def init(arch: str = "auto", threads: int | None = None, debug: bool = False,
 def _arch_name(ti, arch) -> str:
     names = {ti.cuda: "cuda", ti.vulkan: "vulkan", ti.x64: "cpu", ti.arm64: "cpu"}
     return names.get(arch, str(arch))
-
-
-def current_arch() -> str | None:
-    """The arch Taichi runs on, or None before :func:`init`."""
-    return _STATE["arch"]
 
 
 def require_init() -> None:

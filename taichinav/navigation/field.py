@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..backend.device import device_dtype
 from ..wake.file import Wake
+
+__all__ = ["device_dtype", "time_window", "to_device"]
 
 
 def to_device(wake: Wake, dtype: str = "auto"):
@@ -36,48 +39,6 @@ def to_device(wake: Wake, dtype: str = "auto"):
     )
     f.load(np.asarray(wake.velocity), wake.solid)
     return f
-
-
-def device_dtype(wake: Wake, dtype: str, arch: str | None) -> str:
-    """The storage a wake gets on the device: float32 or float16.
-
-    "auto" keeps float32 wakes float32. A float16 wake (the 3D LBM wake) is upcast to float32
-    on a CPU when twice its float32 size fits in 70% of the free memory (the upload makes one
-    transient copy): the upcast is exact, so results are the same bit for bit, and CPU MPPI
-    runs 19-47% faster without the half-precision conversions (bench/swarm.py --wake).
-    On a GPU it stays float16, where half-precision loads are native and memory is scarcer,
-    except on a Vulkan device without half precision
-    (taichinav.backend.device.vulkan_half_precision):
-    there "auto" is float32 and "float16" is refused in one sentence (DeviceLimitError).
-    """
-    if dtype not in ("auto", "float32", "float16"):
-        raise ValueError(f"field dtype must be auto, float32 or float16, got {dtype!r}")
-    if arch == "vulkan" and dtype != "float32":
-        from ..backend import device
-
-        if not device.vulkan_half_precision():
-            if dtype == "float16":
-                raise device.no_half_precision("wake.dtype")
-            return "float32"
-    if dtype != "auto":
-        return dtype
-    if wake.velocity.dtype != np.float16:
-        return "float32"
-    if arch == "cpu" and 2 * 4 * wake.velocity.size <= 0.7 * _free_memory_bytes():
-        return "float32"
-    return "float16"
-
-
-def _free_memory_bytes() -> float:
-    """MemAvailable of /proc/meminfo (0 where it cannot be read: then nothing is upcast)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return float(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 0.0
 
 
 def time_window(wake: Wake) -> tuple[float, float]:
