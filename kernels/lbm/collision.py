@@ -13,7 +13,13 @@ import enum
 
 import taichi as ti
 
-from .equilibrium import make_equilibrium, make_moments, make_reconstruct
+from .equilibrium import (
+    make_equilibrium,
+    make_moments,
+    make_moments_pairs,
+    make_reconstruct,
+    make_reconstruct_pairs,
+)
 from .lattice import CS2, Lattice
 
 
@@ -32,14 +38,20 @@ class Collision(enum.Enum):
                              f"{', '.join(m.value for m in cls)}") from None
 
 
-def make_collision(lat: Lattice, model: Collision):
-    """Return ``collide(f, omega) -> (f_post, rho, u)``."""
+def make_collision(lat: Lattice, model: Collision, by_pairs: bool = False):
+    """Return ``collide(f, omega) -> (f_post, rho, u)``.
+
+    by_pairs : take the moments and rebuild the populations by pairs of opposite directions
+        (:func:`.equilibrium.make_moments_pairs`): the same operator, half the arithmetic, equal
+        to the direction-by-direction form to float32 rounding. The in-place streaming schemes
+        use it; the two-buffer pull step keeps the direction-by-direction form.
+    """
     d = lat.d
     pairs = lat.third_order
     npairs = len(pairs)
-    moments = make_moments(lat)
-    reconstruct = make_reconstruct(lat)
-    equilibrium = make_equilibrium(lat)
+    moments = make_moments_pairs(lat) if by_pairs else make_moments(lat)
+    reconstruct = make_reconstruct_pairs(lat) if by_pairs else make_reconstruct(lat)
+    equilibrium = make_equilibrium(lat, by_pairs=by_pairs)
     model = Collision.parse(model)
 
     if model is Collision.RR:

@@ -68,12 +68,14 @@ def make_reconstruct(lat: Lattice):
     return reconstruct
 
 
-def make_equilibrium(lat: Lattice, third_order: bool = True):
-    """Return ``equilibrium(rho, u) -> f`` (q,) for density rho and velocity u (d,)."""
+def make_equilibrium(lat: Lattice, third_order: bool = True, by_pairs: bool = False):
+    """Return ``equilibrium(rho, u) -> f`` (q,) for density rho and velocity u (d,).
+
+    by_pairs : rebuild by pairs of opposite directions (:func:`make_reconstruct_pairs`)."""
     d = lat.d
     pairs = lat.third_order
     npairs = len(pairs)
-    reconstruct = make_reconstruct(lat)
+    reconstruct = make_reconstruct_pairs(lat) if by_pairs else make_reconstruct(lat)
 
     @ti.func
     def equilibrium(rho, u):
@@ -114,3 +116,82 @@ def make_moments(lat: Lattice):
         return rho, j / rho, P
 
     return moments
+
+
+def opposite_pairs(lat: Lattice) -> tuple:
+    """(i, opp[i]) for every moving direction with i < opp[i]: the q - 1 moving directions as
+    (q - 1) / 2 pairs of opposite velocities."""
+    opp = lat.opp
+    return tuple((i, opp[i]) for i in range(1, lat.q) if i < opp[i])
+
+
+def make_moments_pairs(lat: Lattice):
+    """:func:`make_moments` summed over pairs of opposite directions: the even moments (rho,
+    Pi) from f_i + f_opp, the momentum from f_i - f_opp; half the additions. The same
+    moments to float32 rounding (other summation order)."""
+    c, d = lat.c, lat.d
+    pairs = opposite_pairs(lat)
+
+    @ti.func
+    def moments(f):
+        rho = f[0]
+        j = ti.Vector.zero(ti.f32, d)
+        P = ti.Matrix.zero(ti.f32, d, d)
+        for p in ti.static(range(len(pairs))):
+            i, o = ti.static(pairs[p])
+            s = f[i] + f[o]
+            df = f[i] - f[o]
+            rho += s
+            for a in ti.static(range(d)):
+                if ti.static(c[i][a] != 0):
+                    j[a] += ti.static(float(c[i][a])) * df
+                    for b in ti.static(range(a, d)):
+                        if ti.static(c[i][a] * c[i][b] != 0):
+                            P[a, b] += ti.static(float(c[i][a] * c[i][b])) * s
+        for a in ti.static(range(d)):
+            for b in ti.static(range(a + 1, d)):
+                P[b, a] = P[a, b]
+        return rho, j / rho, P
+
+    return moments
+
+
+def make_reconstruct_pairs(lat: Lattice):
+    """:func:`make_reconstruct` by pairs of opposite directions: the even part (rho, A2) and
+    the odd part (j, A3) of each pair are built once, f_i = w (E + O), f_opp = w (E - O)."""
+    c, w, d, q = lat.c, lat.w, lat.d, lat.q
+    pairs = opposite_pairs(lat)
+    npairs3 = len(lat.third_order)
+    coef3 = third_order_coefficients(lat)
+    for i, o in pairs:  # the odd part flips sign with the velocity
+        assert all(abs(coef3[i][k] + coef3[o][k]) < 1e-9 for k in range(npairs3))
+
+    @ti.func
+    def reconstruct(rho, j, A2, A3):
+        f = ti.Vector.zero(ti.f32, q)
+        tr = 0.0
+        for a in ti.static(range(d)):
+            tr += A2[a, a]
+        base = rho - 1.5 * tr  # rho + 4.5 sum_a (-c_s^2) A2_aa
+        f[0] = ti.static(w[0]) * base
+        for p in ti.static(range(len(pairs))):
+            i, o = ti.static(pairs[p])
+            even = 0.0
+            odd = 0.0
+            for a in ti.static(range(d)):
+                if ti.static(c[i][a] != 0):
+                    even += A2[a, a]
+                    odd += ti.static(float(c[i][a])) * j[a]
+                for b in ti.static(range(a + 1, d)):
+                    if ti.static(c[i][a] * c[i][b] != 0):
+                        even += ti.static(2.0 * c[i][a] * c[i][b]) * A2[a, b]
+            e = base + 4.5 * even
+            od = 3.0 * odd
+            for k in ti.static(range(npairs3)):
+                if ti.static(coef3[i][k] != 0.0):
+                    od += ti.static(coef3[i][k]) * A3[k]
+            f[i] = ti.static(w[i]) * (e + od)
+            f[o] = ti.static(w[i]) * (e - od)
+        return f
+
+    return reconstruct

@@ -29,11 +29,14 @@ from .boundary import bouzidi, circle_link_fraction
 from .collision import Collision, make_collision
 from .equilibrium import make_equilibrium, make_moments
 from .geometry import EDGE, FLUID, INLET, SOLID, cell_flags
+from .inplace import Streaming
 from .lattice import get_lattice
 from .layers import make_absorb_rate, make_omega
 from .populations import Populations, direction_groups
+from .storage import Storage
 
-__all__ = ["EDGE", "FLUID", "INLET", "SOLID", "LBMSolver", "SolverConfig", "lattice_bytes"]
+__all__ = ["EDGE", "FLUID", "INLET", "SOLID", "LBMSolver", "SolverConfig", "lattice_bytes",
+           "make_solver"]
 X_KINDS = ("inflow", "periodic")
 Y_KINDS = ("slip", "noslip", "periodic")
 
@@ -56,6 +59,10 @@ class SolverConfig:
     absorb : peak relaxation rate per step of the absorbing layers.
     body_force : constant force density (d,) driving the flow (e.g. a Poiseuille channel).
     force_batch : most steps one :meth:`LBMSolver.advance` call may run.
+    streaming : "pull" (two buffers, fused pull-stream + collide: :class:`LBMSolver`, the
+        default) or "aa" (one buffer, in place: :class:`.inplace.InPlaceSolver`).
+    storage : "f32" or "f16s" (float16 of (f_i - w_i) * 2^15, in-place streaming only:
+        :mod:`.storage`). :func:`make_solver` builds the solver a config names.
     """
 
     shape: tuple
@@ -70,6 +77,8 @@ class SolverConfig:
     inlet_layer: int = 0
     lateral_layer: int = 0
     absorb: float = 0.0
+    streaming: str = "pull"
+    storage: str = "f32"
 
     def __post_init__(self):
         lat = get_lattice(self.lattice)
@@ -80,6 +89,21 @@ class SolverConfig:
         if self.y_boundary not in Y_KINDS:
             raise ValueError(f"unknown y boundary {self.y_boundary!r}; choose one of {Y_KINDS}")
         Collision.parse(self.collision)
+        streaming = Streaming.parse(self.streaming)
+        storage = Storage.parse(self.storage)
+        if streaming is Streaming.PULL and storage is not Storage.F32:
+            raise ValueError(f"storage {storage.value!r} needs in-place streaming "
+                             "(streaming='aa'); the two-buffer pull step stores float32")
+
+
+def make_solver(cfg: SolverConfig, max_buffer: "int | None | str" = "device"):
+    """The solver of a config: :class:`LBMSolver` for streaming "pull", else
+    :class:`.inplace.InPlaceSolver` (the same interface)."""
+    if Streaming.parse(cfg.streaming) is Streaming.PULL:
+        return LBMSolver(cfg, max_buffer=max_buffer)
+    from .inplace import InPlaceSolver
+
+    return InPlaceSolver(cfg, max_buffer=max_buffer)
 
 
 def lattice_bytes(shape, q: int, d: int) -> int:
@@ -102,6 +126,9 @@ class LBMSolver:
     """
 
     def __init__(self, cfg: SolverConfig, max_buffer: "int | None | str" = "device"):
+        if Streaming.parse(cfg.streaming) is not Streaming.PULL:
+            raise ValueError(f"LBMSolver streams with two buffers ('pull'), not "
+                             f"{cfg.streaming!r}: build the solver with make_solver(cfg)")
         self.cfg = cfg
         lat = self.lat = get_lattice(cfg.lattice)
         self.d, self.q = lat.d, lat.q
