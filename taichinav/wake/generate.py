@@ -138,6 +138,12 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--collision", default=None, choices=("rr", "bgk"),
                    help="collision model: rr, recursive regularized (default; stable with "
                    "tau close to 0.5, so at coarse resolution), or bgk, single relaxation time")
+    p.add_argument("--streaming", default=None, choices=("pull", "aa"),
+                   help="LBM streaming: pull, two population buffers (default), or aa, one "
+                   "buffer streamed in place (half the memory; docs/wake.md)")
+    p.add_argument("--storage", default=None, choices=("f32", "f16s"),
+                   help="population storage with --streaming aa: f32 (default) or f16s, "
+                   "float16 of f - w (half again; not yet validated on a full wake)")
     p.add_argument("--dtype", default=None, choices=("float32", "float16"),
                    help="stored velocity precision (default float32 in 2D, float16 in 3D, "
                    "which halves the file)")
@@ -154,7 +160,9 @@ def config_from_args(args) -> GenerateConfig:
     over = {"resolution": args.resolution, "mach": args.mach, "spinup": args.spinup,
                 "record": args.record, "out_interval": args.out_interval,
                 "out_spacing": args.out_spacing, "span": args.span, "collision": args.collision,
-                "dtype": args.dtype, "seed": args.seed}
+                "dtype": args.dtype, "seed": args.seed,
+                "streaming": getattr(args, "streaming", None),
+                "storage": getattr(args, "storage", None)}
     if args.region is not None:
         over["region"] = tuple(args.region)
     if args.domain is not None:

@@ -44,7 +44,7 @@ def _initial_velocity(cfg: GenerateConfig) -> np.ndarray:
 
 def _solver(cfg: GenerateConfig):
     """The (cached) LBM solver of a configuration, its parameters set; and its SolverConfig."""
-    from ..kernels.lbm.solver import LBMSolver, SolverConfig
+    from ..kernels.lbm.solver import SolverConfig, make_solver
 
     n = cfg.resolution
     scfg = SolverConfig(shape=cfg.shape, lattice="D2Q9" if cfg.dim == 2 else "D3Q19",
@@ -53,10 +53,11 @@ def _solver(cfg: GenerateConfig):
                         sponge_start=round((cfg.x_max - cfg.sponge - cfg.x_min) * n),
                         force_batch=cfg.steps_per_output, absorb=cfg.absorb,
                         inlet_layer=round(cfg.inlet_layer * n),
-                        lateral_layer=round(cfg.lateral_layer * n))
+                        lateral_layer=round(cfg.lateral_layer * n),
+                        streaming=cfg.streaming, storage=cfg.storage)
     key = ("solver", scfg)
     if key not in _KERNEL_CACHE:  # compile once per configuration and process
-        _KERNEL_CACHE[key] = LBMSolver(scfg)
+        _KERNEL_CACHE[key] = make_solver(scfg)
     solver = _KERNEL_CACHE[key]
     solver.set_params(tau=cfg.tau, u_inlet=cfg.u_lattice,
                       tau_sponge=max(cfg.tau_sponge, cfg.tau))

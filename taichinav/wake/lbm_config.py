@@ -43,6 +43,8 @@ class GenerateConfig:
     out_spacing : output grid spacing, D
     region : (x0, x1, y0, y1) output region, D; the whole span in 3D
     collision : "rr" (recursive regularized) or "bgk"
+    streaming : "pull" (two population buffers, the default) or "aa" (one, streamed in place)
+    storage : "f32" or "f16s" (float16 populations, with streaming "aa"): kernels.lbm.storage
     perturbation : amplitude of the initial perturbation, U
     seed : seed of the 3D spanwise perturbation
     dtype : "float32" or "float16" for the output velocity
@@ -67,6 +69,8 @@ class GenerateConfig:
     out_spacing: float = 0.05
     region: tuple = (-2.0, 12.0, -4.0, 4.0)
     collision: str = "rr"
+    streaming: str = "pull"
+    storage: str = "f32"
     perturbation: float = 0.3
     seed: int = 0
     dtype: str = "float32"
@@ -157,6 +161,12 @@ class GenerateConfig:
                              f"{self.out_spacing}")
         if self.dtype not in ("float32", "float16"):
             raise ValueError(f"--dtype must be float32 or float16, got {self.dtype}")
+        from ..kernels.lbm.inplace import Streaming
+        from ..kernels.lbm.storage import Storage
+
+        if (Streaming.parse(self.streaming) is Streaming.PULL
+                and Storage.parse(self.storage) is not Storage.F32):
+            raise ValueError(f"--storage {self.storage} needs --streaming aa")
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), sort_keys=True)
@@ -200,6 +210,8 @@ def cost(cfg: GenerateConfig) -> dict:
     out_nodes = int(np.prod([len(a) for a in cfg.output_axes()]))
     return {"lattice": list(cfg.shape), "cells": cfg.cells, "steps": steps,
             "updates": steps * cfg.cells,
-            "population_bytes": 2 * q * 4 * cfg.cells,  # two buffers of Q float32 per cell
+            # two buffers of Q float32 per cell (pull), or one in place (aa) of f32 or f16s
+            "population_bytes": (2 * q * 4 if cfg.streaming == "pull" else
+                                 q * (2 if cfg.storage == "f16s" else 4)) * cfg.cells,
             "output_bytes": cfg.n_record * out_nodes * cfg.dim * np.dtype(cfg.dtype).itemsize,
             "simulated_time": cfg.spinup + cfg.record}
