@@ -277,26 +277,6 @@ class LevelSet:
             self.walls[I] = ti.cast(bits, ti.u8)
 
     @ti.kernel
-    def init_forward(self, start: ti.types.ndarray(), radius: ti.f32, cap: ti.f32):
-        """phi = |x - start| - radius (clamped to +-cap), ghosts and body at +cap."""
-        for I in ti.grouped(self.phi):  # the stages' ghosts too: they are read as src
-            self.phi[I] = cap
-            self.stage_a[I] = cap
-            self.stage_b[I] = cap
-        x0 = ti.Vector([0.0] * self.dim, ti.f32)
-        for d in ti.static(range(self.dim)):
-            x0[d] = start[d]
-        for I in ti.grouped(self.blocked):
-            val = self.field.separation(self.node(I), x0).norm() - radius
-            val = ti.min(ti.max(val, -cap), cap)
-            if self.blocked[I] != 0:
-                val = cap
-            self.phi[self.padded(I)] = val
-            self.arrival[I] = ti.math.inf
-            if val <= 0.0:
-                self.arrival[I] = 0.0
-
-    @ti.kernel
     def init_value(self, values: ti.types.ndarray(), cap: ti.f32):
         """Forward level set from given node values (clamped to +-cap; ghosts at +cap)."""
         for I in ti.grouped(self.phi):
@@ -453,6 +433,73 @@ class LevelSet:
                     self.arrival[I] = t_new - dt + frac * dt
             self.phi[J] = cur
             self.stage_b[J] = cur
+
+    # ---- reinitialisation (forward) --------------------------------------------------
+    @ti.func
+    def neighbour(self, f: ti.template(), I, d: ti.template(), k: ti.template()):
+        """f at I + k e_d, or f at I where that node is the body or beyond the field's edge
+        (a mirror: the body and the ghosts hold the cap, not a distance)."""
+        K = I
+        K[d] = I[d] + k
+        own = 0
+        if ti.static(self.periodic[d]):
+            K[d] = (K[d] + self.shape[d]) % self.shape[d]
+        elif K[d] < 0 or K[d] >= self.shape[d]:
+            own = 1
+        val = f[self.padded(I)]
+        if own == 0:
+            if self.blocked[K] == 0:
+                val = f[self.padded(K)]
+        return val
+
+    @ti.kernel
+    def reinit_step(self, src: ti.template(), dst: ti.template(), phi0: ti.template(),
+                    dtau: ti.f32, cap: ti.f32):
+        """One pseudo-time step of phi_tau + S(phi0) (|grad phi| - 1) = 0 on the active
+        tiles: Godunov's upwind |grad phi|, and at the nodes beside the front the subcell fix
+        of Russo & Smereka (JCP 163, 2000), which holds the front where phi0 puts it. The
+        level set stays a distance to the front, so that the strain of the wake does not
+        steepen or flatten it (|grad phi| spread from 0.1 to 2.8 without, and the front's
+        position with it)."""
+        for k, m in ti.ndrange(self.n_active[None], self.tile_volume):
+            I, inside = self.active_node(k, m)
+            if not inside:
+                continue
+            J = self.padded(I)
+            p0 = phi0[J]
+            val = src[J]
+            if self.blocked[I] == 0 and ti.abs(p0) < cap:
+                beside = 0
+                g0 = 0.0
+                g = 0.0
+                for d in ti.static(range(self.dim)):
+                    ih = self.inv_spacing[d]
+                    m0 = self.neighbour(phi0, I, d, -1)
+                    q0 = self.neighbour(phi0, I, d, 1)
+                    if m0 * p0 < 0.0 or q0 * p0 < 0.0:
+                        beside = 1
+                    s0 = ti.max(ti.max(ti.abs(q0 - m0) * 0.5, ti.abs(q0 - p0)),
+                                ti.abs(p0 - m0)) * ih
+                    g0 += s0 * s0
+                    a = (val - self.neighbour(src, I, d, -1)) * ih
+                    b = (self.neighbour(src, I, d, 1) - val) * ih
+                    if p0 > 0.0:
+                        g += ti.max(ti.max(a, 0.0) ** 2, ti.min(b, 0.0) ** 2)
+                    else:
+                        g += ti.max(ti.min(a, 0.0) ** 2, ti.max(b, 0.0) ** 2)
+                sgn = 1.0 if p0 > 0.0 else -1.0
+                if beside:
+                    dist = p0 / ti.max(ti.sqrt(g0), 1e-6)  # the front's distance from phi0
+                    val = val - dtau * self.inv_spacing[0] * (sgn * ti.abs(val) - dist)
+                else:
+                    val = val - dtau * sgn * (ti.sqrt(g) - 1.0)
+                val = ti.min(ti.max(val, -cap), cap)
+            dst[J] = val
+
+    @ti.kernel
+    def copy_padded(self, src: ti.template(), dst: ti.template()):
+        for I in ti.grouped(src):
+            dst[I] = src[I]
 
     # ---- narrow band (forward) -------------------------------------------------------
     @ti.kernel

@@ -1,8 +1,9 @@
 """Experiment configuration: frozen dataclasses read from TOML, with one-sentence errors.
 
-Sections: [wake], [swimmer], [controller], [scenarios], [run]. Every key has a default taken
-from the paper (Q = I, R = diag(0.1, 10, 0.1), eta = (0.9, 0.2, 0.5), H = 10, dt = 0.05,
-success radius D/3). Unknown sections or keys are refused, so a typo never falls through.
+Sections: [wake], [swimmer], [controller], [scenarios], [run], [study], [limit]. Every key
+has a default taken from the paper (Q = I, R = diag(0.1, 10, 0.1), eta = (0.9, 0.2, 0.5),
+H = 10, dt = 0.05, success radius D/3). Unknown sections or keys are refused, so a typo never
+falls through.
 """
 
 from __future__ import annotations
@@ -248,6 +249,48 @@ class StudyConfig:
 
 
 @dataclass(frozen=True)
+class LimitConfig:
+    """How the time-optimal limit is solved (taichinav.limit.hj.LimitSettings; costs in
+    docs/reachability.md).
+
+    refine: HJ grid steps per wake grid step (1: the wake's nodes; a map at refine 2 costs
+    about 4x in 2D and 16x in 3D); 0 (the default) picks 2 for the maps of a 2D wake and 1
+    for a 3D wake's maps and for the time to go the controllers read; tolerance: D/U, a T*
+    whose measured error exceeds it is reported as not converged; scheme: "weno5" or
+    "upwind1"; error_check: solve again at half the resolution to measure each T*'s error
+    (about +25% in 2D, +6% in 3D);
+    certify: fly the optimal path to every reached target of a map from a start;
+    reinit_every: steps between reinitialisations of the forward level set (0: never).
+    """
+
+    refine: int = 0
+    tolerance: float = 0.25
+    scheme: str = "weno5"
+    error_check: bool = True
+    certify: bool = True
+    reinit_every: int = 0
+
+    def validate(self):
+        _choice("limit.scheme", self.scheme, ("weno5", "upwind1"))
+        _positive("limit.tolerance", self.tolerance)
+        if int(self.refine) < 0:
+            raise ConfigError(f"limit.refine must be 0 (auto) or a positive integer, got "
+                              f"{self.refine}")
+        if int(self.reinit_every) < 0:
+            raise ConfigError("limit.reinit_every must be 0 (never) or a positive integer")
+
+    def settings(self, dim: int = 2, maps: bool = True):
+        """The solver's settings (taichinav.limit.hj.LimitSettings) for the maps of a wake of
+        `dim` (maps=False: the controllers' time to go)."""
+        from .limit.hj import LimitSettings
+
+        refine = int(self.refine) or (2 if dim == 2 and maps else 1)
+        return LimitSettings(scheme=self.scheme, refine=refine,
+                             tolerance=float(self.tolerance), error_check=bool(self.error_check),
+                             certify=bool(self.certify), reinit_every=int(self.reinit_every))
+
+
+@dataclass(frozen=True)
 class RunConfig:
     seed: int = 0
     batch_size: int = 4096
@@ -263,9 +306,11 @@ class ExperimentConfig:
     scenarios: ScenarioConfig = field(default_factory=ScenarioConfig)
     run: RunConfig = field(default_factory=RunConfig)
     study: StudyConfig = field(default_factory=StudyConfig)
+    limit: LimitConfig = field(default_factory=LimitConfig)
 
     def validate(self) -> ExperimentConfig:
-        for sec in (self.wake, self.swimmer, self.controller, self.scenarios, self.study):
+        for sec in (self.wake, self.swimmer, self.controller, self.scenarios, self.study,
+                    self.limit):
             sec.validate()
         if int(self.run.batch_size) < 1:
             raise ConfigError("run.batch_size must be at least 1")
@@ -306,7 +351,8 @@ class ExperimentConfig:
 
 
 _SECTIONS = {"wake": WakeConfig, "swimmer": SwimmerConfig, "controller": ControllerConfig,
-             "scenarios": ScenarioConfig, "run": RunConfig, "study": StudyConfig}
+             "scenarios": ScenarioConfig, "run": RunConfig, "study": StudyConfig,
+             "limit": LimitConfig}
 
 
 def _choice(key, value, options):

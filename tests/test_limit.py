@@ -39,14 +39,23 @@ def test_limit_classes_pruning_and_no_prune(tmp_path):
         with h5py.File(out / "reach" / "limit_2d.h5") as f:
             cls = f["class"][()]
         np.testing.assert_array_equal(cls, limit_mod.classes(res.status, lim.t_star, 6.0))
-        # MPC never beats the limit by more than its margin
+        # MPC never beats the limit by more than its measured error
         ok = res.status == 1
         assert ok.any()
-        assert np.all(res.nav_time[ok] >= lim.t_star[ok] - lim.margin_at(lim.t_star[ok]))
-        # pruned rows are exactly those certified unreachable, and were not rolled out
+        assert np.all(res.nav_time[ok] >= lim.t_star[ok] - lim.t_star_error[ok])
+        # every row has its measured error: 0 where both solves put the target beyond the
+        # time allowed, the two solves' difference where both reach it
+        both_out = ~(lim.t_star <= 6.0) & np.isfinite(lim.t_star_error)
+        assert np.all(lim.t_star_error[both_out] == 0.0)
+        assert np.isfinite(lim.t_star_error[lim.t_star <= 6.0]).mean() > 0.8
+        # pruned rows are exactly those certified unreachable (beyond the time allowed by
+        # more than the error at both resolutions), and were not rolled out
         pruned = res.status == CERTIFIED_UNREACHABLE
         assert pruned.any() and not pruned.all()
-        np.testing.assert_array_equal(pruned, ~np.isfinite(lim.t_star))
+        np.testing.assert_array_equal(pruned, lim.certified_unreachable())
+        if mode == "from_start":  # a flown optimal path per reached row, none beats T*
+            cs = limit_mod.certificate_summary(lim)
+            assert cs["arrived"] >= 0.6 * cs["flown"] and cs["beat_t_star_beyond_error"] == 0
         assert not np.any(res.end_time[pruned] > 0)  # (NaN: never run)
         for by_dim in s["limit"].values():
             c = by_dim[2]

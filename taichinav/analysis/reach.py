@@ -100,13 +100,12 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None 
     limit_<dim>d.h5, reused while the wake, the grid, the bounds and the times are the
     same)."""
     from ..backend import runtime
-    from ..limit.hj import LimitSettings
     from ..navigation.run_loop import _device_field, load_wake_cached, resolve_wake
 
     runtime.require_init()
     wake, sha = load_wake_cached(resolve_wake(cfg, progress=study.progress))
     sc = build_scenarios(cfg.scenarios, wake)
-    settings = LimitSettings()
+    settings = cfg.limit.settings(dim)
     name = name or f"limit_{dim}d"
     path = study.out / f"{name}.h5"
     ident = limit_mod.identity(cfg, sha, settings)
@@ -120,5 +119,7 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None 
         "path": str(path), "wall_seconds": float(lim.attrs.get("wall_seconds", 0.0)),
         "margin": lim.margin, "certified_unreachable":
         int(lim.certified_unreachable().sum()),
-        "reachable_fraction": float(np.mean(lim.t_star <= lim.max_time))}
+        "reachable_fraction": float(np.mean(lim.t_star <= lim.max_time)),
+        "error": limit_mod.error_summary(lim),
+        "certificates": limit_mod.certificate_summary(lim)}
     return lim

@@ -47,7 +47,8 @@ REACH_ROWS = (
 @dataclass
 class QuickMap:
     """One map in one wake, at every node in grid order (x-major): T* (inf: beyond reach), its
-    stated error (D/U), MPC's status; and the time allowed (D/U)."""
+    measured error (D/U, LimitResult.t_star_error; inf where reachability is unsettled), MPC's
+    status; and the time allowed (D/U)."""
 
     t_star: np.ndarray
     margin: np.ndarray
@@ -57,8 +58,7 @@ class QuickMap:
     @classmethod
     def of(cls, lim, res) -> QuickMap:
         order = np.argsort(res.pair)
-        t = lim.t_star[order]
-        return cls(t_star=t, margin=lim.margin_at(np.where(np.isfinite(t), t, lim.max_time)),
+        return cls(t_star=lim.t_star[order], margin=np.asarray(lim.t_star_error)[order],
                    status=res.status[order], max_time=float(lim.max_time))
 
 

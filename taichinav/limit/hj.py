@@ -33,15 +33,24 @@ class LimitSettings:
         TVD-RK3 with a monotone flux; on the default 2D wake 0.5 gives the same times to
         0.01 D/U at the 99th percentile)
     save_interval : D/U between the saved slices of the backward time to go
-    start_cells : radius of the forward start disk in grid steps (a point is not resolved);
-        the success radius is reduced by as much, which is exact in a uniform flow
+    start_cells : the forward solve starts from the box a swimmer reaches from the start
+        in a short time, whose narrowest side spans so many grid steps (a point is not
+        resolved; Limit._start_box)
     band_cells : the forward level set is clamped to +-band_cells grid steps; the flat
         plateaus beyond are not updated (they cannot move), which is most of the grid
-    refine : HJ grid steps per step of the wake's grid (1: its nodes). A reachable set
-        thinner than about three grid steps is lost by the scheme (docs/reachability.md);
-        refine 2 halves that width at 2^(dim+1) times the cost
+    refine : HJ grid steps per step of the wake's grid (1: its nodes; 0.5: every other
+        node, the coarse companion of an error check). A reachable set thinner than about
+        three grid steps is lost by the scheme (docs/reachability.md); refine 2 halves that
+        width at about 2^dim times the cost of a forward map
     reset_interior : the forward solve resets the reached set beyond BAND_NODES of its front
         to the clamp (below); False updates every node, for checks
+    reinit_every, reinit_iterations : every so many steps the forward level set is brought
+        back to a distance to its front by so many pseudo-time steps (0: never)
+    error_check : solve a second time at half the resolution (refine / 2) and state each
+        T*'s error as the difference (taichinav.limit.tstar.t_star_error)
+    tolerance : D/U; a T* whose stated error is larger is reported as not converged
+    certify : back every reached target of a forward map with a flown optimal path
+        (taichinav.limit.certificates)
     """
 
     scheme: str = "weno5"
@@ -51,6 +60,11 @@ class LimitSettings:
     band_cells: float = 6.0
     refine: int = 1
     reset_interior: bool = True
+    reinit_every: int = 0
+    reinit_iterations: int = 8
+    error_check: bool = True
+    tolerance: float = 0.25
+    certify: bool = True
 
     def __post_init__(self):
         if self.scheme not in ("weno5", "upwind1"):
@@ -59,8 +73,11 @@ class LimitSettings:
             raise ValueError(f"limit cfl must be in (0, 1], got {self.cfl}")
         if self.save_interval <= 0:
             raise ValueError("limit save_interval must be positive")
-        if int(self.refine) < 1:
-            raise ValueError("limit refine must be a positive integer")
+        if self.tolerance <= 0:
+            raise ValueError(f"limit tolerance must be positive, got {self.tolerance}")
+        if not (self.refine == 0.5 or (float(self.refine).is_integer() and self.refine >= 1)):
+            raise ValueError(f"limit refine must be 0.5 or a positive integer, got "
+                             f"{self.refine}")
 
 
 # The forward solve keeps phi as it is within BAND_NODES nodes of its front and flattens the
@@ -74,10 +91,35 @@ BAND_EVERY = 4
 
 RELATIVE_ERROR = 0.1  # the part of the stated error that grows with the arrival time
 
+def companion(settings: LimitSettings) -> LimitSettings:
+    """The settings of the error check's second solve: half the resolution, no check of its
+    own, no certificates."""
+    from dataclasses import replace
+
+    if settings.refine < 1:
+        raise ValueError("an error check needs refine >= 1 (its companion solves at refine / 2)")
+    return replace(settings, refine=settings.refine / 2 if settings.refine > 1 else 0.5,
+                   error_check=False, certify=False)
+
+
+def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
+    """The stated error of each T* (D/U): |T*(h) - T*(2h)|, the two solves' difference; 0
+    where both put the target beyond max_time; inf where one puts it within max_time and the
+    other beyond (reachability itself is not settled there)."""
+    fine, coarse = np.asarray(fine, float), np.asarray(coarse, float)
+    out_f, out_c = ~(fine <= max_time), ~(coarse <= max_time)
+    with np.errstate(invalid="ignore"):
+        err = np.abs(fine - coarse)
+    err = np.where(out_f & out_c, 0.0, err)
+    return np.where(out_f != out_c, np.inf, err)
+
+
 # Raised whenever a change to the scheme changes the times it gives: a stored limit solved by
 # another revision is recomputed (limit.identity). 2: first-order slopes beside the body and
 # the edges in the backward solve (WENO overshot on the cap there and made spurious zeros).
-SOLVER_REVISION = 2
+# 3: T* over the whole success disk (not less the start disk's radius), 0 from a start inside
+# it; the forward level set reinitialised.
+SOLVER_REVISION = 3
 
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:
@@ -111,13 +153,33 @@ class ArrivalMap:
     max_time: float
     wall_seconds: float = 0.0
     steps: int = 0
+    history: np.ndarray | None = None
+    history_times: np.ndarray | None = None
 
     def at(self, targets: np.ndarray) -> np.ndarray:
         """T*(p) (D/U) for (n, dim) targets p: the earliest arrival anywhere within the
-        success radius of p (less the start disk's radius); inf where none arrives by
-        max_time."""
-        return disk_min(self.arrival, self.origin, self.spacing, np.asarray(targets, float),
-                        max(self.radius - self.start_radius, 0.0), self.periodic_span)
+        success radius of p; inf where none arrives by max_time; 0 where the start itself
+        lies within the success radius of p.
+
+        The solve starts from the box the swimmer reaches in a short time (Limit._start_box:
+        exact in a uniform current). An earlier start disk with the success radius shrunk by
+        its radius was exact in a uniform current too, but in the wake it skipped passes
+        within the full radius: 21.4 D/U where a flown path arrives in 2.6."""
+        targets = np.asarray(targets, float)
+        t = disk_min(self.arrival, self.origin, self.spacing, targets, self.radius,
+                     self.periodic_span)
+        return np.where(self.start_inside(targets), 0.0, t)
+
+    def start_inside(self, targets: np.ndarray) -> np.ndarray:
+        """(n,) bool: the start lies within the success radius of each target (T* = 0)."""
+        return separation(np.asarray(targets, float), self.start,
+                          self.periodic_span) <= self.radius
+
+    def arrival_node(self, targets: np.ndarray) -> np.ndarray:
+        """(n, dim) D: the node within the success radius of each target where the
+        earliest arrival T*(p) is taken; NaN where none is reached."""
+        return disk_argmin(self.arrival, self.origin, self.spacing,
+                           np.asarray(targets, float), self.radius, self.periodic_span)
 
 
 @dataclass
@@ -150,11 +212,38 @@ class TimeToGoMap:
                              f"[{self.s[0]:.3f}, {self.s[-1]:.3f}] D/U")
         val = interpolate(self.tau, self.s[0], self.s[1] - self.s[0] if len(self.s) > 1
                           else 1.0, self.origin, self.spacing, starts, s, self.periodic_span)
+        val = np.where(separation(starts, self.target, self.periodic_span) <= self.radius,
+                       0.0, val)  # a start inside the target's disk has arrived
         return np.where(val < self.cap - 1e-3, val, np.inf)
+
+
+def separation(points, anchor, span=0.0) -> np.ndarray:
+    """(n,) distance from (n, dim) points to one (dim,) anchor, D (minimum image along a
+    periodic span)."""
+    points = np.atleast_2d(np.asarray(points, float))
+    anchor = np.asarray(anchor, float)
+    dim = min(points.shape[1], len(anchor))
+    e = points[:, :dim] - anchor[:dim]
+    if dim == 3 and span > 0:
+        e[:, 2] -= np.round(e[:, 2] / span) * span
+    return np.sqrt((e * e).sum(1))
 
 
 def disk_min(arrival, origin, spacing, points, radius, span=0.0) -> np.ndarray:
     """min of `arrival` over the grid nodes within `radius` of each point (inf if none)."""
+    return _disk_search(arrival, origin, spacing, points, radius, span)[0]
+
+
+def disk_argmin(arrival, origin, spacing, points, radius, span=0.0) -> np.ndarray:
+    """(n, dim) position (D) of the node within `radius` of each point where `arrival` is
+    least; NaN where every node there is inf."""
+    best, node = _disk_search(arrival, origin, spacing, points, radius, span)
+    pos = np.asarray(origin, float) + node * np.asarray(spacing, float)
+    pos[~np.isfinite(best)] = np.nan
+    return pos
+
+
+def _disk_search(arrival, origin, spacing, points, radius, span=0.0):
     arrival = np.asarray(arrival)
     dim = arrival.ndim
     h = np.asarray(spacing, float)
@@ -164,6 +253,7 @@ def disk_min(arrival, origin, spacing, points, radius, span=0.0) -> np.ndarray:
     base = np.floor(rel).astype(np.int64)
     reach = np.ceil(radius / h).astype(int) + 1
     best = np.full(len(points), np.inf)
+    node = np.zeros((len(points), dim), np.int64)
     offs = np.stack(np.meshgrid(*[np.arange(-r, r + 2) for r in reach], indexing="ij"),
                     -1).reshape(-1, dim)
     for off in offs:
@@ -180,8 +270,11 @@ def disk_min(arrival, origin, spacing, points, radius, span=0.0) -> np.ndarray:
         if not ok.any():
             continue
         val = arrival[tuple(idx[ok].T)]
-        best[ok] = np.minimum(best[ok], val)
-    return best
+        better = np.zeros(len(points), bool)
+        better[ok] = val < best[ok]
+        best[better] = arrival[tuple(idx[better].T)]
+        node[better] = idx[better]
+    return best, node
 
 
 def interpolate(tau, s0, ds, origin, spacing, points, s, span=0.0) -> np.ndarray:
@@ -236,9 +329,11 @@ class Limit:
         if min(self.bounds) <= 0:
             raise ValueError("the time-optimal limit needs positive bounds on every axis")
         self.settings = settings or LimitSettings()
-        k = int(self.settings.refine)
+        k = float(self.settings.refine)
         periodic = [d == 2 and field.span_periodic for d in range(self.dim)]
-        self.shape = tuple(n * k if per else (n - 1) * k + 1
+        if k < 1 and any(per and n % 2 for n, per in zip(field.grid_shape, periodic)):
+            raise ValueError("limit refine 0.5 needs an even number of nodes along the span")
+        self.shape = tuple(int(n * k) if per else int((n - 1) * k) + 1
                            for n, per in zip(field.grid_shape, periodic))
         self.origin = field.origin
         self.spacing = tuple(h / k for h in field.spacing)
@@ -297,6 +392,24 @@ class Limit:
             ls.dilate(src, ls.near, 0, 0)
         ls.flatten_far(cap)
 
+    def _reinitialise(self, ls, cap):
+        """Bring the forward level set back to a distance to its front within the band
+        (kernels.hj.LevelSet.reinit_step; phi0 is held in stage_b)."""
+        n = self.settings.reinit_iterations
+        if n <= 0:
+            return
+        ls.mark_active(cap)
+        ls.copy_padded(ls.phi, ls.stage_b)
+        dtau = 0.5 * min(self.spacing)
+        src, dst = ls.phi, ls.stage_a
+        for _ in range(n):
+            ls.reinit_step(src, dst, ls.stage_b, dtau, cap)
+            src, dst = dst, src
+        if src is not ls.phi:
+            ls.copy_padded(src, ls.phi)
+        ls.copy_padded(ls.phi, ls.stage_a)
+        ls.copy_padded(ls.phi, ls.stage_b)
+
     def _march(self, ls, t, dt, sign, cap):
         """One TVD-RK3 step of ls from wake time t (sign -1: backward in wake time)."""
         ls.mark_active(cap)
@@ -317,40 +430,115 @@ class Limit:
             ls.commit(ls.stage_a, (k + 1) * dt, dt)
         return self.last_value()
 
+    def _start_box(self, start, release: float, cap: float):
+        """The forward solve's initial set: what a swimmer released at `start` reaches in a
+        short time tau0, a box of half-widths eta_i tau0 around the start carried tau0 by the
+        flow (exact in a uniform current; a point is not resolved), tau0 chosen so that its
+        narrowest side spans start_cells grid steps. Returns (phi0, arrival0, tau0): the box's
+        signed distance on the grid (clamped to +-cap), the first time each node inside it is
+        covered (at the box's mean drift; inf outside) and tau0 (D/U)."""
+        eta = np.asarray(self.bounds, float)
+        h = np.asarray(self.spacing, float)
+        tau0 = float(self.settings.start_cells * h.max() / eta.min())
+        # the start carried by the flow (no control) over tau0: RK4 in 8 substeps
+        p = np.asarray(start, float)[None, :].copy()
+        vel = np.zeros((1, self.dim), np.float32)
+        flags = np.zeros(1, np.int32)
+
+        def v(x, t):
+            self.field.probe(x.astype(np.float32), np.array([t], np.float32), vel, flags)
+            return vel.astype(float)
+
+        sub = 8
+        ds = tau0 / sub
+        for j in range(sub):
+            t = release + j * ds
+            k1 = v(p, t)
+            k2 = v(p + 0.5 * ds * k1, t + 0.5 * ds)
+            k3 = v(p + 0.5 * ds * k2, t + 0.5 * ds)
+            k4 = v(p + ds * k3, t + ds)
+            p = p + ds / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        drift = (p[0] - np.asarray(start, float)) / tau0
+        axes = [self.origin[d] + h[d] * np.arange(n) for d, n in enumerate(self.shape)]
+        grid = np.meshgrid(*axes, indexing="ij")
+        half = eta * tau0
+        q, lo = [], []
+        for d in range(self.dim):
+            rel = grid[d] - float(start[d])  # from the start, minimum image on a span
+            if d == 2 and self.span > 0:
+                rel = rel - np.round(rel / self.span) * self.span
+            off = rel - drift[d] * tau0  # from the box's centre
+            if d == 2 and self.span > 0:
+                off = off - np.round(off / self.span) * self.span
+            q.append(np.abs(off) - half[d])
+            # first time the growing box |rel - drift t| <= eta t covers the node on axis d
+            speed = np.where(rel >= 0, drift[d] + eta[d], eta[d] - drift[d])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lo.append(np.where(speed > 0, np.abs(rel) / speed, np.inf))
+        q = np.stack(q)
+        outside = np.sqrt((np.maximum(q, 0.0) ** 2).sum(0))
+        phi0 = np.clip(outside + np.minimum(q.max(0), 0.0), -cap, cap).astype(np.float32)
+        first = np.clip(np.max(np.stack(lo), 0), 0.0, tau0)
+        arrival0 = np.where(phi0 <= 0.0, first, np.inf).astype(np.float32)
+        return phi0, arrival0, tau0
+
     def from_start(self, start, release: float, max_time: float, radius: float,
-                   progress: bool = False) -> ArrivalMap:
+                   progress: bool = False, history_interval: float | None = None
+                   ) -> ArrivalMap:
         """Forward solve: earliest arrival at every node from `start` released at wake time
-        `release`, up to max_time (D/U)."""
+        `release`, up to max_time (D/U).
+
+        history_interval : keep the level set every so many D/U after release (float16, in
+            ArrivalMap.history with its times): what the optimal paths are backtracked on
+            (taichinav.limit.certificates). None keeps none.
+        """
         from tqdm import tqdm
 
         ls = self._solver(False)
         h = max(self.spacing)
-        rho = self.settings.start_cells * h
         cap = self.settings.band_cells * h  # ghosts and body at +cap
         start = np.asarray(start, np.float32)[: self.dim]
-        ls.init_forward(start, rho, cap)
-        n = max(1, math.ceil(max_time / self.time_step()))
-        dt = max_time / n
+        phi0, arrival0, tau0 = self._start_box(start, float(release), cap)
+        ls.init_value(phi0, cap)
+        ls.arrival.from_numpy(arrival0)
+        n = max(1, math.ceil(max(max_time - tau0, 0.0) / self.time_step()))
+        dt = max(max_time - tau0, 0.0) / n
         t0 = time.perf_counter()
         bar = tqdm(total=n, desc="time-optimal limit (forward)", unit="step",
                    disable=not progress, leave=False)
         steps = 0
+        history, times = [], []
+        buf = np.zeros(self.shape, np.float32)
+
+        def keep(t_after):
+            ls.copy_value(buf)
+            history.append(buf.astype(np.float16))
+            times.append(t_after)
+
+        if history_interval:
+            keep(tau0)
         for k in range(n):
-            t = release + k * dt
+            t = release + tau0 + k * dt
             if self.settings.reset_interior and k % BAND_EVERY == 0:
                 self._narrow_band(ls, cap)
+            if self.settings.reinit_every and k % self.settings.reinit_every == 0 and k:
+                self._reinitialise(ls, cap)
             self._march(ls, t, dt, +1.0, cap)
-            ls.commit(ls.stage_a, (k + 1) * dt, dt)
+            ls.commit(ls.stage_a, tau0 + (k + 1) * dt, dt)
             steps += 1
             bar.update(1)
-            if (k + 1) % 200 == 0 and ls.count_unreached() == 0:
+            if history_interval and tau0 + (k + 1) * dt >= len(times) * history_interval - 1e-9:
+                keep(tau0 + (k + 1) * dt)
+            if (k + 1) % 200 == 0 and ls.count_unreached() == 0 and not history_interval:
                 break
         bar.close()
         return ArrivalMap(arrival=ls.arrival.to_numpy(), origin=self.origin,
                           spacing=self.spacing, start=start, release=float(release),
-                          radius=float(radius), start_radius=rho, periodic_span=self.span,
+                          radius=float(radius), start_radius=0.0, periodic_span=self.span,
                           max_time=float(max_time), wall_seconds=time.perf_counter() - t0,
-                          steps=steps)
+                          steps=steps,
+                          history=np.stack(history) if history else None,
+                          history_times=np.asarray(times) if history else None)
 
     def to_target(self, target, s_lo: float, s_hi: float, max_time: float, radius: float,
                   keep_until: float | None = None, progress: bool = False) -> TimeToGoMap:

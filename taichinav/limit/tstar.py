@@ -22,7 +22,7 @@ import numpy as np
 
 from ..paths import atomic_output
 from ..provenance import code_version
-from .hj import SOLVER_REVISION, LimitSettings, error_margin, limit_for
+from .hj import SOLVER_REVISION, LimitSettings, companion, error_margin, limit_for, t_star_error
 
 FORMAT = "taichinav.limit"
 VERSION = 1
@@ -40,9 +40,16 @@ class LimitError(ValueError):
 class LimitResult:
     """T* (D/U, inf: not within max_time + margin) of each scenario row, and provenance.
 
-    t_star : (N,) float64; group : (N,) int32 (release phase); margin : the solver's stated
-    error at max_time (D/U, hj.error_margin); solve_horizon : max_time + margin, how far the
-    solves looked (D/U)
+    t_star : (N,) float64; group : (N,) int32 (release phase); margin : the heuristic error
+    at max_time (D/U, hj.error_margin): how far beyond max_time the solves look;
+    solve_horizon : max_time + margin (D/U)
+    t_star_error : (N,) float64, D/U: each T*'s measured error (hj.t_star_error: the same
+        solve at half the resolution; inf where the two disagree on reachability), or the
+        heuristic margin where no check ran
+    certificate_time : (N,) float64 or None, D/U: the arrival of the flown optimal path
+        (taichinav.limit.certificates; inf where it missed or none was flown)
+    certificate_controls : (N, n_steps, dim) float32 or None, U: its controls, one per
+        plant step of certificate_dt from the release; certificate_steps (N,) how many
     """
 
     t_star: np.ndarray
@@ -54,15 +61,34 @@ class LimitResult:
     solve_horizon: float
     identity: str
     attrs: dict = field(default_factory=dict)
+    t_star_error: np.ndarray = None
+    certificate_time: np.ndarray = None
+    certificate_controls: np.ndarray = None
+    certificate_steps: np.ndarray = None
+
+    def __post_init__(self):
+        if self.t_star_error is None:  # a file from before the error check: the heuristic
+            t = np.where(np.isfinite(self.t_star), self.t_star, self.max_time)
+            self.t_star_error = np.asarray(self.margin_at(t), float)
 
     def margin_at(self, t) -> np.ndarray:
-        """The stated error (D/U) of arrival times t (hj.error_margin)."""
+        """The heuristic error (D/U) of arrival times t (hj.error_margin)."""
         return error_margin(self.attrs["grid_spacing"], self.attrs["bounds"], np.asarray(t))
 
+    @property
+    def tolerance(self) -> float:
+        return float(self.attrs.get("tolerance", 0.25))
+
+    def converged(self) -> np.ndarray:
+        """(N,) bool: rows whose T* has a measured error within the tolerance."""
+        return np.asarray(self.t_star_error) <= self.tolerance
+
     def certified_unreachable(self) -> np.ndarray:
-        """(N,) bool: rows whose target the limit rules out beyond doubt (T* > max_time +
-        margin): rolling them out cannot reach it."""
-        return ~np.isfinite(self.t_star)
+        """(N,) bool: rows whose target the limit rules out beyond doubt (T* beyond max_time
+        by more than its error, at both resolutions): rolling them out cannot reach it."""
+        with np.errstate(invalid="ignore"):
+            return (self.t_star > self.max_time) & (self.t_star - self.t_star_error
+                                                    > self.max_time)
 
 
 def identity(cfg, wake_sha: str, settings: LimitSettings) -> str:
@@ -82,7 +108,11 @@ def identity(cfg, wake_sha: str, settings: LimitSettings) -> str:
 
 def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None = None,
             progress: bool = True) -> LimitResult:
-    """T* of every row of reach_grid scenarios `sc` (one anchor) in the wake on `field`."""
+    """T* of every row of reach_grid scenarios `sc` (one anchor) in the wake on `field`, its
+    measured error (a second solve at half the resolution) and, from a start, a certificate
+    per reached row (the optimal path, flown)."""
+    from .certificates import certify
+
     settings = settings or LimitSettings()
     mode = cfg.scenarios.mode
     dim = wake.dim
@@ -95,34 +125,108 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
     if not (wake.time_periodic or len(wake.t) == 1):
         # a swimmer cannot outlive the record (it leaves the field there): neither can a path
         horizon = min(horizon, float(wake.t[-1]) - rel.max())
-    lim = limit_for(field, bounds, settings)
-    t_star = np.full(sc.n, np.inf)
-    if mode == "to_target":
-        target = np.asarray(sc.target[0], float)
-        if not np.allclose(sc.target, target):
-            raise LimitError("a to_target limit needs every row to share one target")
-        ttg = lim.to_target(target, rel.min(), rel.max(), horizon, radius, progress=progress)
-        t_star = ttg.at(np.asarray(sc.start, float), rel)
-        walls = ttg.wall_seconds
-    else:
-        start = np.asarray(sc.start[0], float)
-        if not np.allclose(sc.start, start):
-            raise LimitError("a from_start limit needs every row to share one start")
-        walls = 0.0
-        for r in np.unique(rel):
-            rows = rel == r
-            am = lim.from_start(start, float(r), horizon, radius, progress=progress)
-            t_star[rows] = am.at(np.asarray(sc.target, float)[rows])
-            walls += am.wall_seconds
-    t_star = np.where(t_star <= horizon, t_star, np.inf)
-    return LimitResult(
+    solves = [settings] + ([companion(settings)] if settings.error_check else [])
+    results, walls = [], 0.0
+    cert = {}
+    for k, st in enumerate(solves):
+        lim = limit_for(field, bounds, st)
+        t_star = np.full(sc.n, np.inf)
+        if mode == "to_target":
+            target = np.asarray(sc.target[0], float)
+            if not np.allclose(sc.target, target):
+                raise LimitError("a to_target limit needs every row to share one target")
+            ttg = lim.to_target(target, rel.min(), rel.max(), horizon, radius,
+                                progress=progress)
+            t_star = ttg.at(np.asarray(sc.start, float), rel)
+            walls += ttg.wall_seconds
+        else:
+            start = np.asarray(sc.start[0], float)
+            if not np.allclose(sc.start, start):
+                raise LimitError("a from_start limit needs every row to share one start")
+            keep = st.certify and k == 0
+            dt = float(cfg.swimmer.dt)
+            for r in np.unique(rel):
+                rows = np.flatnonzero(rel == r)
+                am = lim.from_start(start, float(r), horizon, radius, progress=progress,
+                                    history_interval=dt if keep else None)
+                targets = np.asarray(sc.target, float)[rows]
+                t_star[rows] = am.at(targets)
+                walls += am.wall_seconds
+                if keep:
+                    within = np.where(t_star[rows] <= horizon, t_star[rows], np.inf)
+                    c = certify(am, field, targets, bounds, radius, dt,
+                                cfg.swimmer.integrator, t_star=within)
+                    cert[int(r * 1e6)] = (rows, c)
+                    am.history = None
+        results.append(np.where(t_star <= horizon, t_star, np.inf))
+    t_star = results[0]
+    err = (t_star_error(results[0], results[1], max_time) if len(results) > 1 else None)
+    out = LimitResult(
         t_star=t_star, group=np.asarray(sc.group, np.int32), mode=mode,
         anchor=np.asarray(cfg.scenarios.anchor, float), max_time=max_time, margin=margin,
         solve_horizon=horizon, identity=identity(cfg, wake_sha, settings),
         attrs={"wall_seconds": walls, "scheme": settings.scheme, "cfl": settings.cfl,
+               "refine": float(settings.refine), "tolerance": float(settings.tolerance),
+               "error_check": bool(settings.error_check),
                "bounds": list(bounds), "success_radius": radius,
                "taichinav_version": code_version(), "wake_sha256": wake_sha,
-               "grid_spacing": list(wake.spacing)})
+               "grid_spacing": list(wake.spacing),
+               "hj_spacing": [h / float(settings.refine) for h in wake.spacing]},
+        t_star_error=err)
+    if cert:
+        n_max = max(c.controls.shape[1] for _, c in cert.values())
+        out.certificate_time = np.full(sc.n, np.inf)
+        out.certificate_controls = np.zeros((sc.n, n_max, dim), np.float32)
+        out.certificate_steps = np.zeros(sc.n, np.int32)
+        for rows, c in cert.values():
+            out.certificate_time[rows] = c.nav_time
+            out.certificate_controls[rows, : c.controls.shape[1]] = c.controls
+            out.certificate_steps[rows] = c.n_steps
+        out.attrs["certificate_dt"] = float(cfg.swimmer.dt)
+        out.attrs["certificate_integrator"] = str(cfg.swimmer.integrator)
+        # a flown path that arrives before T* minus its error shows the solve late there
+        # (a filament both resolutions lost): T* is then the certificate's, an achieved time,
+        # and the error at least the gap; such rows are never reported as converged
+        with np.errstate(invalid="ignore"):
+            beat = ((out.certificate_time <= max_time) & np.isfinite(out.t_star)
+                    & (out.certificate_time < out.t_star - out.t_star_error))
+        out.attrs["certificates_before_t_star"] = int(beat.sum())
+        gap = out.t_star[beat] - out.certificate_time[beat]
+        out.t_star[beat] = out.certificate_time[beat]
+        out.t_star_error = np.asarray(out.t_star_error, float).copy()
+        out.t_star_error[beat] = np.maximum(gap, out.tolerance * 1.000001)
+    return out
+
+
+def certificate_summary(lim: LimitResult) -> dict:
+    """The certificates against T*: rows flown and arrived, how many arrive before T* minus
+    its error (must be 0: the solve is wrong there), and N_cert / T* (median, worst)."""
+    if lim.certificate_time is None:
+        return {}
+    t, err, c = lim.t_star, lim.t_star_error, lim.certificate_time
+    flown = (t <= lim.max_time) & (t > 0)
+    arrived = flown & np.isfinite(c)
+    with np.errstate(invalid="ignore"):
+        beat = arrived & (c < t - err)
+    out = {"flown": int(flown.sum()), "arrived": int(arrived.sum()),
+           "beat_t_star_beyond_error": int(beat.sum()),
+           "before_solved_t_star": int(lim.attrs.get("certificates_before_t_star", 0))}
+    if arrived.any():
+        ratio = c[arrived] / t[arrived]
+        out.update(ratio_median=float(np.median(ratio)), ratio_worst=float(ratio.max()))
+    return out
+
+
+def error_summary(lim: LimitResult) -> dict:
+    """How converged the limit is: the share of rows within the tolerance, and the measured
+    error's median and 99th percentile over the reachable rows (D/U)."""
+    reach = lim.t_star <= lim.max_time
+    err = np.asarray(lim.t_star_error)[reach]
+    fin = err[np.isfinite(err)]
+    return {"tolerance": lim.tolerance, "converged_fraction": float(lim.converged().mean()),
+            "reachable_unsettled": int((~np.isfinite(err)).sum()),
+            "error_median": float(np.median(fin)) if len(fin) else None,
+            "error_p99": float(np.percentile(fin, 99)) if len(fin) else None}
 
 
 def classes(status: np.ndarray, t_star: np.ndarray, max_time: float) -> np.ndarray:
@@ -139,6 +243,7 @@ def compare(status, nav_time, lim: LimitResult, mask=None) -> dict:
     arrive, and the rows where MPC beat the limit by more than its margin (violations)."""
     mask = np.ones(len(status), bool) if mask is None else mask
     st, nt, ts = status[mask], nav_time[mask], lim.t_star[mask]
+    err = np.asarray(lim.t_star_error)[mask]
     reachable = ts <= lim.max_time
     reached = st == 1
     ratio = nav_time_ratio(st, nt, ts)
@@ -148,8 +253,7 @@ def compare(status, nav_time, lim: LimitResult, mask=None) -> dict:
                                                                              1)),
            "missed_by_mpc": float((reachable & ~reached).mean()),
            "violations": int((reached & np.isfinite(ts)
-                              & (nt < np.where(np.isfinite(ts), ts - lim.margin_at(
-                                  np.where(np.isfinite(ts), ts, 0.0)), -np.inf))).sum()),
+                              & (nt < np.where(np.isfinite(ts), ts - err, -np.inf))).sum()),
            "margin": lim.margin}
     out.update(ratio_stats(ratio))
     if reachable.any():
@@ -208,7 +312,15 @@ def write_limit(path, lim: LimitResult) -> Path:
         for k, v in lim.attrs.items():
             f.attrs[k] = v
         f.create_dataset("t_star", data=lim.t_star)
+        f.create_dataset("t_star_error", data=lim.t_star_error)
         f.create_dataset("group", data=lim.group)
+        if lim.certificate_time is not None:
+            f.create_dataset("certificate_time", data=lim.certificate_time)
+            f.create_dataset("certificate_steps", data=lim.certificate_steps)
+            f.create_dataset("certificate_controls", data=lim.certificate_controls,
+                             compression="gzip", shuffle=True,
+                             chunks=(min(len(lim.t_star), 256),
+                                     *lim.certificate_controls.shape[1:]))
     return path
 
 
@@ -221,7 +333,9 @@ def add_classes(path, status: np.ndarray) -> None:
         f.create_dataset("class", data=c)
 
 
-def read_limit(path) -> LimitResult:
+def read_limit(path, controls: bool = False) -> LimitResult:
+    """A limit file (schema: docs/file-formats.md); the certificates' control sequences
+    (large) only with controls=True."""
     path = Path(path)
     try:
         f = h5py.File(path, "r")
@@ -231,7 +345,11 @@ def read_limit(path) -> LimitResult:
         if f.attrs.get("format") != FORMAT or int(f.attrs.get("version", -1)) != VERSION:
             raise LimitError(f"{path}: not a taichinav limit file of version {VERSION}")
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-        return LimitResult(t_star=f["t_star"][()], group=f["group"][()],
+        opt = {k: f[k][()] for k in ("t_star_error", "certificate_time", "certificate_steps")
+               if k in f}
+        if controls and "certificate_controls" in f:
+            opt["certificate_controls"] = f["certificate_controls"][()]
+        return LimitResult(t_star=f["t_star"][()], group=f["group"][()], **opt,
                            mode=str(attrs.pop("mode")), anchor=np.asarray(attrs.pop("anchor")),
                            max_time=float(attrs.pop("max_time")),
                            margin=float(attrs.pop("margin")),

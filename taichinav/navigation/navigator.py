@@ -93,7 +93,8 @@ class Navigator:
 
             if window is None:
                 raise ValueError("a controller on the time to go needs the release window")
-            self.limit = limit_for(self.field, c.bounds[:self.dim])
+            self.limit = limit_for(self.field, c.bounds[:self.dim],
+                                   cfg.limit.settings(self.dim, maps=False))
             probe = self._solve_time_to_go(np.zeros(self.dim), dry=True)
             key = (id(self.field), probe)  # fields are never freed: one per field and size
             if key not in _TIME_TO_GO_FIELDS:
