@@ -8,6 +8,7 @@ success radius D/3). Unknown sections or keys are refused, so a typo never falls
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -323,25 +324,69 @@ def _is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
+# the kind of element of each list key whose default is empty (the others take their
+# default's: integers, numbers, strings, or points)
+_LIST_ELEMENTS = {"scenarios.starts": "point", "scenarios.targets": "point",
+                  "study.seeds": "integer", "study.forecast_horizons": "integer",
+                  "study.fine_wakes": "string"}
+
+
+def _element_kind(name: str, default: tuple) -> str | None:
+    if name in _LIST_ELEMENTS:
+        return _LIST_ELEMENTS[name]
+    if not default:
+        return None
+    d0 = default[0]
+    if isinstance(d0, bool):
+        return None
+    if isinstance(d0, int):
+        return "integer"
+    if isinstance(d0, float):
+        return "number"
+    if isinstance(d0, str):
+        return "string"
+    if isinstance(d0, tuple):
+        return "point"
+    return None
+
+
+def _check_scalar(name: str, kind: str, x) -> None:
+    """One value of `kind` ("integer", "number", "string"), or a sentence naming it."""
+    if kind == "integer":
+        if isinstance(x, bool) or not isinstance(x, int):
+            raise ConfigError(f"{name} must be an integer, got {x!r}")
+    elif kind == "number":
+        if not _is_number(x):
+            raise ConfigError(f"{name} must be a number, got {x!r}")
+        if isinstance(x, float) and not math.isfinite(x):
+            raise ConfigError(f"{name} must be a finite number, got {x!r}")
+    elif kind == "string":
+        if not isinstance(x, str):
+            raise ConfigError(f"{name} must be a string, got {x!r}")
+
+
 def _check_elements(name: str, v, default: tuple) -> None:
     """The elements of a list key have the kind of its default's (integers, numbers,
-    strings, or points), so a typo fails here, naming the key, not deep in a run."""
-    if not default:
+    strings, or points of 2 or 3 numbers, all of one length), so a typo fails here naming
+    the key and the element (scenarios.targets[0][0]), not deep in a run."""
+    kind = _element_kind(name, default)
+    if kind is None:
         return
-    d0 = default[0]
-    if isinstance(d0, int) and not isinstance(d0, bool):
-        ok, kind = all(isinstance(x, int) and not isinstance(x, bool) for x in v), "integers"
-    elif isinstance(d0, float):
-        ok, kind = all(_is_number(x) for x in v), "numbers"
-    elif isinstance(d0, str):
-        ok, kind = all(isinstance(x, str) for x in v), "strings"
-    elif isinstance(d0, tuple):
-        ok = all(isinstance(x, (list, tuple)) and all(_is_number(c) for c in x) for x in v)
-        kind = "points (lists of numbers)"
-    else:
+    if kind != "point":
+        for i, x in enumerate(v):
+            _check_scalar(f"{name}[{i}]", kind, x)
         return
-    if not ok:
-        raise ConfigError(f"{name} must be a list of {kind}, got {list(v)!r}")
+    for i, x in enumerate(v):
+        if not isinstance(x, (list, tuple)):
+            raise ConfigError(f"{name}[{i}] must be a point [x, y] or [x, y, z], got {x!r}")
+        if len(x) not in (2, 3):
+            raise ConfigError(f"{name}[{i}] must be a point [x, y] or [x, y, z], got "
+                              f"{len(x)} components")
+        for j, c in enumerate(x):
+            _check_scalar(f"{name}[{i}][{j}]", "number", c)
+        if len(x) != len(v[0]):
+            raise ConfigError(f"{name}[{i}] has {len(x)} components but {name}[0] has "
+                              f"{len(v[0])}; give every point the same number")
 
 
 def _coerce_section(sec: str, cls, raw: dict) -> dict:
@@ -360,15 +405,12 @@ def _coerce_section(sec: str, cls, raw: dict) -> dict:
             if not isinstance(v, bool):
                 raise ConfigError(f"{sec}.{k} must be true or false, got {v!r}")
         elif isinstance(default, int):
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise ConfigError(f"{sec}.{k} must be an integer, got {v!r}")
+            _check_scalar(f"{sec}.{k}", "integer", v)
         elif isinstance(default, float):
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ConfigError(f"{sec}.{k} must be a number, got {v!r}")
+            _check_scalar(f"{sec}.{k}", "number", v)
             v = float(v)
         elif isinstance(default, str):
-            if not isinstance(v, str):
-                raise ConfigError(f"{sec}.{k} must be a string, got {v!r}")
+            _check_scalar(f"{sec}.{k}", "string", v)
         out[k] = v
     return out
 
@@ -379,7 +421,8 @@ def from_dict(raw: dict, base: ExperimentConfig | None = None) -> ExperimentConf
     kw = {}
     for key, value in raw.items():
         if key == "name":
-            kw["name"] = str(value)
+            _check_scalar("name", "string", value)
+            kw["name"] = value
             continue
         if key not in _SECTIONS:
             raise ConfigError(f"unknown section [{key}] (known: name, {', '.join(_SECTIONS)})")
