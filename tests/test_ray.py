@@ -142,7 +142,75 @@ def test_cli_refuses_ray_flags_alone_and_live_rerun(cfg, tmp_path, capsys):
     path.write_text(cfg.to_toml())
     assert main(["run", str(path), "--out", str(tmp_path / "a.h5"), "--workers", "2"]) == 2
     assert "--workers and --ship-wake go with --ray" in capsys.readouterr().err
+    assert main(["run", str(path), "--out", str(tmp_path / "a.h5"), "--ray-timeout", "5"]) == 2
+    assert "--ray-timeout goes with --ray" in capsys.readouterr().err
     assert main(["run", str(path), "--out", str(tmp_path / "b.h5"), "--ray",
                  "--rerun", str(tmp_path / "x.rrd")]) == 2
     assert "taichinav view" in capsys.readouterr().err
     assert not (tmp_path / "a.h5").exists() and not (tmp_path / "b.h5").exists()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("listening", [False, True], ids=["nothing-listens", "not-ray"])
+def test_an_address_without_a_cluster_is_one_sentence_within_the_timeout(cfg, tmp_path,
+                                                                         listening):
+    """A typo in the address (nothing listens there), or a port that accepts but is no Ray
+    cluster: a line saying it connects, then one sentence and exit 2 within --ray-timeout,
+    no file written (ray.init alone would retry for ever)."""
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    path = tmp_path / "c.toml"
+    path.write_text(cfg.to_toml())
+    port, sock = _free_port(), None
+    if listening:  # the kernel accepts connections on the backlog; nothing ever answers
+        sock = socket.socket()
+        sock.bind(("127.0.0.1", 0))
+        sock.listen(8)
+        port = sock.getsockname()[1]
+    address = f"127.0.0.1:{port}"
+    t0 = time.monotonic()
+    try:
+        p = subprocess.run([sys.executable, "-m", "taichinav", "run", str(path), "--out",
+                            str(tmp_path / "new.h5"), "--ray", address, "--ray-timeout", "3"],
+                           capture_output=True, text=True, timeout=120)
+    finally:
+        if sock is not None:
+            sock.close()
+    assert p.returncode == 2, p.stderr
+    assert time.monotonic() - t0 < 60  # the timeout plus importing Ray, not a hang
+    lines = p.stderr.strip().splitlines()
+    assert lines[0] == f"ray: connecting to the cluster at {address} (up to 3 s, --ray-timeout)"
+    assert lines[1].startswith(f"taichinav: error: no Ray cluster answers at {address} "
+                               "within 3 s (")
+    assert "ray start --head" in lines[1] and "--ray auto" in lines[1] and len(lines) == 2
+    assert "Traceback" not in p.stderr and not (tmp_path / "new.h5").exists()
+
+
+def test_the_connect_timeout_and_the_address(monkeypatch):
+    from taichinav.navigation.cluster import CONNECT_TIMEOUT_S, _host_port, connect_timeout_s
+
+    monkeypatch.delenv("TAICHINAV_RAY_TIMEOUT", raising=False)
+    assert connect_timeout_s() == CONNECT_TIMEOUT_S == 30.0
+    assert connect_timeout_s(5) == 5.0
+    monkeypatch.setenv("TAICHINAV_RAY_TIMEOUT", "12.5")
+    assert connect_timeout_s() == 12.5 and connect_timeout_s(2) == 2.0
+    monkeypatch.setenv("TAICHINAV_RAY_TIMEOUT", "soon")
+    with pytest.raises(RunError, match="TAICHINAV_RAY_TIMEOUT must be a number of seconds"):
+        connect_timeout_s()
+    with pytest.raises(RunError, match="--ray-timeout must be a positive number"):
+        connect_timeout_s(0)
+    assert _host_port("10.0.0.1:6379") == ("10.0.0.1", 6379)
+    assert _host_port("ray://head") == ("head", 10001)
+    assert _host_port("ray://head:1234") == ("head", 1234)
+    assert _host_port("[::1]:6379") == ("::1", 6379)
+    assert _host_port("head") is None and _host_port("head:port") is None

@@ -19,6 +19,9 @@ def ray_flags(q) -> None:
     g.add_argument("--ship-wake", action="store_true",
                    help="send the wake to the workers through Ray's object store (nodes "
                    "without a shared filesystem) instead of each reading it from its path")
+    g.add_argument("--ray-timeout", type=float, default=None, metavar="S",
+                   help="give up joining the cluster at ADDRESS (or auto) after S seconds, "
+                   "with one sentence and exit 2 (default: $TAICHINAV_RAY_TIMEOUT, else 30)")
 
 
 def batch_override(cfg, args):

@@ -14,8 +14,11 @@ batches run again elsewhere; nothing is written twice because only the driver wr
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import socket
 import sys
+import threading
 import time
 from collections import deque
 from pathlib import Path
@@ -26,6 +29,8 @@ from .run_loop import RunError
 
 START_TIMEOUT_S = 180.0  # a worker imports Taichi, initialises it and answers within this
 IN_FLIGHT = 2  # batches queued per worker
+CONNECT_TIMEOUT_S = 30.0  # joining a cluster at an address (--ray-timeout, TAICHINAV_RAY_TIMEOUT)
+TIMEOUT_ENV = "TAICHINAV_RAY_TIMEOUT"
 
 
 def _ray():
@@ -97,11 +102,14 @@ class RayPool:
     threads : CPU threads per worker (its Taichi runtime's), default 1
     ship_wake : send the wake through Ray's object store instead of having every worker read
         it from its path (for nodes without a shared filesystem)
+    connect_timeout : seconds to wait for the cluster at an address (not "local") before
+        giving up with one sentence (default: $TAICHINAV_RAY_TIMEOUT, else 30)
     """
 
     def __init__(self, address: str = "local", workers: int | None = None,
                  threads: int | None = None, arch: str = "auto", ship_wake: bool = False,
-                 progress: bool = True):
+                 progress: bool = True, connect_timeout: float | None = None):
+        timeout = connect_timeout_s(connect_timeout)
         ray = _ray()
         self.ray = ray
         self.threads = int(threads or 1)
@@ -118,9 +126,10 @@ class RayPool:
                 ray.init(include_dashboard=False, log_to_driver=False,
                          logging_level="ERROR", configure_logging=True)
             else:
-                with _quiet_stderr():  # a refused connection logs each retry at C++ level
-                    ray.init(address=address, log_to_driver=False, logging_level="ERROR")
+                _connect(ray, address, timeout, progress)
         except (ConnectionError, RuntimeError, ValueError) as e:
+            if isinstance(e, RunError):
+                raise
             raise RunError(f"cannot reach a Ray cluster at {address!r} (is `ray start --head` "
                            f"running there?): {str(e).splitlines()[0]}") from None
         res = ray.cluster_resources()
@@ -300,6 +309,103 @@ class RayPool:
         self.close()
 
 
+def connect_timeout_s(value: float | None = None) -> float:
+    """The seconds to wait for a cluster: `value` (--ray-timeout), else $TAICHINAV_RAY_TIMEOUT,
+    else CONNECT_TIMEOUT_S."""
+    if value is None:
+        env = os.environ.get(TIMEOUT_ENV, "").strip()
+        if not env:
+            return CONNECT_TIMEOUT_S
+        try:
+            value = float(env)
+        except ValueError:
+            raise RunError(f"{TIMEOUT_ENV} must be a number of seconds, got {env!r}") from None
+        what = TIMEOUT_ENV
+    else:
+        what = "--ray-timeout"
+    if not (value > 0 and value < float("inf")):
+        raise RunError(f"{what} must be a positive number of seconds, got {value:g}")
+    return float(value)
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """(host, port) of a cluster address: host:port, ray://host[:port] (Ray Client, port
+    10001 by default), "auto" (the cluster `ray start` made here, or $RAY_ADDRESS); None
+    where it names none (then Ray itself says so)."""
+    if address == "auto":
+        try:  # Ray's own lookup of $RAY_ADDRESS and /tmp/ray/ray_current_cluster
+            from ray._private.services import canonicalize_bootstrap_address
+
+            address = canonicalize_bootstrap_address("auto") or ""
+        except Exception:  # noqa: BLE001 - none found, or another Ray: ray.init decides
+            return None
+    default_port = None
+    if address.startswith("ray://"):
+        address, default_port = address[len("ray://"):], 10001
+    host, sep, port = address.rpartition(":")
+    if not sep or "]" in port:  # no port (or a bare IPv6 address)
+        host, port = address, default_port
+    host = host.strip("[]")
+    try:
+        port = int(port)
+    except (TypeError, ValueError):
+        return None
+    return (host, port) if host and 0 < port < 65536 else None
+
+
+def _no_cluster(address: str, timeout: float, why: str) -> RunError:
+    return RunError(f"no Ray cluster answers at {address} within {timeout:g} s ({why}): check "
+                    "the address and that `ray start --head` runs there, or use --ray auto "
+                    "for the cluster `ray start` made on this machine (--ray alone starts "
+                    "one for this command; --ray-timeout S waits longer)")
+
+
+def _connect(ray, address: str, timeout: float, progress: bool) -> None:
+    """ray.init(address=...), given up after `timeout` seconds with one sentence.
+
+    ray.init retries an address where no cluster listens for ever, so the port is tried
+    first (a refused or unanswered connection is retried until the deadline), then ray.init
+    runs in a thread that the deadline abandons."""
+    if progress:
+        print(f"ray: connecting to the cluster at {address} (up to {timeout:g} s, "
+              "--ray-timeout)", file=sys.stderr, flush=True)
+    deadline = time.monotonic() + timeout
+    target = _host_port(address)
+    if target is not None:
+        why = "no answer"
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise _no_cluster(address, timeout, why)
+            try:
+                with socket.create_connection(target, timeout=min(left, 5.0)):
+                    break
+            except TimeoutError:
+                why = "no answer"
+            except OSError as e:  # refused, unreachable, unknown host
+                why = ("connection refused" if e.errno == errno.ECONNREFUSED
+                       else e.strerror or str(e))
+                time.sleep(min(0.5, max(deadline - time.monotonic(), 0)))
+    done: dict = {}
+
+    def init():
+        try:
+            ray.init(address=address, log_to_driver=False, logging_level="ERROR")
+        except BaseException as e:  # noqa: BLE001 - handed to the caller's thread
+            done["error"] = e
+        done["ok"] = True
+
+    thread = threading.Thread(target=init, name="ray-connect", daemon=True)
+    with _quiet_stderr():  # Ray's core logs each retry at C++ level
+        thread.start()
+        thread.join(max(deadline - time.monotonic(), 1.0))
+    if "ok" not in done:
+        raise _no_cluster(address, timeout,
+                          "the port accepts a connection, but Ray does not answer")
+    if "error" in done:
+        raise done["error"]
+
+
 @contextlib.contextmanager
 def _quiet_stderr():
     """Route file descriptor 2 to /dev/null (Ray's core writes there, not through Python)."""
@@ -335,6 +441,9 @@ def pool_from_args(args):
     if address is None:
         if getattr(args, "workers", None) is not None or getattr(args, "ship_wake", False):
             raise RunError("--workers and --ship-wake go with --ray")
+        if getattr(args, "ray_timeout", None) is not None:
+            raise RunError("--ray-timeout goes with --ray ADDRESS")
         return None
     return RayPool(address, workers=args.workers, threads=args.threads, arch=args.arch,
-                   ship_wake=args.ship_wake, progress=not args.quiet)
+                   ship_wake=args.ship_wake, progress=not args.quiet,
+                   connect_timeout=getattr(args, "ray_timeout", None))
