@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ScenarioConfig
+from ..config import ConfigError, ScenarioConfig
 from ..wake.file import Wake
 
 
@@ -97,9 +97,8 @@ def phase_origin(wake: Wake) -> float:
     return float(wake.t[k] + frac * (wake.t[k + 1] - wake.t[k]))
 
 
-def build(cfg: ScenarioConfig, wake: Wake) -> Scenarios:
-    """Scenarios for one wake: every pair released at each of cfg.phases shedding phases."""
-    dim = wake.dim
+def pairs(cfg: ScenarioConfig, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (npair, dim) starts and targets of a scenario config, before the phases."""
     if cfg.kind == "wake_crossing":
         starts, targets = crossing_pairs(cfg)
     elif cfg.kind == "reach_grid":
@@ -109,6 +108,16 @@ def build(cfg: ScenarioConfig, wake: Wake) -> Scenarios:
         targets = _as_points(cfg.targets, "scenarios.targets")
     if dim == 2:
         starts, targets = starts[:, :2], targets[:, :2]
+    return starts, targets
+
+
+def build(cfg: ScenarioConfig, wake: Wake) -> Scenarios:
+    """Scenarios for one wake: every pair released at each of cfg.phases shedding phases.
+    Starts and targets outside the wake's box or inside the body are refused first
+    (check_in_wake)."""
+    dim = wake.dim
+    starts, targets = pairs(cfg, dim)
+    check_in_wake(cfg, starts, targets, wake)
     phases = int(cfg.phases)
     period = shedding_period(wake) if phases > 1 else 1.0
     npair = len(starts)
@@ -147,3 +156,80 @@ def _as_points(pts, name) -> np.ndarray:
     if a.shape[1] == 2:
         a = np.concatenate([a, np.zeros((len(a), 1))], 1)
     return a
+
+
+def outside_box(points: np.ndarray, wake: Wake) -> np.ndarray:
+    """(n,) bool: points (n, >= dim) outside the region the wake samples, where a swimmer
+    "leaves the field" (its x and y axes, and z unless the span is periodic), as
+    kernels.field.GridField.cell flags them."""
+    pts = np.asarray(points, np.float32).astype(np.float64)
+    out = np.zeros(len(pts), bool)
+    for d, ax in enumerate(wake.axes):
+        if d == 2 and wake.span_periodic:
+            continue
+        lo, hi = float(ax[0]), float(ax[-1])
+        tol = 1e-6 * max(hi - lo, 1.0)
+        c = pts[:, d]
+        out |= ~((c >= lo - tol) & (c <= hi + tol))  # NaN is outside
+    return out
+
+
+def in_body(points: np.ndarray, wake: Wake) -> np.ndarray:
+    """(n,) bool: points (n, >= dim) whose nearest wake node is solid, as
+    kernels.field.GridField.in_body tests them (False everywhere without a solid mask)."""
+    pts = np.asarray(points, np.float32).astype(np.float64)
+    if wake.solid is None or not np.any(wake.solid) or len(pts) == 0:
+        return np.zeros(len(pts), bool)
+    idx = []
+    for d, (ax, h) in enumerate(zip(wake.axes, wake.spacing)):
+        i = np.floor((np.nan_to_num(pts[:, d]) - float(ax[0])) / h + 0.5).astype(np.int64)
+        n = len(ax)
+        i = i % n if d == 2 and wake.span_periodic else np.clip(i, 0, n - 1)
+        idx.append(i)
+    return np.asarray(wake.solid)[tuple(idx)] != 0
+
+
+def _box_text(wake: Wake) -> str:
+    parts = [f"{'xyz'[d]} in [{float(ax[0]):g}, {float(ax[-1]):g}]"
+             for d, ax in enumerate(wake.axes) if not (d == 2 and wake.span_periodic)]
+    return ", ".join(parts)
+
+
+def _point_text(p) -> str:
+    return "[" + ", ".join(f"{float(c):g}" for c in p) + "]"
+
+
+def check_in_wake(cfg: ScenarioConfig, starts: np.ndarray, targets: np.ndarray,
+                  wake: Wake) -> None:
+    """Refuse, in one sentence naming the first offending row, a start or target of a
+    `list` or `wake_crossing` config outside the wake's box or inside the body (the
+    swimmer would end at once, or never arrive), and a reach grid's anchor there. A reach
+    grid's own nodes may lie in the body: those swimmers end as "hit the body" at release
+    (or, as targets, are never reached), which is what their map shows."""
+    dim = wake.dim
+    if cfg.kind == "reach_grid":
+        fixed = targets if cfg.mode == "to_target" else starts
+        a = fixed[:1, :dim]
+        if len(a) and (outside_box(a, wake)[0] or in_body(a, wake)[0]):
+            where = ("outside the wake's box (" + _box_text(wake) + ")"
+                     if outside_box(a, wake)[0] else "inside the body")
+            raise ConfigError(f"scenarios.anchor = {_point_text(cfg.anchor)} lies {where}; "
+                              "move it into the flow")
+        return
+    for which, pts in (("starts", starts), ("targets", targets)):
+        pts = np.asarray(pts)[:, :dim]
+        bad_box, bad_body = outside_box(pts, wake), in_body(pts, wake)
+        bad = np.flatnonzero(bad_box | bad_body)
+        if bad.size == 0:
+            continue
+        i = int(bad[0])
+        where = ("outside the wake's box (" + _box_text(wake) + ")" if bad_box[i]
+                 else "inside the body (a solid node of the wake)")
+        if cfg.kind == "list":
+            raise ConfigError(f"scenarios.{which}[{i}] = {_point_text(pts[i])} lies {where}; "
+                              "every start and target must lie in the flow")
+        own = "start_y" if which == "starts" else "target_y"
+        keys = [f"scenarios.{k}" for k in ["x_range", own] + (["z_range"] if dim == 3 else [])]
+        keys = ", ".join(keys[:-1]) + " and " + keys[-1]
+        raise ConfigError(f"{keys} put the {which[:-1]} of pair {i} at "
+                          f"{_point_text(pts[i])}, {where}; keep the ranges inside the flow")
