@@ -15,6 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .. import dimscales
 from ..paths import atomic_output
 
 FORMAT = "taichinav.results"
@@ -124,7 +125,40 @@ def write_results(path: str | os.PathLike, res: Results) -> Path:
         if res.t_star is not None:
             f.create_dataset("t_star", data=res.t_star)
         f.create_dataset("time", data=res.time)
+        _name_dimensions(f, res)
     return path
+
+
+# each dataset's dimensions by its number of axes (netCDF-4 dimension scales: xarray opens
+# the file with them, docs/file-formats.md)
+DIMENSIONS = {1: ("swimmer",), 2: ("swimmer", "axis"), 3: ("swimmer", "time", "axis")}
+
+
+def _name_dimensions(f: h5py.File, res: Results) -> None:
+    dimscales.dimension(f, "swimmer", res.n)
+    dimscales.coordinate(f, "time")
+    dimscales.axis_labels(f, res.dim)
+    for name in (*ROW_DATASETS, "end_time", "t_star"):
+        if name in f:
+            dimscales.label(f, name, DIMENSIONS[f[name].ndim])
+    dimscales.number(f, ("swimmer", "time", "axis"))
+
+
+def to_xarray(res: Results):
+    """The rows of `res` as an xarray.Dataset: dimensions swimmer (N), time (n_saved, D/U
+    since release) and axis (dim: x, y[, z]); the variables and units of :class:`Results`,
+    the file's root attributes as attributes. The same as opening the results file with
+    ``xarray.open_dataset(path, engine="h5netcdf")``."""
+    import xarray as xr
+
+    data = {}
+    for name in (*ROW_DATASETS, "end_time", "t_star"):
+        arr = getattr(res, name)
+        if arr is not None:
+            data[name] = (DIMENSIONS[arr.ndim], arr)
+    coords = {"time": ("time", res.time), "axis": ("axis", list("xyz"[:res.dim]))}
+    return xr.Dataset(data, coords=coords, attrs={"format": FORMAT, "version": VERSION,
+                                                  **res.attrs})
 
 
 def read_results(path: str | os.PathLike) -> Results:
