@@ -15,6 +15,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .. import dimscales
 from ..paths import atomic_output, new_part, publish
 
 FORMAT = "taichinav.wake"
@@ -55,6 +56,12 @@ class Wake:
         Force history from a solver: "time", "cd", "cl" (and anything else, e.g. "cl_z").
     attrs : dict
         Extra root attributes (kept on write, e.g. St measured by the solver).
+    path : Path or None
+        The wake file it was read from or saved to (None: only in memory). A run records it
+        with its SHA-256.
+
+    Make one with :meth:`open`, :meth:`default`, :meth:`analytic` or :meth:`from_xarray`;
+    :meth:`to_xarray` and :meth:`save` give it back.
     """
 
     x: np.ndarray
@@ -70,7 +77,71 @@ class Wake:
     solid: np.ndarray | None = None
     diagnostics: dict = field(default_factory=dict)
     attrs: dict = field(default_factory=dict)
+    path: Path | None = field(default=None, compare=False, repr=False)
 
+    # ------------------------------------------------------------------ the library's ways in
+    @classmethod
+    def open(cls, path: str | os.PathLike, load_velocity: bool = True) -> Wake:
+        """Read and validate a wake file (schema v1, docs/file-formats.md).
+
+        load_velocity=False reads the header only (axes, times, attributes), fast on a
+        multi-GB 3D wake; such a Wake describes a file but cannot be navigated.
+        """
+        return read_wake(path, load_velocity=load_velocity)
+
+    @classmethod
+    def default(cls, dim: int = 2, reynolds: float = 300.0, progress: bool = True) -> Wake:
+        """The project's own LBM cylinder wake at Re = `reynolds` (the main job's), read from
+        its cache under data/wakes/ ($TAICHINAV_DATA/wakes/), generated there first if it is
+        missing (2D: minutes on a CPU; 3D: an hour or more, better on a GPU). The 2D wake:
+        x in [-2, 12], y in [-4, 4] D at 0.05 D, snapshots every 0.05 D/U over t in [40, 100]
+        D/U (the cylinder at the origin); the 3D one adds a periodic span of 4 D."""
+        from .defaults import default_wake
+
+        return read_wake(default_wake(dim, reynolds, progress=progress))
+
+    @classmethod
+    def analytic(cls, name: str, **parameters) -> Wake:
+        """A closed-form wake sampled on a uniform grid: "uniform", "rotation",
+        "double_gyre" (time periodic, on [0, 2] x [0, 1] D), "abc" (3D), "karman" (a
+        kinematic street behind a cylinder, 2D) or "karman3d"; `parameters` go to the
+        builder of taichinav.wake.analytic (e.g. spacing in D)."""
+        from . import analytic
+
+        return analytic.build(name, **parameters)
+
+    @classmethod
+    def from_xarray(cls, ds, reynolds: float = float("nan"), **options) -> Wake:
+        """A wake from an xarray.Dataset of velocity components on a (CF-style) grid: a
+        user's CFD or ocean-model output, or a flow built in a notebook.
+
+        The axes are found by name (x/y/z/t and the usual CF names: lon, lat, depth, time,
+        or the `axis` attribute), the components by name (u/v/w, CF standard names) or one
+        variable with a component dimension. Options: see
+        :func:`taichinav.wake.netcdf.wake_from_dataset` (variable names, length and velocity
+        scales, time_periodic/period, span_periodic, solid, dtype, resampling of non-uniform
+        axes). Refused with one sentence where the data cannot be a wake.
+        """
+        from .netcdf import wake_from_dataset
+
+        return wake_from_dataset(ds, reynolds=reynolds, **options)
+
+    def to_xarray(self):
+        """This wake as an xarray.Dataset: `velocity` (t, x, y[, z], axis) in U, coordinates
+        t (D/U), x, y[, z] (D) and axis ("x", "y"[, "z"]), `solid` (x, y[, z]) where there is
+        a body, the file's attributes; the same as ``xarray.open_dataset(wake_file,
+        engine="h5netcdf")`` on a file written by this version."""
+        from .netcdf import wake_to_dataset
+
+        return wake_to_dataset(self)
+
+    def save(self, path: str | os.PathLike, compression: str | None = None) -> Path:
+        """Validate and write this wake as a wake file (atomically); `path` is then its
+        path."""
+        self.path = write_wake(path, self, compression=compression)
+        return self.path
+
+    # ------------------------------------------------------------------------------ geometry
     @property
     def dim(self) -> int:
         return 2 if self.z is None else 3
@@ -182,7 +253,35 @@ def write_wake(path: str | os.PathLike, wake: Wake, compression: str | None = No
         _write_header(f, wake)
         snap = (1, *wake.velocity.shape[1:])
         f.create_dataset("velocity", data=wake.velocity, chunks=snap, compression=compression)
+        _name_dimensions(f, wake.dim)
     return path
+
+
+def _name_dimensions(f: h5py.File, dim: int) -> None:
+    """netCDF-4 dimension scales (xarray opens the file with named dimensions): t, x, y[, z],
+    axis; attributes only, the velocity is not rewritten."""
+    for label in ("t", *AXES[:dim]):
+        dimscales.coordinate(f, label)
+    dimscales.axis_labels(f, dim)
+    grid = AXES[:dim]
+    dimscales.label(f, "velocity", ("t", *grid, "axis"))
+    if "solid" in f:
+        dimscales.label(f, "solid", grid)
+    dimscales.number(f, ("t", *grid, "axis"))
+    g = f.get("diagnostics")
+    if g is None:
+        return
+    n_time = len(g["time"]) if "time" in g and g["time"].ndim == 1 else None
+    if n_time is not None:
+        dimscales.coordinate(g, "time")
+    for name, ds in list(g.items()):
+        if name == "time" or ds.ndim != 1:
+            continue
+        if len(ds) == n_time:
+            dimscales.label(g, name, ("time",))
+        else:
+            dimscales.dimension(g, f"{name}_index", len(ds))
+            dimscales.label(g, name, (f"{name}_index",))
 
 
 def _write_header(f: h5py.File, wake: Wake) -> None:
@@ -234,6 +333,7 @@ class WakeWriter:
         shape = (self.nt, *(len(a) for a in self.header.axes), self.header.dim)
         self.ds = self.f.create_dataset("velocity", shape=shape, dtype=self.dtype,
                                         chunks=(1, *shape[1:]), compression=self.compression)
+        _name_dimensions(self.f, self.header.dim)
         return self
 
     def append(self, snapshot: np.ndarray) -> None:
@@ -328,7 +428,7 @@ def read_wake(path: str | os.PathLike, load_velocity: bool = True,
                     time_periodic=time_periodic, period=period,
                     span_periodic=bool(f.attrs.get("span_periodic", False)),
                     source=src.decode() if isinstance(src, bytes) else str(src),
-                    solid=solid, diagnostics=diagnostics, attrs=attrs)
+                    solid=solid, diagnostics=diagnostics, attrs=attrs, path=path)
 
 
 def file_sha256(path: str | os.PathLike, block: int = 1 << 22) -> str:
