@@ -44,11 +44,12 @@ def _cfg(swimmers: int, batch: int):
 def _timed_run(cfg, folder, pool=None):
     from taichinav.navigation.results import read_results
     from taichinav.navigation.run_loop import run_experiment
+    from taichinav.wake.resolve import wake_file
 
     for tag in ("warm", "timed"):
         out = Path(folder) / f"{tag}_{'ray' if pool else 'single'}.h5"
         t0 = time.perf_counter()
-        run_experiment(cfg, out, progress=False, pool=pool)
+        run_experiment(cfg, out, progress=False, pool=pool, wake=wake_file(cfg.wake))
         wall = time.perf_counter() - t0
     res = read_results(out)
     return wall, res
@@ -80,11 +81,12 @@ def main(argv=None) -> int:
 
     from taichinav.backend import runtime
     from taichinav.navigation.cluster import RayPool
-    from taichinav.navigation.run_loop import load_wake_cached, resolve_wake
+    from taichinav.navigation.run_loop import load_wake_cached
+    from taichinav.wake.resolve import wake_file
 
     runtime.init("cpu", threads=2)
     cfg = _cfg(args.swimmers, args.batch)
-    wake_path = resolve_wake(cfg)
+    wake_path = wake_file(cfg.wake)
     wake, _ = load_wake_cached(wake_path)
     out: dict = {"machine": f"{cpu_model()}, {os.cpu_count()} cores", "swimmers": args.swimmers,
                  "batch": args.batch, "config": "experiments/default.toml"}

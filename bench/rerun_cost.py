@@ -44,6 +44,7 @@ def live_case(config_path: str, repeats: int, arch: str) -> dict:
     from taichinav import config
     from taichinav.navigation.run_loop import run_experiment
     from taichinav.rerun import LiveLogger
+    from taichinav.wake.resolve import wake_file
 
     cfg = config.load(config_path)
     plain, live, inside, after, sizes, cpu_plain, cpu_live = [], [], [], [], [], [], []
@@ -55,7 +56,8 @@ def live_case(config_path: str, repeats: int, arch: str) -> dict:
                 logger = LiveLogger(cfg, target=str(rrd)) if with_logger else None
                 t0 = time.perf_counter()
                 c0 = _cpu()
-                run_experiment(cfg, out, progress=False, arch=arch, logger=logger)
+                run_experiment(cfg, out, progress=False, arch=arch, logger=logger,
+                               wake=wake_file(cfg.wake))
                 if logger is not None:
                     logger.close()
                     live.append(time.perf_counter() - t0)

@@ -17,6 +17,7 @@ import numpy as np
 from taichinav import config
 from taichinav.navigation.results import read_results
 from taichinav.navigation.run_loop import run_experiment
+from taichinav.wake.resolve import wake_file
 
 OUT = Path("results/rollout_integrator")
 VARIANTS = [("rk4_seed0", "rk4", 0), ("rk4_seed1", "rk4", 1), ("euler_seed0", "euler", 0),
@@ -31,7 +32,7 @@ def main():
         cfg = base.replace(controller={"rollout_integrator": integ}, run={"seed": seed})
         cfg = cfg.replace(name=f"rollout_{name}")
         path = OUT / f"{name}.h5"
-        run_experiment(cfg, path, resume=True, progress=True)
+        run_experiment(cfg, path, resume=True, progress=True, wake=wake_file(cfg.wake))
         res[name] = read_results(path)
     ref = res["rk4_seed0"]
     rows = []

@@ -77,11 +77,12 @@ phases = 1
 def test_float16_asked_of_a_device_without_it_is_one_sentence_before_any_file(tmp_path,
                                                                               pretend):
     from taichinav.navigation.run_loop import run_experiment
+    from taichinav.wake.resolve import wake_file
 
     cfg, _ = _cfg(tmp_path, "float16")
     pretend(NO_HALF)
     with pytest.raises(device.DeviceLimitError, match="shaderFloat16") as e:
-        run_experiment(cfg, tmp_path / "r.h5", progress=False)
+        run_experiment(cfg, tmp_path / "r.h5", progress=False, wake=wake_file(cfg.wake))
     assert "\n" not in str(e.value) and "--arch cpu" in str(e.value)
     assert not (tmp_path / "r.h5").exists()
     with pytest.raises(device.DeviceLimitError, match="shaderFloat16"):
@@ -103,6 +104,7 @@ def test_the_command_line_says_it_in_one_sentence_and_exits_2(tmp_path, pretend,
 
 def test_auto_on_a_device_without_half_precision_checks_the_float32_upload(tmp_path, pretend):
     from taichinav.navigation.run_loop import run_experiment
+    from taichinav.wake.resolve import wake_file
 
     cfg, _ = _cfg(tmp_path, "auto")
     wake = _wake16()
@@ -112,7 +114,7 @@ def test_auto_on_a_device_without_half_precision_checks_the_float32_upload(tmp_p
     device.check_experiment(cfg, wake)
     pretend(NO_HALF, memory=int(1.5 * f16_bytes))
     with pytest.raises(device.DeviceLimitError, match="as float32 .*has no half precision"):
-        run_experiment(cfg, tmp_path / "r.h5", progress=False)
+        run_experiment(cfg, tmp_path / "r.h5", progress=False, wake=wake_file(cfg.wake))
     assert not (tmp_path / "r.h5").exists()
     pretend(NO_HALF, memory=8 * f16_bytes)
     device.check_experiment(cfg, wake)  # float32 fits: uploaded as float32

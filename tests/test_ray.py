@@ -13,6 +13,7 @@ from taichinav.navigation.results import read_results
 from taichinav.navigation.run_loop import RunError, run_experiment
 from taichinav.wake import analytic
 from taichinav.wake.file import write_wake
+from taichinav.wake.resolve import wake_file
 
 ray = pytest.importorskip("ray")
 from taichinav.navigation.cluster import RayPool  # noqa: E402
@@ -47,7 +48,7 @@ def cfg(tmp_path_factory):
 def reference(cfg, tmp_path_factory):
     """The run in this one process."""
     path = tmp_path_factory.mktemp("ref") / "single.h5"
-    run_experiment(cfg, path, progress=False)
+    run_experiment(cfg, path, progress=False, wake=wake_file(cfg.wake))
     res = read_results(path)
     assert 0 < (res.status == 1).sum() < res.n  # some reach, some do not: a real comparison
     return path
@@ -66,7 +67,7 @@ def assert_same_file(a, b):
 
 def test_cluster_file_is_the_single_process_file(pool, cfg, reference, tmp_path):
     out = tmp_path / "ray.h5"
-    run_experiment(cfg, out, progress=False, pool=pool)
+    run_experiment(cfg, out, progress=False, pool=pool, wake=wake_file(cfg.wake))
     assert_same_file(reference, out)
     assert pool.restarts == 0 and pool.alive == 2
 
@@ -87,7 +88,8 @@ def test_killed_worker_loses_nothing(pool, cfg, reference, tmp_path):
     out = tmp_path / "killed.h5"
     before = pool.restarts
     obs = _KillOnce(pool)
-    run_experiment(cfg, out, progress=False, pool=pool, logger=obs)
+    run_experiment(cfg, out, progress=False, pool=pool, logger=obs,
+                   wake=wake_file(cfg.wake))
     assert obs.killed is not None
     assert pool.restarts == before + 1  # the dead worker was replaced, its batches re-run
     assert pool.alive == 2 and obs.killed not in {w["pid"] for w in pool.workers}
@@ -115,11 +117,11 @@ def test_resume_across_modes(pool, cfg, reference, tmp_path, first, second):
     out = tmp_path / "resumed.h5"
     with pytest.raises(_Interrupt):
         run_experiment(cfg, out, progress=False, logger=_StopAfter(2),
-                       pool=pool if first == "ray" else None)
+                       pool=pool if first == "ray" else None, wake=wake_file(cfg.wake))
     part = read_results(out)
     assert 0 < (part.status == 0).sum() < part.n  # interrupted with work left and work kept
     run_experiment(cfg, out, resume=True, progress=False,
-                   pool=pool if second == "ray" else None)
+                   pool=pool if second == "ray" else None, wake=wake_file(cfg.wake))
     assert_same_file(reference, out)
 
 

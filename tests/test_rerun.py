@@ -29,6 +29,7 @@ from taichinav.rerun import (
 from taichinav.rerun import end_index as _end_index
 from taichinav.wake import analytic
 from taichinav.wake.file import write_wake
+from taichinav.wake.resolve import wake_file
 
 # ---- reading a recording back (rerun 0.41 chunk API: RrdReader -> chunks -> Arrow) ---------
 
@@ -104,7 +105,8 @@ def run2d(tmp_path_factory):
     cfg = _config(wake_path, d / "res.h5")
     live = d / "live.rrd"
     logger = LiveLogger(cfg, target=str(live))
-    out = run_experiment(cfg, d / "res.h5", progress=False, arch="cpu", logger=logger)
+    out = run_experiment(cfg, d / "res.h5", progress=False, arch="cpu", logger=logger,
+                         wake=wake_file(cfg.wake))
     logger.close()
     return {"dir": d, "results": out, "wake": wake_path, "live": live, "cfg": cfg}
 
@@ -116,7 +118,8 @@ def run3d(tmp_path_factory):
                              extent=((-2.0, 8.0), (-3.0, 3.0)))
     wake_path = write_wake(d / "karman3d.h5", wake)
     cfg = _config(wake_path, d / "res.h5", phases=2, count=2, max_time=2.0)
-    out = run_experiment(cfg, d / "res.h5", progress=False, arch="cpu")
+    out = run_experiment(cfg, d / "res.h5", progress=False, arch="cpu",
+                         wake=wake_file(cfg.wake))
     return {"dir": d, "results": out, "wake": wake_path}
 
 
@@ -308,7 +311,8 @@ def test_live_recording_with_several_batches(run2d, tmp_path):
     cfg = run2d["cfg"].replace(run={"batch_size": 4})
     live = tmp_path / "batches.rrd"
     logger = LiveLogger(cfg, target=str(live))
-    out = run_experiment(cfg, tmp_path / "res.h5", progress=False, arch="cpu", logger=logger)
+    out = run_experiment(cfg, tmp_path / "res.h5", progress=False, arch="cpu", logger=logger,
+                         wake=wake_file(cfg.wake))
     logger.close()
     res = read_results(out)
     chunks = read_chunks(live)
@@ -318,7 +322,8 @@ def test_live_recording_with_several_batches(run2d, tmp_path):
     # empty one
     before = live.read_bytes()
     logger = LiveLogger(cfg, target=str(live))
-    run_experiment(cfg, out, resume=True, progress=False, arch="cpu", logger=logger)
+    run_experiment(cfg, out, resume=True, progress=False, arch="cpu", logger=logger,
+                   wake=wake_file(cfg.wake))
     logger.close()
     assert live.read_bytes() == before
     assert sorted(f.name for f in tmp_path.iterdir()) == ["batches.rrd", "res.h5"]
@@ -659,7 +664,8 @@ def reach2d(run2d, tmp_path_factory):
         f["group"] = np.zeros(12, np.int64)
     live = d / "live.rrd"
     logger = LiveLogger(cfg, target=str(live))
-    out = run_experiment(cfg, d / "reach_2d.h5", progress=False, arch="cpu", logger=logger)
+    out = run_experiment(cfg, d / "reach_2d.h5", progress=False, arch="cpu", logger=logger,
+                         wake=wake_file(cfg.wake))
     logger.close()
     return {"dir": d, "results": out, "live": live}
 

@@ -108,11 +108,12 @@ phases = 1
 def test_a_job_past_the_device_limits_is_one_sentence_before_any_file(tmp_path, tiny_device,
                                                                        limit, words):
     from taichinav.navigation.run_loop import run_experiment
+    from taichinav.wake.resolve import wake_file
 
     cfg = _tiny_run(tmp_path)
     tiny_device(**limit)
     with pytest.raises(device.DeviceLimitError, match=words) as e:
-        run_experiment(cfg, tmp_path / "r.h5", progress=False)
+        run_experiment(cfg, tmp_path / "r.h5", progress=False, wake=wake_file(cfg.wake))
     assert "\n" not in str(e.value) and "--arch cpu" in str(e.value)
     assert not (tmp_path / "r.h5").exists()
 

@@ -37,7 +37,8 @@ def cfg_for(wake, **controller):
 
 def run(tmp_path, wake, name, **controller):
     out = tmp_path / f"{name}.h5"
-    run_experiment(cfg_for(wake, **controller), out, progress=False)
+    cfg = cfg_for(wake, **controller)
+    run_experiment(cfg, out, progress=False, wake=wake)
     return read_results(out)
 
 

@@ -116,6 +116,7 @@ def test_a_short_run_equals_the_cpus_within_float32_rounding(tmp_path, small_buf
     """The same outcomes as the CPU backend; positions to float32 rounding (the main job's
     300 scenarios differ by at most 5e-5 D, docs/benchmarks.md)."""
     from taichinav.navigation.run_loop import run_experiment
+    from taichinav.wake.resolve import wake_file
 
     wake = tmp_path / "karman.h5"
     write_wake(wake, analytic.karman(spacing=0.1))
@@ -123,7 +124,8 @@ def test_a_short_run_equals_the_cpus_within_float32_rounding(tmp_path, small_buf
     r = _cli("run", cfg_path, "--out", tmp_path / "cpu.h5", "--quiet", "--arch", "cpu")
     assert r.returncode == 0, r.stderr
     small_buffers(3 * 2**20)  # the 8.6 MB wake in three buffers
-    run_experiment(config.load(cfg_path), tmp_path / "vk.h5", progress=False)
+    cfg = config.load(cfg_path)
+    run_experiment(cfg, tmp_path / "vk.h5", progress=False, wake=wake_file(cfg.wake))
     a, b = read_results(tmp_path / "vk.h5"), read_results(tmp_path / "cpu.h5")
     assert a.attrs["arch"] == "vulkan" and b.attrs["arch"] == "cpu"
     np.testing.assert_array_equal(a.status, b.status)
@@ -135,12 +137,14 @@ def test_a_short_run_equals_the_cpus_within_float32_rounding(tmp_path, small_buf
 
 def test_the_time_to_go_controller_runs_on_split_buffers(tmp_path, small_buffers):
     from taichinav.navigation.run_loop import run_experiment
+    from taichinav.wake.resolve import wake_file
 
     wake = tmp_path / "karman.h5"
     write_wake(wake, analytic.karman(spacing=0.25))
     cfg_path = _config(tmp_path / "t.toml", wake, "time_optimal")
     small_buffers(2**18)  # the wake and W(x, s) in several buffers each
-    out = run_experiment(config.load(cfg_path), tmp_path / "t.h5", progress=False)
+    cfg = config.load(cfg_path)
+    out = run_experiment(cfg, tmp_path / "t.h5", progress=False, wake=wake_file(cfg.wake))
     r = read_results(out)
     assert r.n == 8 and np.all(r.status > 0)
     from taichinav.navigation import navigator

@@ -101,10 +101,11 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None 
     same)."""
     from ..backend import runtime
     from ..limit.hj import LimitSettings
-    from ..navigation.run_loop import _device_field, load_wake_cached, resolve_wake
+    from ..navigation.run_loop import _device_field, load_wake_cached
+    from ..wake.resolve import wake_file
 
     runtime.require_init()
-    wake, sha = load_wake_cached(resolve_wake(cfg, progress=study.progress))
+    wake, sha = load_wake_cached(wake_file(cfg.wake, progress=study.progress))
     sc = build_scenarios(cfg.scenarios, wake)
     settings = LimitSettings()
     name = name or f"limit_{dim}d"

@@ -15,10 +15,11 @@ import numpy as np
 
 from ..config import ExperimentConfig, load
 from ..navigation.results import read_results
-from ..navigation.run_loop import RunError, resolve_wake, run_experiment
+from ..navigation.run_loop import RunError, run_experiment
 from ..navigation.scenarios import shedding_period
 from ..plots import figures as plots
 from ..provenance import code_version
+from ..wake.resolve import wake_file
 from . import metrics as analysis
 
 QUICK = {
@@ -72,7 +73,8 @@ class Study:
         path = self.out / f"{variant}.h5"
         t0 = time.perf_counter()
         run_experiment(cfg, path, resume=True, progress=self.progress, arch=self.arch,
-                       prune=prune, pool=self.pool)
+                       prune=prune, pool=self.pool,
+                       wake=wake_file(cfg.wake, progress=self.progress))
         res = read_results(path)
         self.summary.setdefault("runs", {})[variant] = {
             **analysis.group_stats(res), "swimmers": res.n,
@@ -91,7 +93,7 @@ class Study:
         return res
 
     def wake_path(self, dim: int) -> Path:
-        return resolve_wake(self.config(dim), progress=self.progress)
+        return wake_file(self.config(dim).wake, progress=self.progress)
 
     def period(self, dim: int) -> float:
         """The shedding period T_p of the study's wake of this dimension (D/U)."""

@@ -33,13 +33,18 @@ _WAKE_CACHE: dict = {}
 _WAKE_CACHE_SIZE = 2
 
 
-def load_wake_cached(path: Path) -> tuple[Wake, str]:
-    """(wake, sha256) of a wake file, cached per process while the file is unchanged."""
+def load_wake_cached(path: Path, loaded: Wake | None = None) -> tuple[Wake, str]:
+    """(wake, sha256) of a wake file, cached per process while the file is unchanged.
+
+    loaded : the Wake already read from `path` (the library's), kept instead of reading the
+    file again when the cache has none (while it has one, the cached wake of the same file
+    is returned: one copy on the device)."""
     st = Path(path).stat()
     key = str(Path(path).resolve())
     hit = _WAKE_CACHE.get(key)
     if hit is None or hit["stamp"] != (st.st_mtime_ns, st.st_size):
-        hit = {"stamp": (st.st_mtime_ns, st.st_size), "wake": read_wake(path),
+        wake = loaded if loaded is not None and loaded.velocity.size else read_wake(path)
+        hit = {"stamp": (st.st_mtime_ns, st.st_size), "wake": wake,
                "sha": file_sha256(path), "fields": {}}
         _WAKE_CACHE.pop(key, None)
         while len(_WAKE_CACHE) >= _WAKE_CACHE_SIZE:  # bounded memory: drop the oldest wake

@@ -14,9 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ExperimentConfig
-from ..paths import data_dir
 from ..provenance import code_version
-from ..wake.file import Wake, file_sha256, write_wake
+from ..wake.file import Wake, file_sha256
 from . import scenarios as scen
 from .field import time_window
 from .navigator import (  # noqa: F401 - Navigator and the caches are used through here
@@ -35,30 +34,24 @@ class RunError(RuntimeError):
     """A run cannot proceed (one sentence: what and why)."""
 
 
-def resolve_wake(cfg: ExperimentConfig, progress: bool = True) -> Path:
-    """The wake file a config names, generating or writing it (cached) when needed."""
-    w = cfg.wake
-    if w.source == "file":
-        # "{dim}" in the path lets one study config name its 2D and its 3D wake
-        p = Path(w.path.replace("{dim}", str(w.dim)))
-        if not p.exists():
-            raise RunError(f"wake file {p} does not exist")
-        return p
-    if w.source == "analytic":
-        from ..wake import analytic
-
-        name = w.analytic
-        if w.dim == 3 and name == "karman":
-            name = "karman3d"
-        p = data_dir() / "wakes" / f"analytic_{name}.h5"
-        if not p.exists():
-            wake = analytic.build(name)
-            write_wake(p, wake)
-        return p
-    # the project's own default wake
-    from ..wake import defaults
-
-    return defaults.default_wake(w.dim, w.reynolds, progress=progress)
+def wake_of(wake) -> tuple[Path, Wake, str]:
+    """(path, wake, sha256) of the resolved wake a run is given: a wake file's path, or a
+    Wake read from (or saved to) one; a Wake only in memory is refused (results record the
+    file's path and hash: save it first)."""
+    if isinstance(wake, Wake):
+        if wake.path is None:
+            raise RunError("the wake exists only in memory: save it to a wake file first "
+                           "(Wake.save), a run records the file's path and SHA-256")
+        path = Path(wake.path)
+        if not path.exists():
+            raise RunError(f"wake file {path} does not exist")
+        loaded, sha = load_wake_cached(path, loaded=wake)
+        return path, loaded, sha
+    path = Path(wake)
+    if not path.exists():
+        raise RunError(f"wake file {path} does not exist")
+    loaded, sha = load_wake_cached(path)
+    return path, loaded, sha
 
 
 def new_results(cfg: ExperimentConfig, sc: scen.Scenarios, wake_path: Path, wake: Wake,
@@ -117,9 +110,12 @@ def same_results_config(stored: str | None, cfg: ExperimentConfig) -> bool:
 def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
                    resume: bool = False, progress: bool = True, arch: str | None = None,
                    threads: int | None = None, logger=None,
-                   prune: np.ndarray | None = None, pool=None) -> Path:
+                   prune: np.ndarray | None = None, pool=None, *,
+                   wake: str | Path | Wake) -> Path:
     """Run a whole experiment into a results file; return its path.
 
+    wake : the resolved wake: a wake file's path or a Wake read from one (the library or
+    the command line resolves cfg.wake first: taichinav.wake.resolve.wake_file).
     With resume=True an existing results file of the same config is completed (only rows
     still at status 0 are computed); without it an existing file is refused.
     prune : (N,) bool, rows the time-optimal limit certifies unreachable: they get status 5
@@ -133,8 +129,7 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     if out.exists() and not resume:
         raise RunError(f"{out} already exists; pass --resume to finish it or choose --out")
     arch_used = runtime.init(arch or "auto", threads=threads) if pool is None else pool.arch
-    wake_path = resolve_wake(cfg, progress=progress)
-    wake, wake_sha = load_wake_cached(wake_path)
+    wake_path, wake, wake_sha = wake_of(wake)
     if wake.dim != cfg.wake.dim:
         if cfg.wake.source == "file" and "{dim}" not in cfg.wake.path:
             # one named file fixes the dimension: record the true one in the results
