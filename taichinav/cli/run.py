@@ -9,67 +9,40 @@ from .options import ARCH_HELP, batch_override, ray_flags
 
 
 def _cmd_run(args) -> int:
-    from .. import config
-    from ..analysis import metrics as analysis
-    from ..navigation.results import read_results
-    from ..navigation.run_loop import RunError, run_experiment
+    from .. import api
 
-    cfg = config.load(args.config) if args.config else config.ExperimentConfig(
-        name="default", run=config.RunConfig(output="results/default.h5")).validate()
+    cfg = api.Experiment.from_toml(args.config) if args.config else api.Experiment.default()
     if args.seed is not None:
         cfg = cfg.replace(run={"seed": args.seed})
     cfg = batch_override(cfg, args)
     out = Path(args.out or cfg.run.output)
     # the built-in main job resumes its own file: running it again finishes or reprints it
     resume = args.resume or args.config is None
-    if out.exists() and not resume:  # before a recording is opened
-        raise RunError(f"{out} already exists; pass --resume to finish it or choose --out")
-    if args.rerun is not None and args.ray is not None:
-        raise RunError("--rerun logs each step of a batch as it runs, which Ray workers do "
-                       "not; run with --ray, then `taichinav view` the results file")
-    from ..navigation.cluster import pool_from_args
-
-    logger = None
-    if args.rerun is not None:
-        from ..rerun import LiveLogger
-
-        logger = LiveLogger(cfg, target=args.rerun, results=out)
-    try:
-        pool = pool_from_args(args)
-        try:
-            path = run_experiment(cfg, out, resume=resume, progress=not args.quiet,
-                                  arch=args.arch, threads=args.threads, logger=logger,
-                                  pool=pool)
-        finally:
-            if pool is not None:
-                pool.close()
-    except BaseException:
-        if logger is not None:
-            logger.abort()
-        raise
-    if logger is not None:
-        logger.close()
-    print(analysis.format_summary(read_results(path), title=f"{cfg.name}: {path}"))
+    res = api.run(cfg, out=out, resume=resume, progress=not args.quiet, arch=args.arch,
+                  threads=args.threads, rerun=args.rerun, ray=args.ray, workers=args.workers,
+                  ship_wake=args.ship_wake)
+    print(res.summary(title=f"{cfg.name}: {res.path}"))
     return 0
 
 
 def _cmd_summary(args) -> int:
     from ..analysis import metrics as analysis
-    from ..navigation.results import read_results
+    from ..api import Results
 
-    res = read_results(args.results)
+    res = Results.open(args.results)
     title = str(args.results)
     runs = {}
+    other = None
     if args.limit_from:
-        other = read_results(args.limit_from)
-        res = analysis.with_limit_of(res, other)
+        other = Results.open(args.limit_from)
         runs[f"{Path(args.limit_from).stem}: {analysis.controller_label(other)}"] = other
         title += f" (T* from {args.limit_from})"
-    runs = {f"{Path(args.results).stem}: {analysis.controller_label(res)}": res, **runs}
-    if args.plot and res.t_star is None:
+    shown = res if other is None else analysis.with_limit_of(res, other)
+    runs = {f"{Path(args.results).stem}: {analysis.controller_label(shown)}": shown, **runs}
+    if args.plot and shown.t_star is None:
         raise ValueError(f"{args.results} holds no T* to plot against: give --limit-from "
                          "a run on the same scenarios that solved the limit")
-    print(analysis.format_summary(res, title=title))
+    print(res.summary(title=title, limit_from=other))
     if args.plot:
         from ..plots.limit import nav_time_against_limit
 
@@ -78,18 +51,14 @@ def _cmd_summary(args) -> int:
 
 
 def _cmd_view(args) -> int:
-    from ..backend import runtime
-    from ..rerun import RecordingOptions, record_results
+    from ..api import record
 
-    runtime.init(args.arch)
-    opt = RecordingOptions(wake=not args.no_wake, wake_every=args.wake_every,
-                           mesh_every=args.mesh_every, mesh_step=args.mesh_step,
-                           slice_z=args.slice_z, max_swimmers=args.max_swimmers,
-                           trail_time=args.trail_time,
-                           **({} if args.max_trails is None else
-                              {"max_trails": args.max_trails, "map_trails": args.max_trails}))
-    info = record_results(args.results, rrd=args.rrd, spawn=args.spawn, wake_path=args.wake,
-                          options=opt)
+    info = record(args.results, rrd=args.rrd, spawn=args.spawn, wake=args.wake, arch=args.arch,
+                  wake_frames=not args.no_wake, wake_every=args.wake_every,
+                  mesh_every=args.mesh_every, mesh_step=args.mesh_step, slice_z=args.slice_z,
+                  max_swimmers=args.max_swimmers, trail_time=args.trail_time,
+                  **({} if args.max_trails is None else
+                     {"max_trails": args.max_trails, "map_trails": args.max_trails}))
     if info["rrd"] and "classes" in info:  # a reachability map
         print(f"wrote {info['rrd']}: {info['bytes'] / 1e6:.1f} MB, a reachability map of "
               f"{info['groups']} phase(s), {info['trails']} trajectories, "

@@ -3,31 +3,22 @@ and reproduce (every study), and how a study's summary is printed."""
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 
-from .options import ARCH_HELP, batch_override, ray_flags
+from .options import ARCH_HELP, ray_flags
 
 
 def _cmd_study(args, kind: str | None = None, after=None) -> int:
-    from .. import config
-    from ..analysis.studies import run_study
-    from ..backend import runtime
+    from .. import api
 
-    cfg = config.load(args.config)
-    if kind is not None and cfg.study.kind != kind:
-        cfg = cfg.replace(study={"kind": kind})  # Study.reach() lays out the start grid
-    cfg = batch_override(_phases_override(cfg, args), args)
-    from ..navigation.cluster import pool_from_args
-
-    runtime.init(args.arch, threads=args.threads)
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
-    with _pool(pool_from_args(args)) as pool:
-        summary = run_study(cfg, args.out, quick=args.quick, progress=not args.quiet,
-                            arch=args.arch, dims=dims, phases=getattr(args, "phases", None),
-                            limit=not getattr(args, "no_limit", False),
-                            prune=not getattr(args, "no_prune", False),
-                            limit_only=getattr(args, "limit_only", False), pool=pool)
+    summary = api.study(args.config, args.out, quick=args.quick, dims=dims,
+                        phases=getattr(args, "phases", None), batch_size=args.batch_size,
+                        limit=not getattr(args, "no_limit", False),
+                        prune=not getattr(args, "no_prune", False),
+                        limit_only=getattr(args, "limit_only", False), kind=kind,
+                        progress=not args.quiet, arch=args.arch, threads=args.threads,
+                        ray=args.ray, workers=args.workers, ship_wake=args.ship_wake)
     _print_study(summary)
     if after is not None:
         after(args, summary)
@@ -40,52 +31,26 @@ def _cmd_reach(args) -> int:
 
 def _record_maps(args, summary) -> None:
     """reach --rerun: a Rerun recording of each map beside its results (reach_<dim>d.rrd)."""
-    from ..rerun import record_results
+    from ..api import record
 
     folder = Path(args.out) / summary["name"]
     for run in summary.get("runs", {}):
         path = folder / f"{run}.h5"
         if run.startswith("reach_") and path.exists():
-            print(f"  recording: {record_results(path)['rrd']}")
-
-
-def _phases_override(cfg, args):
-    """--phases N: release at N shedding phases instead of the config's; the results go to
-    their own folder (<name>-<N>phases) so they never collide with the config's own run."""
-    n = getattr(args, "phases", None)
-    if n is None or n == cfg.scenarios.phases:
-        return cfg
-    if n < 1:
-        from ..config import ConfigError
-
-        raise ConfigError(f"--phases must be at least 1, got {n}")
-    return cfg.replace(name=f"{cfg.name}-{n}phases", scenarios={"phases": n})
+            print(f"  recording: {record(path, arch=args.arch)['rrd']}")
 
 
 def _cmd_reproduce(args) -> int:
-    from ..analysis.studies import reproduce
-    from ..backend import runtime
-    from ..navigation.cluster import pool_from_args
+    from .. import api
 
-    runtime.init(args.arch, threads=args.threads)
     only = args.only.split(",") if args.only else None
     dims = [int(d) for d in args.dims.split(",")] if args.dims else None
-    with _pool(pool_from_args(args)) as pool:
-        for s in reproduce(args.experiments, args.out, quick=args.quick, only=only,
-                           progress=not args.quiet, arch=args.arch, dims=dims,
-                           batch_size=args.batch_size, pool=pool):
-            _print_study(s)
+    for s in api.reproduce(args.experiments, args.out, quick=args.quick, only=only, dims=dims,
+                           batch_size=args.batch_size, progress=not args.quiet,
+                           arch=args.arch, threads=args.threads, ray=args.ray,
+                           workers=args.workers, ship_wake=args.ship_wake):
+        _print_study(s)
     return 0
-
-
-@contextlib.contextmanager
-def _pool(pool):
-    """A RayPool (or None) closed when the command ends, however it ends."""
-    try:
-        yield pool
-    finally:
-        if pool is not None:
-            pool.close()
 
 
 def _print_study(summary: dict) -> None:

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 
 def _cmd_wake_info(args) -> int:
-    from ..wake.file import read_wake
+    from ..api import Wake
 
-    w = read_wake(args.file, load_velocity=False)
+    w = Wake.open(args.file, load_velocity=False)
     print(f"{args.file}: {w.dim}D wake, Re = {w.reynolds:g}")
     for lab, a in zip("xyz", w.axes):
         print(f"  {lab}: {len(a)} nodes in [{a[0]:.4g}, {a[-1]:.4g}], spacing {a[1] - a[0]:.4g} D")
@@ -37,19 +37,32 @@ def _cmd_wake_info(args) -> int:
 
 
 def _cmd_wake_analytic(args) -> int:
-    from ..wake import analytic
-    from ..wake.file import write_wake
+    from ..api import Wake
 
-    wake = analytic.build(args.name)
-    write_wake(args.out, wake)
+    wake = Wake.analytic(args.name)
+    wake.save(args.out)
     print(f"wrote {args.out}: {wake.source}")
     return 0
 
 
 def _cmd_wake_import(args) -> int:
     from ..wake.dns_import import ImportMapping, import_wake
+    from ..wake.netcdf import import_netcdf, is_netcdf
 
-    m = ImportMapping(x=args.x, y=args.y, z=args.z, t=args.t, u=args.u, v=args.v, w=args.w,
+    if is_netcdf(args.source):  # named dimensions: axes and components found by xarray
+        if args.layout:
+            raise ValueError("--layout orders the axes of bare arrays; a NetCDF file names "
+                             "its dimensions (name the axes with --x, --y, --z, --t)")
+        p = import_netcdf(args.source, args.out, reynolds=args.re, x=args.x, y=args.y,
+                          z=args.z, t=args.t, u=args.u, v=args.v, w=args.w,
+                          velocity=args.velocity, solid=args.solid,
+                          length_scale=args.length_scale, velocity_scale=args.velocity_scale,
+                          time_periodic=args.period is not None, period=args.period,
+                          span_periodic=args.span_periodic, dtype=args.dtype)
+        print(f"wrote {p}")
+        return 0
+    m = ImportMapping(x=args.x or "x", y=args.y or "y", z=args.z, t=args.t or "t",
+                      u=args.u or "u", v=args.v or "v", w=args.w,
                       velocity=args.velocity, solid=args.solid, layout=args.layout or "",
                       length_scale=args.length_scale, velocity_scale=args.velocity_scale)
     if args.velocity:
@@ -82,16 +95,19 @@ def add_wake_parser(sub) -> None:
                     "street extruded along a periodic span with a spanwise mode (3D)")
     wa.add_argument("--out", required=True, metavar="FILE", help="wake file to write")
     wa.set_defaults(func=_cmd_wake_analytic)
-    wm = wsub.add_parser("import", help="turn a user's DNS (HDF5 or .npz) into a wake file")
-    wm.add_argument("source", help="the user's DNS: an HDF5 file or a NumPy .npz")
+    wm = wsub.add_parser("import", help="turn a user's DNS (HDF5, .npz or NetCDF) into a wake "
+                         "file")
+    wm.add_argument("source", help="the user's DNS: an HDF5 file, a NumPy .npz, or NetCDF "
+                    "(.nc, NetCDF-3 or -4: read with xarray, the axes and velocity components "
+                    "found by name or CF attributes unless named)")
     wm.add_argument("--out", required=True, metavar="FILE", help="wake file to write")
     wm.add_argument("--re", type=float, required=True,
                     help="Reynolds number U D / nu of the source flow")
     for name in ("x", "y", "t"):
-        wm.add_argument(f"--{name}", default=name, help=f"array holding {name} (default {name})")
+        wm.add_argument(f"--{name}", default=None, help=f"array holding {name} (default {name})")
     wm.add_argument("--z", default=None, help="array holding z (3D)")
-    wm.add_argument("--u", default="u", help="array holding u (default u)")
-    wm.add_argument("--v", default="v", help="array holding v (default v)")
+    wm.add_argument("--u", default=None, help="array holding u (default u)")
+    wm.add_argument("--v", default=None, help="array holding v (default v)")
     wm.add_argument("--w", default=None, help="array holding w (3D)")
     wm.add_argument("--velocity", default=None, metavar="NAME",
                     help="one array (..., dim) holding the velocity, instead of u, v, w")

@@ -1,0 +1,331 @@
+"""taichinav as a library: the few names a notebook needs, re-exported by ``import taichinav``.
+
+Units: lengths in cylinder diameters D, velocities in free-stream speeds U, times in D/U.
+
+    import taichinav as tn
+    wake = tn.Wake.default(dim=2)                      # or Wake.open / analytic / from_xarray
+    exp = tn.Experiment.from_toml("mine.toml")         # or tn.Experiment().replace(...)
+    res = tn.run(exp, wake, out="mine.h5")             # a Results; resumable
+    print(res.summary()); ds = res.to_xarray()
+    lim = tn.solve_limit(wake, start=(4.34, -2.65), bounds=(0.9, 0.2))
+
+The command line is a thin layer over these functions (taichinav.cli). Importing this module
+does not start Taichi: the first run, limit or record does (or :func:`init`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from .config import ExperimentConfig, RunConfig
+from .limit.api import LimitMap, solve_limit
+from .limit.hj import LimitSettings
+from .navigation import results as _results
+from .wake.file import Wake
+
+__all__ = ["Experiment", "LimitMap", "LimitSettings", "Results", "Wake", "init", "reach",
+           "record", "reproduce", "run", "solve_limit", "study"]
+
+
+def init(arch: str = "auto", threads: int | None = None) -> str:
+    """Start Taichi once for this process (optional: the first run does it) and return the
+    arch used: "auto" takes CUDA, then a Vulkan GPU, then the CPU; or "cpu", "cuda",
+    "vulkan". `threads`: CPU threads (results do not depend on it)."""
+    from .backend import runtime
+
+    return runtime.init(arch, threads=threads)
+
+
+class Experiment(ExperimentConfig):
+    """An experiment: the wake it names, the swimmer, the controller, the scenarios and the
+    run settings (frozen; each section a dataclass of taichinav.config, every key as in the
+    TOML files of docs/getting-started.md).
+
+    Sections: ``wake`` (source default/analytic/file, dim), ``swimmer`` (dt and max_time in
+    D/U, success_radius in D, integrator), ``controller`` (kind mppi/gradient/time_optimal/
+    none, horizon in steps of dt, samples K, temperature, q, r, bounds eta in U, ...),
+    ``scenarios`` (kind wake_crossing/list/reach_grid; starts and targets in D, phases),
+    ``run`` (seed, batch_size, output).
+
+    Build one with :meth:`default`, :meth:`from_toml` or :meth:`from_dict`, or change one
+    with ``replace``: ``tn.Experiment().replace(controller={"samples": 64})``.
+    """
+
+    @classmethod
+    def default(cls) -> Experiment:
+        """The main job (``taichinav run`` without a config): the paper's controller, 60
+        start/target pairs crossing the default 2D wake at 5 shedding phases."""
+        return cls(name="default", run=RunConfig(output="results/default.h5")).validate()
+
+    @classmethod
+    def from_toml(cls, source: str | Path) -> Experiment:
+        """From a TOML file (a path) or TOML text (a string with a newline or '='); unknown
+        keys are refused (ConfigError)."""
+        from . import config
+
+        text = isinstance(source, str) and ("\n" in source or "=" in source)
+        return cls._of(config.loads(source) if text else config.load(source))
+
+    @classmethod
+    def from_dict(cls, sections: dict) -> Experiment:
+        """From nested dicts as TOML parses them: ``{"name": ..., "controller": {...}}``."""
+        from . import config
+
+        return cls._of(config.from_dict(sections))
+
+    @classmethod
+    def _of(cls, cfg: ExperimentConfig) -> Experiment:
+        if isinstance(cfg, cls):
+            return cfg
+        return cls(**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)})
+
+
+class Results(_results.Results):
+    """The rows of a run (one per swimmer), as a results file holds them.
+
+    Arrays (N swimmers, dim 2 or 3): start, target, final_position (N, dim) D; release_time
+    (N,) D/U; group (N,) shedding phase; pair (N,) start/target pair; status (N,) 0 running,
+    1 reached, 2 timed out, 3 left the field, 4 hit the body, 5 certified unreachable;
+    nav_time (N,) D/U (inf where not reached); energy (N,) integral of |u|^2 dt; path_length
+    (N,) D; trajectory, control (N, n_saved, dim) at `time` (n_saved,) D/U since release;
+    t_star (N,) D/U or None; attrs (config TOML, wake path and hash, versions, seed, arch).
+    `path`: the file.
+    """
+
+    path: Path | None = None
+
+    @classmethod
+    def open(cls, path: str | Path) -> Results:
+        """Read a results file (ResultsFormatError, one sentence, if it is not one)."""
+        res = cls._of(_results.read_results(path))
+        res.path = Path(path)
+        return res
+
+    @classmethod
+    def _of(cls, res: _results.Results) -> Results:
+        if isinstance(res, cls):
+            return res
+        return cls(**{f.name: getattr(res, f.name) for f in dataclasses.fields(res)})
+
+    def summary(self, title: str | None = None, limit_from: Results | None = None) -> str:
+        """The table ``taichinav summary`` prints: success, N_T (D/U), energy and path
+        length (D) per shedding phase with 95% intervals; against the time-optimal limit T*
+        where this run, or `limit_from` (a run on the same scenarios), solved it."""
+        from .analysis import metrics
+
+        res = self if limit_from is None else metrics.with_limit_of(self, limit_from)
+        return metrics.format_summary(res, title=str(self.path or "") if title is None
+                                      else title)
+
+    def stats(self) -> dict:
+        """The numbers of :meth:`summary`: {"all": {...}, "groups": {phase: {...}}} with
+        n, reached, success, nav_time_median (D/U), energy and their intervals."""
+        from .analysis import metrics
+
+        return metrics.summary(self)
+
+    def to_xarray(self):
+        """An xarray.Dataset with dimensions swimmer (N), time (n_saved) and axis ("x",
+        "y"[, "z"]): every array above, the attributes of the file."""
+        return _results.to_xarray(self)
+
+
+def _wake_digest(wake: Wake) -> str:
+    h = hashlib.sha256()
+    for a in (*wake.axes, wake.t, wake.velocity, wake.solid):
+        if a is not None:
+            a = np.ascontiguousarray(a)
+            h.update(str((a.dtype, a.shape)).encode())
+            h.update(a.tobytes())
+    h.update(repr((wake.reynolds, wake.time_periodic, wake.period, wake.span_periodic,
+                   wake.source)).encode())
+    return h.hexdigest()[:16]
+
+
+def _resolve(cfg: ExperimentConfig, wake, progress: bool):
+    """(cfg, wake file or Wake) the run loop takes: the wake the experiment names (made and
+    cached when needed), or the one given, saved first when only in memory (under
+    data/wakes/memory_<digest>.h5: the same wake reuses the file, so runs resume)."""
+    from .wake.resolve import wake_file
+
+    if wake is None:
+        return cfg, wake_file(cfg.wake, progress=progress)
+    if isinstance(wake, Wake):
+        if wake.path is None or not Path(wake.path).exists():
+            from .paths import data_dir
+
+            p = data_dir() / "wakes" / f"memory_{_wake_digest(wake)}.h5"
+            if not p.exists():
+                wake.save(p)
+            wake.path = p
+        path = Path(wake.path)
+    else:
+        path = wake = Path(wake)
+    # the results record the wake run, not the one the experiment named
+    return cfg.replace(wake={"source": "file", "path": str(path)}), wake
+
+
+def run(experiment: Experiment | ExperimentConfig | str | Path, wake=None,
+        out: str | Path | None = None, *, resume: bool = False, progress: bool = True,
+        arch: str | None = None, threads: int | None = None, rerun: str | None = None,
+        ray: str | None = None, workers: int | None = None, ship_wake: bool = False,
+        prune=None) -> Results:
+    """Navigate the experiment's swimmers through a wake into a results file, batch by batch
+    (written after each; a progress bar per batch on stderr).
+
+    Parameters
+    ----------
+    experiment : an Experiment (or a TOML file's path)
+    wake : a Wake, a wake file's path, or None: the wake the experiment's [wake] names (the
+        default LBM wake is generated and cached on first use)
+    out : the results file (default: the experiment's run.output)
+    resume : finish an existing results file of the same experiment and wake (only its
+        unfinished rows run; the file is the one an uninterrupted run writes); without it an
+        existing file is refused
+    arch, threads : where Taichi runs (see :func:`init`)
+    rerun : log to Rerun while running: a .rrd path, or "spawn" a viewer
+    ray, workers, ship_wake : run the batches on Ray workers ("local", "auto" or an
+        address; docs/cluster.md)
+    prune : (N,) bool, rows not to roll out (status 5)
+
+    Returns the Results read back from `out`.
+    """
+    from .backend import runtime
+    from .navigation.run_loop import RunError, run_experiment
+
+    cfg = Experiment._of(experiment if isinstance(experiment, ExperimentConfig)
+                         else Experiment.from_toml(experiment))
+    out = Path(out or cfg.run.output)
+    if out.exists() and not resume:  # before a recording is opened
+        raise RunError(f"{out} already exists; pass --resume to finish it or choose --out")
+    if rerun is not None and ray is not None:
+        raise RunError("--rerun logs each step of a batch as it runs, which Ray workers do "
+                       "not; run with --ray, then `taichinav view` the results file")
+    logger = None
+    if rerun is not None:
+        from .rerun import LiveLogger
+
+        logger = LiveLogger(cfg, target=rerun, results=out)
+    try:
+        pool = _pool(ray, workers, threads, arch, ship_wake, progress)
+        try:
+            if pool is None:
+                runtime.init(arch or "auto", threads=threads)
+            cfg, resolved = _resolve(cfg, wake, progress)
+            path = run_experiment(cfg, out, resume=resume, progress=progress, arch=arch,
+                                  threads=threads, logger=logger, prune=prune, pool=pool,
+                                  wake=resolved)
+        finally:
+            if pool is not None:
+                pool.close()
+    except BaseException:
+        if logger is not None:
+            logger.abort()
+        raise
+    if logger is not None:
+        logger.close()
+    return Results.open(path)
+
+
+def _pool(ray, workers, threads, arch, ship_wake, progress):
+    from .navigation.cluster import RayPool
+    from .navigation.run_loop import RunError
+
+    if ray is None:
+        if workers is not None or ship_wake:
+            raise RunError("--workers and --ship-wake go with --ray")
+        return None
+    return RayPool(ray, workers=workers, threads=threads, arch=arch or "auto",
+                   ship_wake=ship_wake, progress=progress)
+
+
+def study(config: str | Path | ExperimentConfig, out: str | Path = "results", *,
+          quick: bool = False, dims: list[int] | None = None, phases: int | None = None,
+          batch_size: int | None = None, limit: bool = True, prune: bool = True,
+          limit_only: bool = False, kind: str | None = None, progress: bool = True,
+          arch: str | None = None, threads: int | None = None, ray: str | None = None,
+          workers: int | None = None, ship_wake: bool = False) -> dict:
+    """One study of experiments/ (a config with a [study] section): its runs, figures and
+    summary into out/<name>/ (summary.json); returns the summary (what ``taichinav study``
+    prints). quick: fewer scenarios, into <name>-quick/. dims: [2], [3] or [2, 3].
+    phases: release at that many shedding phases (results in <name>-<N>phases/).
+    limit, prune, limit_only: reachability maps' time-optimal limit (see :func:`reach`).
+    kind: override study.kind. arch, threads, ray, ...: as for :func:`run`."""
+    from . import config as _config
+    from .analysis.studies import run_study
+    from .backend import runtime
+
+    cfg = config if isinstance(config, ExperimentConfig) else _config.load(config)
+    if kind is not None and cfg.study.kind != kind:
+        cfg = cfg.replace(study={"kind": kind})  # Study.reach() lays out the start grid
+    if phases is not None and phases != cfg.scenarios.phases:
+        if phases < 1:
+            raise _config.ConfigError(f"--phases must be at least 1, got {phases}")
+        cfg = cfg.replace(name=f"{cfg.name}-{phases}phases", scenarios={"phases": phases})
+    if batch_size is not None:
+        cfg = cfg.replace(run={"batch_size": batch_size})
+    runtime.init(arch or "auto", threads=threads)
+    pool = _pool(ray, workers, threads, arch, ship_wake, progress)
+    try:
+        return run_study(cfg, out, quick=quick, progress=progress, arch=arch or "auto",
+                         dims=dims, phases=phases, limit=limit, prune=prune,
+                         limit_only=limit_only, pool=pool)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def reach(config: str | Path | ExperimentConfig, out: str | Path = "results", *,
+          quick: bool = False, phases: int | None = None, limit: bool = True,
+          prune: bool = True, limit_only: bool = False, **options) -> dict:
+    """Reachability maps of a reach_grid config (experiments/reach_start.toml,
+    reach_target.toml): N_T over a grid of starts (or targets) per shedding phase, 3D minus
+    2D, the time-optimal limit T* beside them (limit=False skips it; limit_only=True solves
+    only it); nodes the limit certifies unreachable are not rolled out unless prune=False.
+    Returns the study's summary; `options` as for :func:`study`."""
+    return study(config, out, quick=quick, phases=phases, limit=limit, prune=prune,
+                 limit_only=limit_only, kind="reach", **options)
+
+
+def reproduce(experiments: str | Path = "experiments", out: str | Path = "results", *,
+              quick: bool = False, only: list[str] | None = None,
+              dims: list[int] | None = None, batch_size: int | None = None,
+              progress: bool = True, arch: str | None = None, threads: int | None = None,
+              ray: str | None = None, workers: int | None = None, ship_wake: bool = False):
+    """Every study of the folder `experiments` (or those named in `only`): yields each
+    study's summary as it finishes."""
+    from .analysis.studies import reproduce as _reproduce
+    from .backend import runtime
+
+    runtime.init(arch or "auto", threads=threads)
+    pool = _pool(ray, workers, threads, arch, ship_wake, progress)
+    try:
+        yield from _reproduce(experiments, out, quick=quick, only=only, progress=progress,
+                              arch=arch or "auto", dims=dims, batch_size=batch_size,
+                              pool=pool)
+    finally:
+        if pool is not None:
+            pool.close()
+
+
+def record(results: str | Path | Results, rrd: str | Path | None = None, *,
+           spawn: bool = False, wake: str | Path | None = None, wake_frames: bool = True,
+           arch: str | None = None, **options) -> dict:
+    """A Rerun recording of a results file and its wake (``taichinav view``): a .rrd file
+    (default: the results path with .rrd) or a spawned viewer. Its timeline is
+    time_since_release in D/U. `wake`: the wake file if it moved; wake_frames=False: swimmers
+    and plots only, no vorticity or Q frames. `options`: fields of
+    taichinav.rerun.RecordingOptions (wake, wake_every and mesh_every in D/U, mesh_step,
+    slice_z in D, max_swimmers, max_trails, trail_time in D/U). Returns what was written
+    (path, bytes, frames)."""
+    from .backend import runtime
+    from .rerun import RecordingOptions, record_results
+
+    runtime.init(arch or "auto")
+    path = results.path if isinstance(results, Results) else results
+    return record_results(path, rrd=rrd, spawn=spawn, wake_path=wake,
+                          options=RecordingOptions(wake=wake_frames, **options))

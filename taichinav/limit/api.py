@@ -1,0 +1,190 @@
+"""The time-optimal limit as the library gives it: one call, one map of T* on the grid.
+
+A thin layer over :class:`taichinav.limit.hj.Limit` (``from_start``, ``to_target``) and its
+:class:`~taichinav.limit.hj.LimitSettings`: :func:`solve_limit` puts the wake on the device, solves
+forward from a start (T* of every target) or backward to a target (T* of every start, at one
+release time or a window of them) and returns a :class:`LimitMap`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .hj import LimitSettings, error_margin, limit_for
+
+
+@dataclass
+class LimitMap:
+    """Earliest arrival times T* (D/U) on the limit's grid, inf where out of reach.
+
+    Attributes
+    ----------
+    mode : "from_start" (T* of every target node from `anchor`) or "to_target" (T* of every
+        start node to `anchor`)
+    anchor : (dim,) the start or the target, D
+    release : (n_release,) wake times of release, D/U (one for from_start)
+    x, y[, z] : (nx,), (ny,)[, (nz,)] the grid's node coordinates, D (the wake's nodes, or
+        finer with settings.refine)
+    bounds : (dim,) swimming bounds eta, U; radius : success radius, D; max_time : D/U
+    raw : the solver's map (hj.ArrivalMap or hj.TimeToGoMap), for its own methods
+    """
+
+    mode: str
+    anchor: np.ndarray
+    release: np.ndarray
+    axes: list
+    bounds: tuple
+    radius: float
+    max_time: float
+    settings: LimitSettings
+    raw: object = field(repr=False)
+    _t_star: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def dim(self) -> int:
+        return len(self.axes)
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.axes[0]
+
+    @property
+    def y(self) -> np.ndarray:
+        return self.axes[1]
+
+    @property
+    def z(self) -> np.ndarray | None:
+        return self.axes[2] if self.dim == 3 else None
+
+    @property
+    def t_star(self) -> np.ndarray:
+        """T* at every node, D/U (inf: not within max_time). from_start: (nx, ny[, nz]), the
+        earliest arrival within the success radius of each target node; to_target:
+        (n_release, nx, ny[, nz]), the time to go from each start node leaving at each
+        release time (one release: (nx, ny[, nz]))."""
+        if self._t_star is None:
+            mesh = np.stack(np.meshgrid(*self.axes, indexing="ij"), -1)
+            pts = mesh.reshape(-1, self.dim)
+            if self.mode == "from_start":
+                t = self.raw.at(pts).reshape(mesh.shape[:-1])
+            else:
+                t = np.stack([self.raw.at(pts, s).reshape(mesh.shape[:-1])
+                              for s in self.release])
+                t = t[0] if len(self.release) == 1 else t
+            self._t_star = np.where(t <= self.max_time, t, np.inf)
+        return self._t_star
+
+    @property
+    def error(self) -> np.ndarray:
+        """The solver's stated error of each finite T*, D/U (hj.error_margin: two grid cells
+        at the slowest bound plus 10% of T*); NaN where T* is inf."""
+        t = self.t_star
+        h = [float(a[1] - a[0]) for a in self.axes]
+        return np.where(np.isfinite(t), error_margin(h, self.bounds, np.where(
+            np.isfinite(t), t, 0.0)), np.nan)
+
+    def at(self, points, release: float | None = None) -> np.ndarray:
+        """T* (D/U, inf: out of reach) at (n, dim) points: targets (from_start) or starts
+        leaving at `release` (to_target; default the first release time)."""
+        pts = np.atleast_2d(np.asarray(points, float))
+        if self.mode == "from_start":
+            t = self.raw.at(pts)
+        else:
+            t = self.raw.at(pts, self.release[0] if release is None else release)
+        return np.where(t <= self.max_time, t, np.inf)
+
+    def reachable(self) -> np.ndarray:
+        """Bool grid like t_star: T* <= max_time."""
+        return np.isfinite(self.t_star)
+
+    def to_xarray(self):
+        """An xarray.Dataset: t_star and error (x, y[, z], or release, x, y[, z] for a
+        to_target window), D/U; coordinates in D and D/U; the solve's settings as
+        attributes."""
+        import xarray as xr
+
+        grid = ["x", "y", "z"][:self.dim]
+        dims = grid if self.t_star.ndim == self.dim else ["release", *grid]
+        coords = {lab: (lab, a, {"units": "D"}) for lab, a in zip(grid, self.axes)}
+        if "release" in dims:
+            coords["release"] = ("release", self.release, {"units": "D/U"})
+        data = {"t_star": (dims, self.t_star, {"units": "D/U",
+                                               "long_name": "earliest arrival time"}),
+                "error": (dims, self.error, {"units": "D/U",
+                                             "long_name": "the solver's stated error"})}
+        attrs = {"mode": self.mode, "anchor": np.asarray(self.anchor, float),
+                 "release": np.asarray(self.release, float),
+                 "bounds": np.asarray(self.bounds, float), "radius": self.radius,
+                 "max_time": self.max_time, "scheme": self.settings.scheme,
+                 "cfl": self.settings.cfl, "refine": int(self.settings.refine)}
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+# Taichi fields are never freed before ti.reset: one device copy per (wake, dtype), the last
+# two wakes kept (the object itself, so that its id is not reused)
+_FIELDS: dict = {}
+
+
+def _field_of(wake, dtype: str):
+    from ..navigation.field import to_device
+
+    key = (id(wake), dtype)
+    if key not in _FIELDS:
+        while len(_FIELDS) >= 2:
+            _FIELDS.pop(next(iter(_FIELDS)))
+        _FIELDS[key] = (wake, to_device(wake, dtype))
+    return _FIELDS[key][1]
+
+
+def solve_limit(wake, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
+          max_time: float = 40.0, radius: float = 1.0 / 3.0,
+          settings: LimitSettings | None = None, dtype: str = "auto",
+          progress: bool = False) -> LimitMap:
+    """The time-optimal limit T* of the swimmer x' = v(x, t) + u, |u_i| <= eta_i, in `wake`.
+
+    Parameters
+    ----------
+    wake : a taichinav.Wake (its velocity loaded)
+    start : (dim,) D: solve forward from it (T* of every target), or
+    target : (dim,) D: solve backward to it (T* of every start)
+    release : wake time of release, D/U; with a target also (first, last): every release
+        time of that window at once (saved every settings.save_interval)
+    bounds : (dim,) or (3,) eta per axis, U (the paper's 0.9, 0.2, 0.5)
+    max_time : D/U the solve looks ahead (T* beyond it is inf)
+    radius : success radius, D (the paper's D/3)
+    settings : LimitSettings (scheme, cfl, refine: its accuracy and cost)
+    dtype : storage of the wake on the device ("auto", "float32", "float16")
+    """
+    from ..backend import runtime
+
+    if (start is None) == (target is None):
+        raise ValueError("give one of start (forward: T* of every target) or target "
+                         "(backward: T* of every start)")
+    if runtime.current_arch() is None:
+        runtime.init()
+    settings = settings or LimitSettings()
+    dim = wake.dim
+    bounds = tuple(float(b) for b in bounds)[:dim]
+    if len(bounds) < dim:
+        raise ValueError(f"bounds needs {dim} values, got {len(bounds)}")
+    lim = limit_for(_field_of(wake, dtype), bounds, settings)
+    axes = [lim.origin[d] + lim.spacing[d] * np.arange(lim.shape[d]) for d in range(dim)]
+    if start is not None:
+        anchor = np.asarray(start, float)[:dim]
+        rel = np.atleast_1d(np.asarray(release, float))
+        if len(rel) != 1:
+            raise ValueError("a forward solve (start=) takes one release time")
+        raw = lim.from_start(anchor, float(rel[0]), float(max_time), float(radius),
+                             progress=progress)
+        mode = "from_start"
+    else:
+        anchor = np.asarray(target, float)[:dim]
+        rel = np.atleast_1d(np.asarray(release, float))
+        lo, hi = float(rel.min()), float(rel.max())
+        raw = lim.to_target(anchor, lo, hi, float(max_time), float(radius), progress=progress)
+        rel = np.asarray(raw.s, float) if hi > lo else np.array([lo])
+        mode = "to_target"
+    return LimitMap(mode=mode, anchor=anchor, release=rel, axes=axes, bounds=bounds,
+                    radius=float(radius), max_time=float(max_time), settings=settings, raw=raw)
