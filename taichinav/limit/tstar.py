@@ -20,6 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .. import dimscales
 from ..paths import atomic_output
 from ..provenance import code_version
 from .hj import SOLVER_REVISION, LimitSettings, error_margin, limit_for
@@ -209,6 +210,9 @@ def write_limit(path, lim: LimitResult) -> Path:
             f.attrs[k] = v
         f.create_dataset("t_star", data=lim.t_star)
         f.create_dataset("group", data=lim.group)
+        dimscales.dimension(f, "swimmer", len(lim.t_star))  # the rows of the results file
+        for name in ("t_star", "group"):
+            dimscales.label(f, name, ("swimmer",))
     return path
 
 
@@ -219,6 +223,8 @@ def add_classes(path, status: np.ndarray) -> None:
         if "class" in f:
             del f["class"]
         f.create_dataset("class", data=c)
+        if "swimmer" in f:
+            dimscales.label(f, "class", ("swimmer",))
 
 
 def read_limit(path) -> LimitResult:
