@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import ExperimentConfig, RunConfig
-from .limit.api import LimitMap, solve_limit
+from .limit.api import LimitMap
 from .limit.hj import LimitSettings
 from .navigation import results as _results
 from .wake.file import Wake
@@ -229,6 +229,50 @@ def run(experiment: Experiment | ExperimentConfig | str | Path, wake=None,
     if logger is not None:
         logger.close()
     return Results.open(path)
+
+
+# Taichi fields are never freed before ti.reset: one device copy per (wake, dtype), of the
+# last two wakes (held, so that an id is not reused)
+_FIELDS: dict = {}
+
+
+def solve_limit(wake: Wake, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
+                max_time: float = 40.0, radius: float = 1.0 / 3.0,
+                settings: LimitSettings | None = None, dtype: str = "auto",
+                progress: bool = False) -> LimitMap:
+    """The time-optimal limit T* of the swimmer x' = v(x, t) + u, |u_i| <= eta_i, in `wake`
+    (a Hamilton-Jacobi level-set solve on the field the swimmers sample: no controller beats
+    it, up to its stated error).
+
+    Parameters
+    ----------
+    wake : a Wake (its velocity loaded)
+    start : (dim,) D: solve forward from it: T* of every target, or
+    target : (dim,) D: solve backward to it: T* of every start
+    release : wake time of release, D/U; with a target also (first, last): every departure
+        time of that window at once (every settings.save_interval)
+    bounds : eta per axis, U (the paper's 0.9, 0.2, 0.5; the first dim are used)
+    max_time : how far the solve looks, D/U (T* beyond it is inf)
+    radius : success radius, D (the paper's D/3)
+    settings : LimitSettings: scheme, cfl, refine (accuracy and cost)
+    dtype : the wake's storage on the device: "auto", "float32", "float16"
+
+    Returns a LimitMap: t_star (nx, ny[, nz]) D/U, or (n_release, nx, ny[, nz]) for a window
+    to a target; error; x, y[, z]; at(points); to_xarray().
+    """
+    from .backend import runtime
+    from .limit.api import solve
+    from .navigation.field import to_device
+
+    if runtime.current_arch() is None:
+        runtime.init()
+    key = (id(wake), dtype)
+    if key not in _FIELDS:
+        while len(_FIELDS) >= 2:
+            _FIELDS.pop(next(iter(_FIELDS)))
+        _FIELDS[key] = (wake, to_device(wake, dtype))
+    return solve(_FIELDS[key][1], start=start, target=target, release=release, bounds=bounds,
+                 max_time=max_time, radius=radius, settings=settings, progress=progress)
 
 
 def _pool(ray, workers, threads, arch, ship_wake, progress):

@@ -1,9 +1,10 @@
 """The time-optimal limit as the library gives it: one call, one map of T* on the grid.
 
 A thin layer over :class:`taichinav.limit.hj.Limit` (``from_start``, ``to_target``) and its
-:class:`~taichinav.limit.hj.LimitSettings`: :func:`solve_limit` puts the wake on the device, solves
-forward from a start (T* of every target) or backward to a target (T* of every start, at one
-release time or a window of them) and returns a :class:`LimitMap`.
+:class:`~taichinav.limit.hj.LimitSettings`: :func:`solve` solves on a device field forward
+from a start (T* of every target) or backward to a target (T* of every start, at one release
+time or a window of them) and returns a :class:`LimitMap`; ``taichinav.solve_limit`` puts a
+wake on the device and calls it.
 """
 
 from __future__ import annotations
@@ -122,54 +123,20 @@ class LimitMap:
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-# Taichi fields are never freed before ti.reset: one device copy per (wake, dtype), the last
-# two wakes kept (the object itself, so that its id is not reused)
-_FIELDS: dict = {}
-
-
-def _field_of(wake, dtype: str):
-    from ..navigation.field import to_device
-
-    key = (id(wake), dtype)
-    if key not in _FIELDS:
-        while len(_FIELDS) >= 2:
-            _FIELDS.pop(next(iter(_FIELDS)))
-        _FIELDS[key] = (wake, to_device(wake, dtype))
-    return _FIELDS[key][1]
-
-
-def solve_limit(wake, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
+def solve(field, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
           max_time: float = 40.0, radius: float = 1.0 / 3.0,
-          settings: LimitSettings | None = None, dtype: str = "auto",
-          progress: bool = False) -> LimitMap:
-    """The time-optimal limit T* of the swimmer x' = v(x, t) + u, |u_i| <= eta_i, in `wake`.
-
-    Parameters
-    ----------
-    wake : a taichinav.Wake (its velocity loaded)
-    start : (dim,) D: solve forward from it (T* of every target), or
-    target : (dim,) D: solve backward to it (T* of every start)
-    release : wake time of release, D/U; with a target also (first, last): every release
-        time of that window at once (saved every settings.save_interval)
-    bounds : (dim,) or (3,) eta per axis, U (the paper's 0.9, 0.2, 0.5)
-    max_time : D/U the solve looks ahead (T* beyond it is inf)
-    radius : success radius, D (the paper's D/3)
-    settings : LimitSettings (scheme, cfl, refine: its accuracy and cost)
-    dtype : storage of the wake on the device ("auto", "float32", "float16")
-    """
-    from ..backend import runtime
-
+          settings: LimitSettings | None = None, progress: bool = False) -> LimitMap:
+    """The limit on a device field (a kernels.field.GridField: the wake as the swimmers
+    sample it); taichinav.solve_limit puts a Wake there and documents the parameters."""
     if (start is None) == (target is None):
         raise ValueError("give one of start (forward: T* of every target) or target "
                          "(backward: T* of every start)")
-    if runtime.current_arch() is None:
-        runtime.init()
     settings = settings or LimitSettings()
-    dim = wake.dim
+    dim = field.dim
     bounds = tuple(float(b) for b in bounds)[:dim]
     if len(bounds) < dim:
         raise ValueError(f"bounds needs {dim} values, got {len(bounds)}")
-    lim = limit_for(_field_of(wake, dtype), bounds, settings)
+    lim = limit_for(field, bounds, settings)
     axes = [lim.origin[d] + lim.spacing[d] * np.arange(lim.shape[d]) for d in range(dim)]
     if start is not None:
         anchor = np.asarray(start, float)[:dim]
