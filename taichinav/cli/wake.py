@@ -27,10 +27,8 @@ def _cmd_wake_info(args) -> int:
     with h5py.File(args.file, "r") as f:  # streamed, snapshot chunk by chunk
         check_finite(str(args.file), f["velocity"], progress=True)
     print(f"  velocity finite in all {len(w.t)} snapshots")
-    from ..wake.diagnostics import file_diagnostics
-
     # reads only the snapshots it needs: fast on multi-GB 3D wakes
-    diag = file_diagnostics(args.file)
+    diag = w.fidelity()
     for k, v in diag.items():
         print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
     return 0

@@ -101,6 +101,38 @@ class Wake:
         return read_wake(default_wake(dim, reynolds, progress=progress))
 
     @classmethod
+    def generate(cls, dim: int = 2, reynolds: float = 300.0, out: str | os.PathLike | None = None,
+                 resume: bool = False, progress: bool = True, **settings) -> Wake:
+        """A cylinder wake from taichinav's LBM solver (``taichinav wake generate``), written
+        to `out` (default: the default wake's cache path, or ..._n<N>.h5 for another
+        resolution) and read back. `settings`: fields of taichinav.wake.generate's
+        GenerateConfig (resolution in cells/D, span and domain in D, spinup and record in
+        D/U, collision, dtype, ...). Checkpointed: resume=True continues an interrupted run;
+        an existing wake or checkpoint is otherwise refused. The cost first:
+        ``taichinav.wake.generate.estimate(default_config(dim, reynolds, **settings))``."""
+        from ..backend import runtime
+        from . import generate as g
+
+        cfg = g.default_config(dim, reynolds, **settings)
+        cfg.validate()
+        path = Path(out) if out is not None else g.output_path(cfg)
+        if not g.check_output(path, resume):
+            if runtime.current_arch() is None:
+                runtime.init()
+            g.generate(cfg, path, resume=resume, progress=progress)
+        return read_wake(path)
+
+    def fidelity(self) -> dict:
+        """The wake file's St, mean Cd, lift amplitude and rms, the mean Cd of each half of
+        the record, and in 3D the spanwise wavelength (D) and the mode-A/B power shares:
+        what ``taichinav wake info`` prints (reads only the snapshots it needs)."""
+        from .diagnostics import file_diagnostics
+
+        if self.path is None:
+            raise WakeFormatError("the wake exists only in memory: save it first (Wake.save)")
+        return file_diagnostics(self.path)
+
+    @classmethod
     def analytic(cls, name: str, **parameters) -> Wake:
         """A closed-form wake sampled on a uniform grid: "uniform", "rotation",
         "double_gyre" (time periodic, on [0, 2] x [0, 1] D), "abc" (3D), "karman" (a

@@ -164,6 +164,22 @@ def config_from_args(args) -> GenerateConfig:
     return cfg
 
 
+def check_output(out: Path, resume: bool) -> bool:
+    """Whether `out` is already complete (a resume has nothing to do); refuses to start over
+    on a finished wake or an unfinished run's checkpoint: hours of a 3D run (or a wake that
+    results files name by hash) are not thrown away by a repeated command."""
+    if resume and out.exists() and not work_dir(out).exists():
+        return True
+    if not resume:
+        if checkpoint_path(out).exists():
+            raise ValueError(f"{work_dir(out)} holds an unfinished run of {out}; pass --resume "
+                             "to continue it or delete that folder to start over")
+        if out.exists():
+            raise ValueError(f"{out} already exists; delete it to generate it again, or "
+                             "choose --out")
+    return False
+
+
 def run_generate(args) -> int:
     """Entry point of ``taichinav wake generate``; returns the exit code."""
     from ..backend import runtime
@@ -173,15 +189,8 @@ def run_generate(args) -> int:
     if args.resume and out.exists() and not work_dir(out).exists():
         print(f"{out} is already complete; nothing to resume")
         return 0
-    if not args.resume and not args.estimate:
-        # hours of a 3D run (or a wake that results files name by hash) are not thrown away
-        # by a repeated command
-        if checkpoint_path(out).exists():
-            raise ValueError(f"{work_dir(out)} holds an unfinished run of {out}; pass --resume "
-                             "to continue it or delete that folder to start over")
-        if out.exists():
-            raise ValueError(f"{out} already exists; delete it to generate it again, or "
-                             "choose --out")
+    if not args.estimate:
+        check_output(out, args.resume)
     arch = runtime.init(arch=args.arch, threads=args.threads)
     if args.estimate:
         est = estimate(cfg)
