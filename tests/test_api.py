@@ -126,3 +126,17 @@ def test_the_limit_in_a_uniform_stream_matches_the_closed_form():
     assert abs(back.at([(1.0, 0.0)])[0] - exact) <= tol
     with pytest.raises(ValueError, match="one of start"):
         tn.solve_limit(wake)
+
+
+def test_wake_generate_on_a_tiny_lattice(tmp_path):
+    tiny = {"resolution": 6, "x_min": -3.0, "x_max": 14.0, "y_half": 5.0, "sponge": 1.5,
+            "spinup": 1.0, "record": 1.0, "out_spacing": 0.25}
+    out = tmp_path / "tiny.h5"
+    wake = tn.Wake.generate(dim=2, reynolds=60.0, out=out, progress=False, **tiny)
+    assert wake.path == out and wake.reynolds == 60.0 and wake.velocity.shape[-1] == 2
+    assert isinstance(wake.fidelity(), dict)
+    with pytest.raises(ValueError, match="already exists"):
+        tn.Wake.generate(dim=2, reynolds=60.0, out=out, progress=False, **tiny)
+    again = tn.Wake.generate(dim=2, reynolds=60.0, out=out, resume=True, **tiny)
+    np.testing.assert_array_equal(again.velocity, wake.velocity)
+    assert wake.to_xarray().velocity.dims == ("t", "x", "y", "axis")

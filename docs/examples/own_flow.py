@@ -83,7 +83,7 @@ print(f"swimmer 0: T* to its target {lim.at(first.target.values)[0]:.2f} D/U, MP
 fig, ax = plt.subplots(figsize=(8, 4))
 flow.u.isel(t=0).plot.pcolormesh(x="x", y="y", ax=ax, cmap="RdBu_r", add_colorbar=False)
 lim.to_xarray().t_star.plot.contour(x="x", y="y", ax=ax, levels=[1, 2, 3], colors="k")
-for s in range(0, 10000, 500):
+for s in range(0, 2000, 100):  # 20 pairs at their first phase
     tr = ds.trajectory.isel(swimmer=s)
     ax.plot(tr.sel(axis="x"), tr.sel(axis="y"), lw=0.8,
             color="g" if int(ds.status[s]) == 1 else "0.4")
