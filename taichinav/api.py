@@ -306,10 +306,7 @@ def study(config: str | Path | ExperimentConfig, out: str | Path = "results", *,
     cfg = config if isinstance(config, ExperimentConfig) else _config.load(config)
     if kind is not None and cfg.study.kind != kind:
         cfg = cfg.replace(study={"kind": kind})  # Study.reach() lays out the start grid
-    if phases is not None and phases != cfg.scenarios.phases:
-        if phases < 1:
-            raise _config.ConfigError(f"--phases must be at least 1, got {phases}")
-        cfg = cfg.replace(name=f"{cfg.name}-{phases}phases", scenarios={"phases": phases})
+    cfg = _with_phases(cfg, phases)
     if batch_size is not None:
         cfg = cfg.replace(run={"batch_size": batch_size})
     runtime.init(arch or "auto", threads=threads)
@@ -321,6 +318,18 @@ def study(config: str | Path | ExperimentConfig, out: str | Path = "results", *,
     finally:
         if pool is not None:
             pool.close()
+
+
+def _with_phases(cfg: ExperimentConfig, phases: int | None) -> ExperimentConfig:
+    """--phases N: release at N shedding phases instead of the config's; the results go to
+    their own folder (<name>-<N>phases) so they never collide with the config's own run."""
+    if phases is None or phases == cfg.scenarios.phases:
+        return cfg
+    if phases < 1:
+        from .config import ConfigError
+
+        raise ConfigError(f"--phases must be at least 1, got {phases}")
+    return cfg.replace(name=f"{cfg.name}-{phases}phases", scenarios={"phases": phases})
 
 
 def reach(config: str | Path | ExperimentConfig, out: str | Path = "results", *,

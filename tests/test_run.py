@@ -173,22 +173,16 @@ def test_bad_config_exits_2_with_one_sentence(tmp_path):
 
 
 def test_reach_phases_flag(tmp_path):
-    from taichinav.cli.study import _phases_override
+    from taichinav.api import _with_phases  # what reach --phases (tn.reach(phases=)) does
     from taichinav.config import ConfigError, load
 
     cfg = load(Path(__file__).parents[1] / "experiments" / "reach_start.toml")
-
-    class Args:
-        phases = 1
-
-    one = _phases_override(cfg, Args)
+    one = _with_phases(cfg, 1)
     # its own results folder, so it never collides with the config's 3-phase run
     assert one.scenarios.phases == 1 and one.name == f"{cfg.name}-1phases"
-    Args.phases = cfg.scenarios.phases
-    assert _phases_override(cfg, Args) is cfg
-    Args.phases = 0
+    assert _with_phases(cfg, cfg.scenarios.phases) is cfg
     with pytest.raises(ConfigError, match="--phases"):
-        _phases_override(cfg, Args)
+        _with_phases(cfg, 0)
 
 
 def test_time_window_counts_the_exact_forecasts_horizon():
