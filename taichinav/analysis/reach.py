@@ -100,10 +100,11 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None 
     limit_<dim>d.h5, reused while the wake, the grid, the bounds and the times are the
     same)."""
     from ..backend import runtime
-    from ..navigation.run_loop import _device_field, load_wake_cached, resolve_wake
+    from ..navigation.run_loop import _device_field, load_wake_cached
+    from ..wake.resolve import wake_file
 
     runtime.require_init()
-    wake, sha = load_wake_cached(resolve_wake(cfg, progress=study.progress))
+    wake, sha = load_wake_cached(wake_file(cfg.wake, progress=study.progress))
     sc = build_scenarios(cfg.scenarios, wake)
     settings = cfg.limit.settings(dim)
     name = name or f"limit_{dim}d"

@@ -20,6 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from .. import dimscales
 from ..paths import atomic_output
 from ..provenance import code_version
 from .hj import SOLVER_REVISION, LimitSettings, companion, error_margin, limit_for, t_star_error
@@ -321,6 +322,15 @@ def write_limit(path, lim: LimitResult) -> Path:
                              compression="gzip", shuffle=True,
                              chunks=(min(len(lim.t_star), 256),
                                      *lim.certificate_controls.shape[1:]))
+        dimscales.dimension(f, "swimmer", len(lim.t_star))  # the rows of the results file
+        names = ["t_star", "t_star_error", "group"]
+        if lim.certificate_time is not None:
+            names += ["certificate_time", "certificate_steps"]
+            dimscales.dimension(f, "step", lim.certificate_controls.shape[1])
+            dimscales.axis_labels(f, lim.certificate_controls.shape[2])
+            dimscales.label(f, "certificate_controls", ("swimmer", "step", "axis"))
+        for name in names:
+            dimscales.label(f, name, ("swimmer",))
     return path
 
 
@@ -331,6 +341,8 @@ def add_classes(path, status: np.ndarray) -> None:
         if "class" in f:
             del f["class"]
         f.create_dataset("class", data=c)
+        if "swimmer" in f:
+            dimscales.label(f, "class", ("swimmer",))
 
 
 def read_limit(path, controls: bool = False) -> LimitResult:
