@@ -1,6 +1,7 @@
 """Time-optimal limit (HJ level sets): wall time and node-updates/s of a forward map.
 
     python bench/hj.py [--threads N] [--arch cpu] [--quick] [--max-time 40] [--repeat 3]
+    python bench/hj.py --converge     # the 2D map at refine 1 and 2 against refine 4
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
@@ -115,6 +116,50 @@ def backward_3d_case(lim, wake, label, max_time, threads, arch):
             "cpu": cpu_model()}
 
 
+def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
+    """The 2D forward map from the case start at phase 0 on the reach_start grid (200 x 100
+    targets) at each refinement: wall time, and against the finest: the share of the targets
+    both call reachable whose T* differs by more than 0.25 and 1 D/U, reachable-or-not
+    agreement; and how honest the measured error (each solve against the one at half its
+    resolution) is: of the rows it puts within 0.25 D/U, the share the finest puts further."""
+    from taichinav.limit.hj import Limit, LimitSettings, t_star_error
+    from taichinav.navigation.field import to_device
+    from taichinav.navigation.scenarios import phase_origin
+
+    field = to_device(wake)
+    t0 = phase_origin(wake)
+    X, Y = np.meshgrid(np.linspace(-2, 12, 200), np.linspace(-4, 4, 100), indexing="ij")
+    targets = np.c_[X.ravel(), Y.ravel()]
+    start = np.asarray(CASE_START[:2])
+    t, walls = {}, {}
+    for k in refines:
+        lim = Limit(field, (0.9, 0.2), LimitSettings(refine=k))
+        am = lim.from_start(start, t0, max_time, 1 / 3)
+        t[k], walls[k] = np.where((ts := am.at(targets)) <= max_time, ts, np.inf), \
+            am.wall_seconds
+    ref = t[refines[-1]]
+    out = {"what": "HJ forward map (2D): convergence against the finest refinement",
+           "wake": label, "targets": len(targets), "max_time": max_time,
+           "reference_refine": refines[-1], "arch": arch, "threads": threads,
+           "cpu": cpu_model(), "cases": []}
+    for i, k in enumerate(refines[:-1]):
+        both = np.isfinite(t[k]) & np.isfinite(ref)
+        d = np.abs(t[k] - ref)[both]
+        case = {"refine": k, "wall_seconds": walls[k],
+                "off_by_0.25": float((d > 0.25).mean()), "off_by_1": float((d > 1).mean()),
+                "reachable_agree": float((np.isfinite(t[k]) == np.isfinite(ref)).mean())}
+        if i > 0:
+            err = t_star_error(t[k], t[refines[i - 1]], max_time)
+            true = t_star_error(t[k], ref, max_time)
+            settled = (err <= 0.25) & (np.isfinite(t[k]) | np.isfinite(ref))
+            case["settled_fraction_of_reachable"] = float(settled.sum() / max(
+                (np.isfinite(t[k]) | np.isfinite(ref)).sum(), 1))
+            case["settled_but_off_by_0.25"] = float((true[settled] > 0.25).mean())
+        out["cases"].append(case)
+    out["reference_wall_seconds"] = walls[refines[-1]]
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -126,6 +171,9 @@ def main(argv=None):
                    help="solves of the 2D forward map; the fastest is reported (default 3)")
     p.add_argument("--no-generate", action="store_true",
                    help="do not make the default 2D wake if it is missing (skip the 2D cases)")
+    p.add_argument("--converge", action="store_true",
+                   help="only the 2D map's convergence: refine 1 and 2 against refine 4 (the "
+                   "last takes minutes; docs/reachability.md quotes it)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)
     from taichinav.backend import runtime
@@ -135,6 +183,13 @@ def main(argv=None):
     results = []
     from taichinav.paths import data_dir
 
+    if a.converge:
+        wake2, label2 = _wake(2, not a.no_generate)
+        r = convergence_case(wake2, label2, max_time, a.threads, arch)
+        print(json.dumps(r), flush=True)
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.with_name("hj_converge.json").write_text(json.dumps(r, indent=1))
+        return
     if not a.no_generate or (data_dir() / "wakes" / "cylinder2d_re300.h5").exists():
         wake2, label2 = _wake(2, not a.no_generate)
         r, lim, am, t0 = forward_case(2, wake2, label2, max_time, a.threads, arch, a.repeat)

@@ -215,6 +215,11 @@ def main(argv=None) -> int:
     take(out / "reach_target-quick" / "reach_phase0.png", "reach_target_quick.png")
     cli("reach", "experiments/reach_start.toml", "--dims", d, *q)
     take(out / "reach_start-quick" / "reach_phase0.png", "reach_start_quick.png")
+    # the limit's measured error and its flown certificates on the full 2D map (3 min)
+    cli("reach", "experiments/reach_start.toml", "--limit-only", "--dims", "2", "--phases", "1",
+        "--out", str(out), "--quiet")
+    take(out / "reach_start-1phases" / "limit_certificates_phase0.png",
+         "limit_certificates_2d.png")
     if args.limit:
         # the main job's scenarios against the limit a time-to-go run solved on them
         crossings = {2: ("experiments/crossing_time_to_go.toml", None)}

@@ -254,11 +254,14 @@ def solve_limit(wake: Wake, start=None, target=None, release=0.0, bounds=(0.9, 0
     bounds : eta per axis, U (the paper's 0.9, 0.2, 0.5; the first dim are used)
     max_time : how far the solve looks, D/U (T* beyond it is inf)
     radius : success radius, D (the paper's D/3)
-    settings : LimitSettings: scheme, cfl, refine (accuracy and cost)
+    settings : LimitSettings: scheme, cfl, refine (accuracy and cost), error_check (the
+        same solve at half the resolution: LimitMap.error), tolerance, certify (keep the
+        forward level sets so that LimitMap.certify(targets) can fly the optimal paths)
     dtype : the wake's storage on the device: "auto", "float32", "float16"
 
     Returns a LimitMap: t_star (nx, ny[, nz]) D/U, or (n_release, nx, ny[, nz]) for a window
-    to a target; error; x, y[, z]; at(points); to_xarray().
+    to a target; error (measured, D/U); converged(); certify(targets); x, y[, z];
+    at(points); to_xarray().
     """
     from .backend import runtime
     from .limit.api import solve

@@ -117,7 +117,12 @@ def test_the_limit_in_a_uniform_stream_matches_the_closed_form():
     t = fwd.at([(1.0 + d, 0.0)])[0]
     assert abs(t - exact) <= tol
     i, j = np.argmin(np.abs(fwd.x - 5.0)), np.argmin(np.abs(fwd.y))
-    assert fwd.error[i, j] == pytest.approx(2 * 0.1 / 0.5 + 0.1 * fwd.t_star[i, j])
+    # the measured error (the solve at half the resolution) is small here, and honest
+    assert fwd.error[i, j] <= fwd.settings.tolerance and fwd.converged()[i, j]
+    assert abs(fwd.t_star[i, j] - (5.0 - 1.0 - r) / 1.5) <= fwd.error[i, j] + 0.05
+    # the flown optimal path arrives, no earlier than T* minus its error
+    c = fwd.certify([(1.0 + d, 0.0)])
+    assert np.isfinite(c.nav_time[0]) and c.nav_time[0] >= t - 0.05 - 1e-6
     assert np.isinf(fwd.at([(0.2, 1.9)])[0])  # upstream and aside: out of reach in 5 D/U
     ds = fwd.to_xarray()
     assert ds.t_star.dims == ("x", "y") and ds.attrs["mode"] == "from_start"

@@ -25,12 +25,22 @@ def reach_study(study) -> None:
     sc = study.cfg.scenarios
     shape = tuple(QUICK_GRID if study.quick else sc.grid_shape)
     gx, gy = grid_points(study.cfg.replace(scenarios={"grid_shape": shape}).scenarios)
-    maps_by_phase, limit_maps, limit_only = {}, {}, {}
+    maps_by_phase, limit_maps, limit_only, cert_maps = {}, {}, {}, {}
     for d in study.dims:
         c = study.config(d, scenarios={"kind": "reach_grid", "grid_shape": shape,
                                       "phases": 1 if study.quick and study.phases is None
                                       else sc.phases})
         lim = time_optimal_limit(study, d, c) if study.limit or study.limit_only else None
+        if lim is not None and lim.certificate_time is not None:
+            for g in np.unique(lim.group):
+                rows = np.flatnonzero(lim.group == g)  # rows are grid-ordered per phase
+                beat = (lim.certificate_beat[rows] if lim.certificate_beat is not None
+                        else np.zeros(len(rows), bool))
+                cert_maps.setdefault(int(g), {})[d] = {
+                    "t_star": lim.t_star[rows].reshape(shape),
+                    "error": np.asarray(lim.t_star_error)[rows].reshape(shape),
+                    "certificate": lim.certificate_time[rows].reshape(shape),
+                    "beat": beat.reshape(shape)}
         if study.limit_only:
             for g in np.unique(lim.group):
                 rows = np.flatnonzero(lim.group == g)  # rows are grid-ordered per phase
@@ -56,6 +66,11 @@ def reach_study(study) -> None:
                                                  lim.max_time).reshape(shape)}
                 study.summary.setdefault("limit", {}).setdefault(g, {})[d] = \
                     limit_mod.compare(r.status, r.nav_time, lim, r.group == g)
+    for g, maps in cert_maps.items():
+        study.figures.append(plots_limit.certificate_maps(
+            gx, gy, maps, sc.anchor, study.out / f"limit_certificates_phase{g}.png", phase=g,
+            n_phases=len(cert_maps), max_time=study.cfg.swimmer.max_time,
+            tolerance=study.cfg.limit.tolerance))
     _map_summaries(study, maps_by_phase, gx, gy, "reach", "", "N_T")
     _map_summaries(study, limit_only, gx, gy, "limit_only", "limit_", "T*")
     for g, maps in limit_maps.items():

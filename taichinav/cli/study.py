@@ -139,7 +139,16 @@ def add_study_parsers(sub) -> None:
                     "(experiments/*.toml)")
     _study_flags(st)
     st.set_defaults(func=_cmd_study)
-    rc = sub.add_parser("reach", help="reachability maps of a config (N_T over a grid)")
+    rc = sub.add_parser(
+        "reach", help="reachability maps of a config (N_T over a grid)",
+        epilog="The config's [limit] section sets how the limit is solved and what it costs: "
+        "refine (0, the default: 2 for a 2D wake's maps, about 4x the solve on the wake's own "
+        "nodes; 1 in 3D, where 2 costs 16x), error_check (true: the same solve at half the "
+        "resolution gives each T* its measured error, about +25% in 2D), tolerance (0.25 "
+        "D/U: a T* with a larger error is reported as not converged), certify (true: the "
+        "optimal path to every reached target of a from_start map is flown through the "
+        "swimmers' plant; about as long as the solves in 2D), reinit_every (0: never "
+        "reinitialise the level set). docs/reachability.md gives the measurements.")
     rc.add_argument("config", help="reachability config, a TOML file whose scenarios are "
                     "a reach_grid (experiments/reach_start.toml, reach_target.toml)")
     rc.add_argument("--phases", type=int, default=None, metavar="N",
@@ -153,7 +162,7 @@ def add_study_parsers(sub) -> None:
                     "no MPC swimmer (limit_only_phase<k>.png)")
     rc.add_argument("--no-prune", action="store_true",
                     help="roll out every node, also those the limit certifies unreachable "
-                    "(T* beyond max_time plus the solver's error margin; status 5 otherwise)")
+                    "(T* beyond max_time by more than its measured error; status 5 otherwise)")
     rc.add_argument("--rerun", action="store_true",
                     help="also write a Rerun recording of each map beside its results "
                     "(reach_<dim>d.rrd: N_T per phase, the limit's classes, some paths)")

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .hj import LimitSettings, error_margin, limit_for
+from .hj import LimitSettings, companion, error_margin, limit_for, t_star_error
 
 
 @dataclass
@@ -30,6 +30,7 @@ class LimitMap:
         finer with settings.refine)
     bounds : (dim,) swimming bounds eta, U; radius : success radius, D; max_time : D/U
     raw : the solver's map (hj.ArrivalMap or hj.TimeToGoMap), for its own methods
+    coarse : the error check's map at half the resolution (settings.error_check), or None
     """
 
     mode: str
@@ -41,6 +42,8 @@ class LimitMap:
     max_time: float
     settings: LimitSettings
     raw: object = field(repr=False)
+    coarse: object = field(default=None, repr=False)
+    field_: object = field(default=None, repr=False)
     _t_star: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -66,25 +69,48 @@ class LimitMap:
         (n_release, nx, ny[, nz]), the time to go from each start node leaving at each
         release time (one release: (nx, ny[, nz]))."""
         if self._t_star is None:
-            mesh = np.stack(np.meshgrid(*self.axes, indexing="ij"), -1)
-            pts = mesh.reshape(-1, self.dim)
-            if self.mode == "from_start":
-                t = self.raw.at(pts).reshape(mesh.shape[:-1])
-            else:
-                t = np.stack([self.raw.at(pts, s).reshape(mesh.shape[:-1])
-                              for s in self.release])
-                t = t[0] if len(self.release) == 1 else t
-            self._t_star = np.where(t <= self.max_time, t, np.inf)
+            self._t_star = self._on_grid(self.raw)
         return self._t_star
 
     @property
     def error(self) -> np.ndarray:
-        """The solver's stated error of each finite T*, D/U (hj.error_margin: two grid cells
-        at the slowest bound plus 10% of T*); NaN where T* is inf."""
+        """The measured error of each T*, D/U, like t_star: |T*(h) - T*(2h)|, the same solve
+        at half the resolution (hj.t_star_error; 0 where both are out of reach, inf where
+        only one is). Without settings.error_check, the heuristic stated error instead
+        (hj.error_margin: two grid cells at the slowest bound plus 10% of T*; NaN where T* is
+        inf)."""
         t = self.t_star
+        if self.coarse is not None:
+            return t_star_error(t, self._on_grid(self.coarse), self.max_time)
         h = [float(a[1] - a[0]) for a in self.axes]
         return np.where(np.isfinite(t), error_margin(h, self.bounds, np.where(
             np.isfinite(t), t, 0.0)), np.nan)
+
+    def converged(self) -> np.ndarray:
+        """Bool grid like t_star: the measured error is within settings.tolerance."""
+        return self.error <= self.settings.tolerance
+
+    def certify(self, targets):
+        """Fly the optimal path to each of (n, dim) targets (a forward map solved with
+        settings.certify): a taichinav.limit.certificates.Certificates, whose nav_time is an
+        achieved arrival (D/U), an upper bound on T*, and whose controls replay."""
+        from .certificates import certify
+
+        if self.mode != "from_start" or getattr(self.raw, "history", None) is None:
+            raise ValueError("certificates need a forward map (start=) solved with "
+                             "settings.certify")
+        return certify(self.raw, self.field_, np.atleast_2d(np.asarray(targets, float)),
+                       self.bounds, self.radius)
+
+    def _on_grid(self, raw) -> np.ndarray:
+        mesh = np.stack(np.meshgrid(*self.axes, indexing="ij"), -1)
+        pts = mesh.reshape(-1, self.dim)
+        if self.mode == "from_start":
+            t = raw.at(pts).reshape(mesh.shape[:-1])
+        else:
+            t = np.stack([raw.at(pts, s).reshape(mesh.shape[:-1]) for s in self.release])
+            t = t[0] if len(self.release) == 1 else t
+        return np.where(t <= self.max_time, t, np.inf)
 
     def at(self, points, release: float | None = None) -> np.ndarray:
         """T* (D/U, inf: out of reach) at (n, dim) points: targets (from_start) or starts
@@ -114,12 +140,13 @@ class LimitMap:
         data = {"t_star": (dims, self.t_star, {"units": "D/U",
                                                "long_name": "earliest arrival time"}),
                 "error": (dims, self.error, {"units": "D/U",
-                                             "long_name": "the solver's stated error"})}
+                                             "long_name": "the measured error of T*"})}
         attrs = {"mode": self.mode, "anchor": np.asarray(self.anchor, float),
                  "release": np.asarray(self.release, float),
                  "bounds": np.asarray(self.bounds, float), "radius": self.radius,
                  "max_time": self.max_time, "scheme": self.settings.scheme,
-                 "cfl": self.settings.cfl, "refine": int(self.settings.refine)}
+                 "cfl": self.settings.cfl, "refine": float(self.settings.refine),
+                 "tolerance": float(self.settings.tolerance)}
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
@@ -138,20 +165,27 @@ def solve(field, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
         raise ValueError(f"bounds needs {dim} values, got {len(bounds)}")
     lim = limit_for(field, bounds, settings)
     axes = [lim.origin[d] + lim.spacing[d] * np.arange(lim.shape[d]) for d in range(dim)]
-    if start is not None:
-        anchor = np.asarray(start, float)[:dim]
-        rel = np.atleast_1d(np.asarray(release, float))
-        if len(rel) != 1:
-            raise ValueError("a forward solve (start=) takes one release time")
-        raw = lim.from_start(anchor, float(rel[0]), float(max_time), float(radius),
-                             progress=progress)
-        mode = "from_start"
-    else:
-        anchor = np.asarray(target, float)[:dim]
-        rel = np.atleast_1d(np.asarray(release, float))
-        lo, hi = float(rel.min()), float(rel.max())
-        raw = lim.to_target(anchor, lo, hi, float(max_time), float(radius), progress=progress)
-        rel = np.asarray(raw.s, float) if hi > lo else np.array([lo])
-        mode = "to_target"
+    solvers = [lim] + ([limit_for(field, bounds, companion(settings))]
+                       if settings.error_check else [])
+    maps = []
+    rel = np.atleast_1d(np.asarray(release, float))
+    for k, sv in enumerate(solvers):
+        if start is not None:
+            anchor = np.asarray(start, float)[:dim]
+            if len(rel) != 1:
+                raise ValueError("a forward solve (start=) takes one release time")
+            maps.append(sv.from_start(anchor, float(rel[0]), float(max_time), float(radius),
+                                      progress=progress, history_interval=(
+                                          0.05 if settings.certify and k == 0 else None)))
+            mode = "from_start"
+        else:
+            anchor = np.asarray(target, float)[:dim]
+            lo, hi = float(rel.min()), float(rel.max())
+            maps.append(sv.to_target(anchor, lo, hi, float(max_time), float(radius),
+                                     progress=progress))
+            mode = "to_target"
+    if mode == "to_target":
+        rel = np.asarray(maps[0].s, float) if rel.max() > rel.min() else rel[:1]
     return LimitMap(mode=mode, anchor=anchor, release=rel, axes=axes, bounds=bounds,
-                    radius=float(radius), max_time=float(max_time), settings=settings, raw=raw)
+                    radius=float(radius), max_time=float(max_time), settings=settings,
+                    raw=maps[0], coarse=maps[1] if len(maps) > 1 else None, field_=field)

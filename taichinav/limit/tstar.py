@@ -50,7 +50,9 @@ class LimitResult:
     certificate_time : (N,) float64 or None, D/U: the arrival of the flown optimal path
         (taichinav.limit.certificates; inf where it missed or none was flown)
     certificate_controls : (N, n_steps, dim) float32 or None, U: its controls, one per
-        plant step of certificate_dt from the release; certificate_steps (N,) how many
+        plant step of certificate_dt from the release; certificate_steps (N,) how many;
+        certificate_beat (N,) bool: the flight beat the solved T* by more than its error (T*
+        is then the flight's)
     """
 
     t_star: np.ndarray
@@ -66,6 +68,7 @@ class LimitResult:
     certificate_time: np.ndarray = None
     certificate_controls: np.ndarray = None
     certificate_steps: np.ndarray = None
+    certificate_beat: np.ndarray = None
 
     def __post_init__(self):
         if self.t_star_error is None:  # a file from before the error check: the heuristic
@@ -192,6 +195,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
             beat = ((out.certificate_time <= max_time) & np.isfinite(out.t_star)
                     & (out.certificate_time < out.t_star - out.t_star_error))
         out.attrs["certificates_before_t_star"] = int(beat.sum())
+        out.certificate_beat = beat
         gap = out.t_star[beat] - out.certificate_time[beat]
         out.t_star[beat] = out.certificate_time[beat]
         out.t_star_error = np.asarray(out.t_star_error, float).copy()
@@ -318,6 +322,8 @@ def write_limit(path, lim: LimitResult) -> Path:
         if lim.certificate_time is not None:
             f.create_dataset("certificate_time", data=lim.certificate_time)
             f.create_dataset("certificate_steps", data=lim.certificate_steps)
+            f.create_dataset("certificate_beat", data=np.asarray(lim.certificate_beat,
+                                                                 np.uint8))
             f.create_dataset("certificate_controls", data=lim.certificate_controls,
                              compression="gzip", shuffle=True,
                              chunks=(min(len(lim.t_star), 256),
@@ -325,7 +331,7 @@ def write_limit(path, lim: LimitResult) -> Path:
         dimscales.dimension(f, "swimmer", len(lim.t_star))  # the rows of the results file
         names = ["t_star", "t_star_error", "group"]
         if lim.certificate_time is not None:
-            names += ["certificate_time", "certificate_steps"]
+            names += ["certificate_time", "certificate_steps", "certificate_beat"]
             dimscales.dimension(f, "step", lim.certificate_controls.shape[1])
             dimscales.axis_labels(f, lim.certificate_controls.shape[2])
             dimscales.label(f, "certificate_controls", ("swimmer", "step", "axis"))
@@ -359,6 +365,8 @@ def read_limit(path, controls: bool = False) -> LimitResult:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         opt = {k: f[k][()] for k in ("t_star_error", "certificate_time", "certificate_steps")
                if k in f}
+        if "certificate_beat" in f:
+            opt["certificate_beat"] = f["certificate_beat"][()].astype(bool)
         if controls and "certificate_controls" in f:
             opt["certificate_controls"] = f["certificate_controls"][()]
         return LimitResult(t_star=f["t_star"][()], group=f["group"][()], **opt,

@@ -105,3 +105,49 @@ def nav_time_against_limit(runs: dict, path, title: str = "") -> Path:
     if title:
         ax.set_title(title, fontsize=9)
     return _save(fig, path)
+
+
+def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
+                     n_phases: int = 1, max_time: float = 40.0, tolerance: float = 0.25) -> Path:
+    """Per wake (rows): T*'s measured error (pink beyond the tolerance: not converged), and
+    N_cert - T*, how much later the flown optimal path arrives than the limit (red crosses:
+    a flight that beat the solved T*, which then takes the flight's time; grey: no flight
+    arrived).
+
+    maps : {dim: {"t_star", "error", "certificate": (nx, ny) D/U, "beat": (nx, ny) bool}}."""
+    dims = sorted(maps)
+    fig, axes = plt.subplots(len(dims), 2, figsize=(11, 3.7 * len(dims)), squeeze=False,
+                             layout="constrained")
+    when = f", phase {phase + 1} of {n_phases}" if phase is not None and n_phases > 1 else ""
+    X, Y = np.meshgrid(gx, gy, indexing="ij")
+    for row, dim in zip(axes, dims):
+        m = maps[dim]
+        ts, err, cert, beat = m["t_star"], m["error"], m["certificate"], m["beat"]
+        reach = ts <= max_time
+        ax = row[0]
+        ax.pcolormesh(gx, gy, np.where(reach & ~(err <= tolerance), 1.0, np.nan).T,
+                      cmap=ListedColormap(["#f2a3a3"]), shading="nearest")
+        im = ax.pcolormesh(gx, gy, np.where(reach & (err <= tolerance), err, np.nan).T,
+                           cmap="viridis", vmin=0, vmax=tolerance, shading="nearest")
+        fig.colorbar(im, ax=ax, label="measured error of T*, D/U")
+        conv = (reach & (err <= tolerance)).sum() / max(reach.sum(), 1)
+        ax.set_title(f"{dim}D{when}: T* within {tolerance:g} D/U at {100 * conv:.0f}% of the "
+                     f"reachable\n(pink: not converged; white: out of reach)", fontsize=9)
+        ax = row[1]
+        flown = reach & (ts > 0)
+        arrived = flown & np.isfinite(cert)
+        gap = np.where(arrived, cert - ts, np.nan)
+        ax.pcolormesh(gx, gy, np.where(flown & ~arrived, 1.0, np.nan).T,
+                      cmap=ListedColormap(["0.55"]), shading="nearest")
+        top = max(1.0, float(np.nanpercentile(gap, 95))) if arrived.any() else 1.0
+        im = ax.pcolormesh(gx, gy, gap.T, cmap="magma_r", vmin=0.0, vmax=top,
+                           shading="nearest")
+        fig.colorbar(im, ax=ax, label="N_cert - T*, D/U")
+        if beat.any():
+            ax.plot(X[beat], Y[beat], "x", color="r", ms=3, mew=0.8)
+        share = 100 * arrived.sum() / max(flown.sum(), 1)
+        ax.set_title(f"{dim}D: flown optimal paths arrive for {share:.0f}% of the reachable\n"
+                     f"({beat.sum()} beat the solved T*, red; grey: none arrived)", fontsize=9)
+        for ax in row:
+            _reach_axes(ax, anchor)
+    return _save(fig, path)
