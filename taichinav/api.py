@@ -173,6 +173,7 @@ def run(experiment: Experiment | ExperimentConfig | str | Path, wake=None,
         out: str | Path | None = None, *, resume: bool = False, progress: bool = True,
         arch: str | None = None, threads: int | None = None, rerun: str | None = None,
         ray: str | None = None, workers: int | None = None, ship_wake: bool = False,
+        ray_timeout: float | None = None,
         prune=None) -> Results:
     """Navigate the experiment's swimmers through a wake into a results file, batch by batch
     (written after each; a progress bar per batch on stderr).
@@ -189,7 +190,8 @@ def run(experiment: Experiment | ExperimentConfig | str | Path, wake=None,
     arch, threads : where Taichi runs (see :func:`init`)
     rerun : log to Rerun while running: a .rrd path, or "spawn" a viewer
     ray, workers, ship_wake : run the batches on Ray workers ("local", "auto" or an
-        address; docs/cluster.md)
+        address; docs/cluster.md); ray_timeout : seconds to wait for a cluster at an address
+        (default $TAICHINAV_RAY_TIMEOUT, else 30)
     prune : (N,) bool, rows not to roll out (status 5)
 
     Returns the Results read back from `out`.
@@ -211,7 +213,7 @@ def run(experiment: Experiment | ExperimentConfig | str | Path, wake=None,
 
         logger = LiveLogger(cfg, target=rerun, results=out)
     try:
-        pool = _pool(ray, workers, threads, arch, ship_wake, progress)
+        pool = _pool(ray, workers, threads, arch, ship_wake, progress, ray_timeout)
         try:
             if pool is None:
                 runtime.init(arch or "auto", threads=threads)
@@ -278,16 +280,18 @@ def solve_limit(wake: Wake, start=None, target=None, release=0.0, bounds=(0.9, 0
                  max_time=max_time, radius=radius, settings=settings, progress=progress)
 
 
-def _pool(ray, workers, threads, arch, ship_wake, progress):
+def _pool(ray, workers, threads, arch, ship_wake, progress, ray_timeout=None):
     from .navigation.cluster import RayPool
     from .navigation.run_loop import RunError
 
     if ray is None:
         if workers is not None or ship_wake:
             raise RunError("--workers and --ship-wake go with --ray")
+        if ray_timeout is not None:
+            raise RunError("--ray-timeout goes with --ray ADDRESS")
         return None
     return RayPool(ray, workers=workers, threads=threads, arch=arch or "auto",
-                   ship_wake=ship_wake, progress=progress)
+                   ship_wake=ship_wake, progress=progress, connect_timeout=ray_timeout)
 
 
 def study(config: str | Path | ExperimentConfig, out: str | Path = "results", *,
@@ -295,7 +299,8 @@ def study(config: str | Path | ExperimentConfig, out: str | Path = "results", *,
           batch_size: int | None = None, limit: bool = True, prune: bool = True,
           limit_only: bool = False, kind: str | None = None, progress: bool = True,
           arch: str | None = None, threads: int | None = None, ray: str | None = None,
-          workers: int | None = None, ship_wake: bool = False) -> dict:
+          workers: int | None = None, ship_wake: bool = False,
+          ray_timeout: float | None = None) -> dict:
     """One study of experiments/ (a config with a [study] section): its runs, figures and
     summary into out/<name>/ (summary.json); returns the summary (what ``taichinav study``
     prints). quick: fewer scenarios, into <name>-quick/. dims: [2], [3] or [2, 3].
@@ -313,7 +318,7 @@ def study(config: str | Path | ExperimentConfig, out: str | Path = "results", *,
     if batch_size is not None:
         cfg = cfg.replace(run={"batch_size": batch_size})
     runtime.init(arch or "auto", threads=threads)
-    pool = _pool(ray, workers, threads, arch, ship_wake, progress)
+    pool = _pool(ray, workers, threads, arch, ship_wake, progress, ray_timeout)
     try:
         return run_study(cfg, out, quick=quick, progress=progress, arch=arch or "auto",
                          dims=dims, phases=phases, limit=limit, prune=prune,
@@ -351,14 +356,15 @@ def reproduce(experiments: str | Path = "experiments", out: str | Path = "result
               quick: bool = False, only: list[str] | None = None,
               dims: list[int] | None = None, batch_size: int | None = None,
               progress: bool = True, arch: str | None = None, threads: int | None = None,
-              ray: str | None = None, workers: int | None = None, ship_wake: bool = False):
+              ray: str | None = None, workers: int | None = None, ship_wake: bool = False,
+              ray_timeout: float | None = None):
     """Every study of the folder `experiments` (or those named in `only`): yields each
     study's summary as it finishes."""
     from .analysis.studies import reproduce as _reproduce
     from .backend import runtime
 
     runtime.init(arch or "auto", threads=threads)
-    pool = _pool(ray, workers, threads, arch, ship_wake, progress)
+    pool = _pool(ray, workers, threads, arch, ship_wake, progress, ray_timeout)
     try:
         yield from _reproduce(experiments, out, quick=quick, only=only, progress=progress,
                               arch=arch or "auto", dims=dims, batch_size=batch_size,

@@ -78,7 +78,10 @@ def test_paired_collision_is_the_same_operator(lat, model):
     np.testing.assert_allclose(a, b, rtol=0, atol=4 * EPS)
 
 
-@pytest.mark.parametrize("case", list(CASES))
+# the 3D cylinder compiles both 3D steppers (90 s cold): a slow check; the 2D cylinder runs the
+# same boundary rules in the fast suite and the D3Q19 shear wave the 3D in-place step
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c == "3d_cylinder"
+                                  else c for c in CASES])
 def test_aa_steps_as_the_two_buffer_pull(case):
     cfg = CASES[case]
     pull = make_solver(cfg, max_buffer=None)

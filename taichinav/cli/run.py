@@ -20,7 +20,7 @@ def _cmd_run(args) -> int:
     resume = args.resume or args.config is None
     res = api.run(cfg, out=out, resume=resume, progress=not args.quiet, arch=args.arch,
                   threads=args.threads, rerun=args.rerun, ray=args.ray, workers=args.workers,
-                  ship_wake=args.ship_wake)
+                  ship_wake=args.ship_wake, ray_timeout=getattr(args, "ray_timeout", None))
     print(res.summary(title=f"{cfg.name}: {res.path}"))
     return 0
 

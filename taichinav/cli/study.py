@@ -18,7 +18,8 @@ def _cmd_study(args, kind: str | None = None, after=None) -> int:
                         prune=not getattr(args, "no_prune", False),
                         limit_only=getattr(args, "limit_only", False), kind=kind,
                         progress=not args.quiet, arch=args.arch, threads=args.threads,
-                        ray=args.ray, workers=args.workers, ship_wake=args.ship_wake)
+                        ray=args.ray, workers=args.workers, ship_wake=args.ship_wake,
+                        ray_timeout=getattr(args, "ray_timeout", None))
     _print_study(summary)
     if after is not None:
         after(args, summary)
@@ -48,7 +49,8 @@ def _cmd_reproduce(args) -> int:
     for s in api.reproduce(args.experiments, args.out, quick=args.quick, only=only, dims=dims,
                            batch_size=args.batch_size, progress=not args.quiet,
                            arch=args.arch, threads=args.threads, ray=args.ray,
-                           workers=args.workers, ship_wake=args.ship_wake):
+                           workers=args.workers, ship_wake=args.ship_wake,
+                           ray_timeout=getattr(args, "ray_timeout", None)):
         _print_study(s)
     return 0
 

@@ -73,7 +73,9 @@ class LimitResult:
     def __post_init__(self):
         if self.t_star_error is None:  # a file from before the error check: the heuristic
             t = np.where(np.isfinite(self.t_star), self.t_star, self.max_time)
-            self.t_star_error = np.asarray(self.margin_at(t), float)
+            self.t_star_error = (np.asarray(self.margin_at(t), float)
+                                 if "grid_spacing" in self.attrs and "bounds" in self.attrs
+                                 else np.full(len(self.t_star), float(self.margin)))
 
     def margin_at(self, t) -> np.ndarray:
         """The heuristic error (D/U) of arrival times t (hj.error_margin)."""
