@@ -138,6 +138,7 @@ def test_aa_conserves_mass_and_decays_a_shear_wave_d3q19():
     assert amp == pytest.approx(0.05 * np.exp(-nu * k * k * 99), rel=0.01)
 
 
+@pytest.mark.slow  # FP16S is an option, not the default: its check compiles a third stepper
 def test_f16s_storage_tracks_float32():
     """FP16S: (f - w) * 2^15 in half precision. On the small cylinder lattice the
     populations stay within 5e-5 of the float32 run after 40 steps (the half rounds (f - w)

@@ -21,6 +21,7 @@ def reach_cfg(wake, mode, anchor):
         "scenarios": {"kind": "reach_grid", "grid_shape": [9, 5], "grid_x": [-1.0, 7.0],
                       "grid_y": [-2.5, 2.5], "anchor": anchor, "mode": mode, "phases": 2},
         "study": {"kind": "reach"},
+        "limit": {"refine": 1},  # on the wake's own 0.1 D nodes, checked at 0.2 D
     })
 
 

@@ -49,7 +49,7 @@ def test_the_loader_query_never_raises():
 
 
 def _init_in_subprocess(arch):
-    code = (f"from taichinav import runtime, device; a = runtime.init({arch!r}); "
+    code = (f"from taichinav.backend import runtime, device; a = runtime.init({arch!r}); "
             "d = device.selected(); print('arch', a, d.software if d else None)")
     env = {k: v for k, v in os.environ.items() if k != "TI_VISIBLE_DEVICE"}
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -110,7 +110,8 @@ def test_crossing_study_2d_3d(tmp_path, small_wakes):
 def test_reach_and_horizon_studies(tmp_path, small_wakes):
     cfg = study_cfg(small_wakes, "reach").replace(
         scenarios={"kind": "reach_grid", "grid_shape": [5, 3], "grid_x": [1.0, 5.0],
-                   "grid_y": [0.0, 1.0], "anchor": [3.0, 0.5, 1.0], "phases": 2})
+                   "grid_y": [0.0, 1.0], "anchor": [3.0, 0.5, 1.0], "phases": 2},
+        limit={"refine": 1})  # the limit's own accuracy is tests/test_limit*.py's
     s = run_study(cfg, tmp_path, progress=False, dims=[2])
     assert s["runs"]["reach_2d"]["swimmers"] == 30
     from taichinav.navigation.results import read_results
