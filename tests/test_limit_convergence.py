@@ -92,12 +92,12 @@ def test_a_straining_flow_converges_to_a_much_finer_solve():
     assert reach.mean() > 0.2 and settled.mean() > 0.5
     both = settled & reach & np.isfinite(ref)
     assert np.mean(np.abs(t[both] - ref[both]) <= tol) >= 0.9, np.abs(t - ref)[both]
-    # one level coarser the same check is fooled more often (the test can fail)
-    t1 = t2
+    # one level coarser the same check is fooled more often (the test can fail): refine 1
+    # (t2 above, the companion of refine 2) checked against refine 0.5
     t05 = Limit(field, bounds, companion(LimitSettings(refine=1))).from_start(
         start, release, t_max, radius).at(targets)
-    s1 = (t_star_error(t1, t05, t_max) <= tol) & np.isfinite(t1) & np.isfinite(ref)
-    assert np.mean(np.abs(t1 - ref)[s1] <= tol) < 0.9
+    s1 = (t_star_error(t2, t05, t_max) <= tol) & np.isfinite(t2) & np.isfinite(ref)
+    assert np.mean(np.abs(t2 - ref)[s1] <= tol) < 0.9
     c = cert.certify(am, field, targets, bounds, radius, DT)
     ok = reach & (t > 0) & np.isfinite(c.nav_time)
     assert ok.sum() > 0.9 * (reach & (t > 0)).sum()

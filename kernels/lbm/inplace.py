@@ -39,6 +39,7 @@ from .boundary import bouzidi, circle_link_fraction
 from .collision import make_collision
 from .equilibrium import make_equilibrium, make_moments_pairs
 from .geometry import EDGE, FLUID, INLET, SOLID, cell_flags
+from .host import SolverHost
 from .lattice import get_lattice
 from .layers import make_absorb_rate, make_omega
 from .populations import direction_groups
@@ -67,7 +68,7 @@ def inplace_lattice_bytes(shape, q: int, d: int, storage="f32") -> int:
 
 
 @ti.data_oriented
-class InPlaceSolver:
+class InPlaceSolver(SolverHost):
     """:class:`.solver.LBMSolver`'s interface and physics on one in-place population copy.
 
     cfg.streaming must be "aa"; cfg.storage "f32" or "f16s". ``cur`` and ``f`` exist for
@@ -136,19 +137,6 @@ class InPlaceSolver:
         self.set_params(tau=0.6, u_inlet=0.0)
 
     # ----------------------------------------------------------------- host API
-    def set_params(self, tau: float, u_inlet: float, tau_sponge: float | None = None) -> None:
-        if not tau > 0.5:
-            raise ValueError(f"relaxation time tau must exceed 0.5, got {tau}")
-        ts = max(tau, 1.0) if tau_sponge is None else tau_sponge
-        self.tau, self.u_inlet, self.tau_sponge = float(tau), float(u_inlet), float(ts)
-        self.params.from_numpy(np.array([1.0 / tau, 1.0 / ts, u_inlet], dtype=np.float32))
-
-    def solid_mask(self) -> np.ndarray:
-        """(nx, ny[, nz]) uint8, 1 inside the body."""
-        if self.d == 3:
-            return np.repeat(self.solid2d[:, :, None], self.shape[2], axis=2)
-        return self.solid2d.copy()
-
     def initialize(self, velocity: np.ndarray, density: np.ndarray | None = None) -> None:
         """Set equilibrium populations from (nx, ny[, nz], d) velocity (lattice units)."""
         v = np.ascontiguousarray(velocity, dtype=np.float32)

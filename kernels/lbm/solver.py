@@ -29,6 +29,7 @@ from .boundary import bouzidi, circle_link_fraction
 from .collision import Collision, make_collision
 from .equilibrium import make_equilibrium, make_moments
 from .geometry import EDGE, FLUID, INLET, SOLID, cell_flags
+from .host import SolverHost
 from .inplace import Streaming
 from .lattice import get_lattice
 from .layers import make_absorb_rate, make_omega
@@ -113,7 +114,7 @@ def lattice_bytes(shape, q: int, d: int) -> int:
 
 
 @ti.data_oriented
-class LBMSolver:
+class LBMSolver(SolverHost):
     """Fields and compiled kernels for one :class:`SolverConfig`.
 
     Runtime parameters (no recompilation): ``tau`` (bulk relaxation time), ``tau_sponge``
@@ -169,22 +170,9 @@ class LBMSolver:
         self._build_flags()
 
     # ----------------------------------------------------------------- host API
-    def set_params(self, tau: float, u_inlet: float, tau_sponge: float | None = None) -> None:
-        if not tau > 0.5:
-            raise ValueError(f"relaxation time tau must exceed 0.5, got {tau}")
-        ts = max(tau, 1.0) if tau_sponge is None else tau_sponge
-        self.tau, self.u_inlet, self.tau_sponge = float(tau), float(u_inlet), float(ts)
-        self.params.from_numpy(np.array([1.0 / tau, 1.0 / ts, u_inlet], dtype=np.float32))
-
     def _build_flags(self) -> None:
         flag, self.solid2d = cell_flags(self.cfg, self.lat, self.shape)
         self.flag.from_numpy(flag)
-
-    def solid_mask(self) -> np.ndarray:
-        """(nx, ny[, nz]) uint8, 1 inside the body."""
-        if self.d == 3:
-            return np.repeat(self.solid2d[:, :, None], self.shape[2], axis=2)
-        return self.solid2d.copy()
 
     def initialize(self, velocity: np.ndarray, density: np.ndarray | None = None) -> None:
         """Set equilibrium populations from (nx, ny[, nz], d) velocity (lattice units)."""

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .hj import disk_argmin, disk_min
+
 
 @dataclass
 class Certificates:
@@ -241,17 +243,15 @@ def certify(am, field, targets, bounds, radius: float, dt: float = 0.05,
     best = np.full(n, np.inf)
     best_controls, best_steps, gap0 = None, np.zeros(n, int), None
     for inset in insets:
-        r = radius * (1.0 - inset)
-        t_end = np.asarray(am.at(targets), float) if inset else t_star
-        end = None
+        end = t_end = None  # the full disk: T* and its node (backtrack's default)
         if inset:
-            from .hj import disk_argmin, disk_min
-
+            r = radius * (1.0 - inset)
             t_end = disk_min(am.arrival, am.origin, am.spacing, targets, r, am.periodic_span)
             end = disk_argmin(am.arrival, am.origin, am.spacing, targets, r,
                               am.periodic_span)
-            if t_star is not None:
-                t_end = np.where(np.isfinite(t_star), t_end, np.inf)
+        if t_star is not None:  # rows the caller leaves out are not flown
+            t_end = np.where(np.isfinite(t_star), am.at(targets) if t_end is None else t_end,
+                             np.inf)
         controls, n_steps, gap, path = backtrack(am, field, targets, bounds, dt, t_end, end)
         nav, applied = fly(field, am.start, targets, am.release, controls, n_steps, bounds,
                            radius, dt, integrator, path=path, record=True)

@@ -133,7 +133,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
         horizon = min(horizon, float(wake.t[-1]) - rel.max())
     solves = [settings] + ([companion(settings)] if settings.error_check else [])
     results, walls = [], 0.0
-    cert = {}
+    cert = []  # (rows, Certificates) per release
     for k, st in enumerate(solves):
         lim = limit_for(field, bounds, st)
         t_star = np.full(sc.n, np.inf)
@@ -162,7 +162,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
                     within = np.where(t_star[rows] <= horizon, t_star[rows], np.inf)
                     c = certify(am, field, targets, bounds, radius, dt,
                                 cfg.swimmer.integrator, t_star=within)
-                    cert[int(r * 1e6)] = (rows, c)
+                    cert.append((rows, c))
                     am.history = None
         results.append(np.where(t_star <= horizon, t_star, np.inf))
     t_star = results[0]
@@ -180,11 +180,11 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
                "hj_spacing": [h / float(settings.refine) for h in wake.spacing]},
         t_star_error=err)
     if cert:
-        n_max = max(c.controls.shape[1] for _, c in cert.values())
+        n_max = max(c.controls.shape[1] for _, c in cert)
         out.certificate_time = np.full(sc.n, np.inf)
         out.certificate_controls = np.zeros((sc.n, n_max, dim), np.float32)
         out.certificate_steps = np.zeros(sc.n, np.int32)
-        for rows, c in cert.values():
+        for rows, c in cert:
             out.certificate_time[rows] = c.nav_time
             out.certificate_controls[rows, : c.controls.shape[1]] = c.controls
             out.certificate_steps[rows] = c.n_steps
@@ -196,7 +196,6 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
         with np.errstate(invalid="ignore"):
             beat = ((out.certificate_time <= max_time) & np.isfinite(out.t_star)
                     & (out.certificate_time < out.t_star - out.t_star_error))
-        out.attrs["certificates_before_t_star"] = int(beat.sum())
         out.certificate_beat = beat
         gap = out.t_star[beat] - out.certificate_time[beat]
         out.t_star[beat] = out.certificate_time[beat]
@@ -217,7 +216,8 @@ def certificate_summary(lim: LimitResult) -> dict:
         beat = arrived & (c < t - err)
     out = {"flown": int(flown.sum()), "arrived": int(arrived.sum()),
            "beat_t_star_beyond_error": int(beat.sum()),
-           "before_solved_t_star": int(lim.attrs.get("certificates_before_t_star", 0))}
+           "before_solved_t_star": int(np.sum(lim.certificate_beat))
+           if lim.certificate_beat is not None else 0}
     if arrived.any():
         ratio = c[arrived] / t[arrived]
         out.update(ratio_median=float(np.median(ratio)), ratio_worst=float(ratio.max()))
