@@ -2,6 +2,7 @@
 
     python bench/hj.py [--threads N] [--arch cpu] [--quick] [--max-time 40] [--repeat 3]
     python bench/hj.py --converge     # the 2D map at refine 1 and 2 against refine 4
+    python bench/hj.py --front        # the front-tracking map at refine 1, 2 against 4
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
@@ -160,6 +161,62 @@ def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     return out
 
 
+def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
+    """The 2D forward map by front tracking (limit.forward = "front") from the case start at
+    phase 0 on the reach_start grid, to max_time + 2.5 D/U, at each refinement: wall time,
+    the front's largest size, and against the finest front the same shares as
+    convergence_case; then the level set at refine 2 (the default) against the finest front:
+    how many targets the level set puts earlier by more than 0.25 D/U (the front lost a path
+    there, or the level set leaked) and later (a filament the grid lost)."""
+    from taichinav.limit.front import front_solver
+    from taichinav.limit.hj import Limit, LimitSettings, t_star_error
+    from taichinav.navigation.field import to_device
+    from taichinav.navigation.scenarios import phase_origin
+
+    field = to_device(wake)
+    t0 = phase_origin(wake)
+    X, Y = np.meshgrid(np.linspace(-2, 12, 200), np.linspace(-4, 4, 100), indexing="ij")
+    targets = np.c_[X.ravel(), Y.ravel()]
+    start = np.asarray(CASE_START[:2])
+    t, walls, points = {}, {}, {}
+    for k in refines:
+        fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=k), 1 / 3)
+        fs.from_start(start, t0, 0.2, targets[:10], (1 / 3,))  # compile
+        fa = fs.from_start(start, t0, max_time + 2.5, targets, (1 / 3,))
+        t[k] = np.where(fa.t_star[0] <= max_time, fa.t_star[0], np.inf)
+        walls[k], points[k] = fa.wall_seconds, fa.max_points
+    ref = t[refines[-1]]
+    out = {"what": "front-tracking forward map (2D): convergence against the finest front",
+           "wake": label, "targets": len(targets), "max_time": max_time,
+           "reference_refine": refines[-1], "arch": arch, "threads": threads,
+           "cpu": cpu_model(), "cases": []}
+    for i, k in enumerate(refines[:-1]):
+        both = np.isfinite(t[k]) & np.isfinite(ref)
+        d = np.abs(t[k] - ref)[both]
+        case = {"refine": k, "wall_seconds": walls[k], "max_points": points[k],
+                "within_0.25": float((d <= 0.25).mean()), "off_by_1": float((d > 1).mean()),
+                "reachable_agree": float((np.isfinite(t[k]) == np.isfinite(ref)).mean())}
+        if i > 0:
+            err = t_star_error(t[k], t[refines[i - 1]], max_time)
+            true = t_star_error(t[k], ref, max_time)
+            settled = (err <= 0.25) & (np.isfinite(t[k]) | np.isfinite(ref))
+            case["settled_but_off_by_0.25"] = float((true[settled] > 0.25).mean())
+        out["cases"].append(case)
+    out["reference_wall_seconds"] = walls[refines[-1]]
+    out["reference_max_points"] = points[refines[-1]]
+    lim = Limit(field, (0.9, 0.2), LimitSettings(refine=2))
+    am = lim.from_start(start, t0, max_time, 1 / 3)
+    ls = np.where((v := am.at(targets)) <= max_time, v, np.inf)
+    both = np.isfinite(ls) & np.isfinite(ref)
+    d = (ls - ref)[both]
+    out["level_set_refine_2"] = {
+        "wall_seconds": am.wall_seconds, "within_0.25": float((np.abs(d) <= 0.25).mean()),
+        "earlier_by_0.25": int((d < -0.25).sum()), "later_by_0.25": int((d > 0.25).sum()),
+        "only_level_set_reaches": int((np.isfinite(ls) & ~np.isfinite(ref)).sum()),
+        "only_front_reaches": int((~np.isfinite(ls) & np.isfinite(ref)).sum())}
+    return out
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -174,6 +231,9 @@ def main(argv=None):
     p.add_argument("--converge", action="store_true",
                    help="only the 2D map's convergence: refine 1 and 2 against refine 4 (the "
                    "last takes minutes; docs/reachability.md quotes it)")
+    p.add_argument("--front", action="store_true",
+                   help="only the front-tracking 2D map: refine 1 and 2 against refine 4, "
+                   "and the level set against it")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)
     from taichinav.backend import runtime
@@ -183,6 +243,13 @@ def main(argv=None):
     results = []
     from taichinav.paths import data_dir
 
+    if a.front:
+        wake2, label2 = _wake(2, not a.no_generate)
+        r = front_case(wake2, label2, max_time, a.threads, arch)
+        print(json.dumps(r), flush=True)
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.with_name("hj_front.json").write_text(json.dumps(r, indent=1))
+        return
     if a.converge:
         wake2, label2 = _wake(2, not a.no_generate)
         r = convergence_case(wake2, label2, max_time, a.threads, arch)

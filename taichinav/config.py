@@ -261,7 +261,10 @@ class LimitConfig:
     "upwind1"; error_check: solve again at half the resolution to measure each T*'s error
     (about +25% in 2D, +6% in 3D);
     certify: fly the optimal path to every reached target of a map from a start;
-    reinit_every: steps between reinitialisations of the forward level set (0: never).
+    reinit_every: steps between reinitialisations of the forward level set (0: never);
+    forward: how a 2D map from a start is solved, "level_set" (default) or "front" (the
+    reached set's boundary tracked as a curve of extremals: no grid to lose filaments; misses
+    some paths that hug the body; docs/reachability.md).
     """
 
     refine: int = 0
@@ -270,9 +273,11 @@ class LimitConfig:
     error_check: bool = True
     certify: bool = True
     reinit_every: int = 0
+    forward: str = "level_set"
 
     def validate(self):
         _choice("limit.scheme", self.scheme, ("weno5", "upwind1"))
+        _choice("limit.forward", self.forward, ("level_set", "front"))
         _positive("limit.tolerance", self.tolerance)
         if int(self.refine) < 0:
             raise ConfigError(f"limit.refine must be 0 (auto) or a positive integer, got "
@@ -288,7 +293,8 @@ class LimitConfig:
         refine = int(self.refine) or (2 if dim == 2 and maps else 1)
         return LimitSettings(scheme=self.scheme, refine=refine,
                              tolerance=float(self.tolerance), error_check=bool(self.error_check),
-                             certify=bool(self.certify), reinit_every=int(self.reinit_every))
+                             certify=bool(self.certify), reinit_every=int(self.reinit_every),
+                             forward=str(self.forward))
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ def test_toml_round_trip():
     ("[controller]\nhorizon = 1.5\n", "controller.horizon must be an integer"),
     ("[controller]\nkind = 'pid'\n", "controller.kind = 'pid'"),
     ("[controller]\nforecast = 'oracle'\n", "controller.forecast = 'oracle' is not one of"),
+    ("[limit]\nforward = 'rays'\n", "limit.forward = 'rays' is not one of"),
     ("[study]\nforecasts = ['exact', 'perfect']\n", "study.forecasts = 'perfect'"),
     ("[controller]\nbounds = [1, 2]\n", "needs 3 values"),
     ("[swimmer]\ndt = -1\n", "swimmer.dt must be positive"),
@@ -190,3 +191,9 @@ def test_a_wrong_type_in_a_file_names_the_file_and_the_element(tmp_path, capsys)
     assert err == f"taichinav: error: {path}: scenarios.targets[0][0] must be a number, " \
                   "got 'a'\n"
     assert not (tmp_path / "new.h5").exists()
+
+
+def test_limit_forward_reaches_the_solver_settings():
+    c = config.loads("[limit]\nforward = 'front'\n")
+    assert c.limit.settings(2).forward == "front"
+    assert config.ExperimentConfig().limit.settings(2).forward == "level_set"

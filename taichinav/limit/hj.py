@@ -51,6 +51,10 @@ class LimitSettings:
     tolerance : D/U; a T* whose stated error is larger is reported as not converged
     certify : back every reached target of a forward map with a flown optimal path
         (taichinav.limit.certificates)
+    forward : how a 2D map from a start is solved: "level_set" (the grid, above) or "front"
+        (taichinav.limit.front: the reached set's boundary tracked as a curve of extremals,
+        FRONT_SPACING success radii / refine apart, stepped by FRONT_CFL such gaps at the
+        fastest speed; no grid to lose a filament). 3D maps and the backward time to go always use the level set.
     """
 
     scheme: str = "weno5"
@@ -65,6 +69,7 @@ class LimitSettings:
     error_check: bool = True
     tolerance: float = 0.25
     certify: bool = True
+    forward: str = "level_set"
 
     def __post_init__(self):
         if self.scheme not in ("weno5", "upwind1"):
@@ -73,6 +78,8 @@ class LimitSettings:
             raise ValueError(f"limit cfl must be in (0, 1], got {self.cfl}")
         if self.save_interval <= 0:
             raise ValueError("limit save_interval must be positive")
+        if self.forward not in ("level_set", "front"):
+            raise ValueError(f"limit forward must be level_set or front, got {self.forward!r}")
         if self.tolerance <= 0:
             raise ValueError(f"limit tolerance must be positive, got {self.tolerance}")
         if not (self.refine == 0.5 or (float(self.refine).is_integer() and self.refine >= 1)):
@@ -88,6 +95,9 @@ class LimitSettings:
 # 99.8% of the nodes (a third of the stated error's floor).
 BAND_NODES = 8
 BAND_EVERY = 4
+
+FRONT_SPACING = 0.15  # the front's largest gap between neighbours at refine 1, in radii
+FRONT_CFL = 1.5  # its RK4 step at refine 1: so many gaps at the fastest speed (|v| + |eta|)
 
 RELATIVE_ERROR = 0.1  # the part of the stated error that grows with the arrival time
 

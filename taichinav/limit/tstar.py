@@ -134,9 +134,15 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
     solves = [settings] + ([companion(settings)] if settings.error_check else [])
     results, walls = [], 0.0
     cert = []  # (rows, Certificates) per release
+    front = mode == "from_start" and dim == 2 and settings.forward == "front"
     for k, st in enumerate(solves):
-        lim = limit_for(field, bounds, st)
         t_star = np.full(sc.n, np.inf)
+        if front:
+            walls += _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star,
+                                   cert if (st.certify and k == 0) else None, progress)
+            results.append(np.where(t_star <= horizon, t_star, np.inf))
+            continue
+        lim = limit_for(field, bounds, st)
         if mode == "to_target":
             target = np.asarray(sc.target[0], float)
             if not np.allclose(sc.target, target):
@@ -172,6 +178,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
         anchor=np.asarray(cfg.scenarios.anchor, float), max_time=max_time, margin=margin,
         solve_horizon=horizon, identity=identity(cfg, wake_sha, settings),
         attrs={"wall_seconds": walls, "scheme": settings.scheme, "cfl": settings.cfl,
+               "forward": "front" if front else "level_set",
                "refine": float(settings.refine), "tolerance": float(settings.tolerance),
                "error_check": bool(settings.error_check),
                "bounds": list(bounds), "success_radius": radius,
@@ -202,6 +209,34 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
         out.t_star_error = np.asarray(out.t_star_error, float).copy()
         out.t_star_error[beat] = np.maximum(gap, out.tolerance * 1.000001)
     return out
+
+
+def _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star, cert, progress):
+    """A from_start map by front tracking (taichinav.limit.front), one solve per release,
+    into t_star; with `cert` a list, each release's certificates are appended to it.
+    Returns the solves' wall time (s)."""
+    from .certificates import certify_front
+    from .front import front_solver
+
+    fs = front_solver(field, bounds, st, radius)
+    start = np.asarray(sc.start[0], float)
+    if not np.allclose(sc.start, start):
+        raise LimitError("a from_start limit needs every row to share one start")
+    rel = np.asarray(sc.release_time, float)
+    radii = (radius, 0.7 * radius, 0.4 * radius) if cert is not None else (radius,)
+    wall = 0.0
+    for r in np.unique(rel):
+        rows = np.flatnonzero(rel == r)
+        targets = np.asarray(sc.target, float)[rows]
+        fa = fs.from_start(start, float(r), horizon, targets, radii, progress=progress)
+        t_star[rows] = fa.t_star[0]
+        wall += fa.wall_seconds
+        if cert is not None:
+            within = np.where(fa.t_star[0] <= horizon, fa.t_star[0], np.inf)
+            cert.append((rows, certify_front(fs, fa, field, targets, bounds, radius,
+                                             float(cfg.swimmer.dt), cfg.swimmer.integrator,
+                                             t_star=within)))
+    return wall
 
 
 def certificate_summary(lim: LimitResult) -> dict:

@@ -1,0 +1,353 @@
+"""The reached set's front as a curve of Pontryagin extremals (2D), on the swimmers' field.
+
+For x' = v(x, t) + u with |u_i| <= eta_i, every boundary point of the set reached at time t is
+the end of an extremal: the state and its costate p (the front's outward normal) obey
+
+    x' = v(x, t) + eta * sgn(p),    p' = -(dv/dx)^T p,
+
+integrated here by RK4 with the control evaluated at every stage. sgn is smoothed over a
+share `delta` of |p| (an axis whose normal component is that small is the flat side of the
+box of controls: a singular arc, where any control along it is optimal); every control stays
+inside the bounds, so a point of the front is always a place a swimmer can be.
+
+The host (taichinav.limit.front) orders the points along the curve, inserts and drops them;
+these kernels advance them and sweep each segment's motion over a step past the targets: a
+target is reached when a segment first comes within the success radius of it (the disk meets
+the reached set there first, and the front bounds the set).
+"""
+
+import taichi as ti
+
+INF = 1e30
+
+
+@ti.func
+def control(p, eta, delta: ti.f32):
+    """eta * sgn(p), smoothed where |p_i| < delta |p|."""
+    norm = ti.sqrt(p.dot(p)) + 1e-20
+    u = ti.Vector([0.0, 0.0], ti.f32)
+    for d in ti.static(range(2)):
+        u[d] = eta[d] * ti.min(ti.max(p[d] / (delta * norm), -1.0), 1.0)
+    return u
+
+
+@ti.func
+def slide_control(eta, n, side: ti.f32, v):
+    """The control that slides fastest along a wall of outward normal n, the way side * t
+    (t = n turned a quarter) points, without moving off or into it (n . (v + u) = 0), within
+    the box |u_i| <= eta_i: an end of the box's chord on that line. Where no control holds
+    the swimmer on the wall, the one that keeps it off it best (it then leaves the wall, or
+    dies against it)."""
+    tang = side * ti.Vector([-n[1], n[0]], ti.f32)
+    c = -n.dot(v)  # n . u = c
+    best = eta * ti.Vector([ti.select(n[0] >= 0.0, 1.0, -1.0),
+                            ti.select(n[1] >= 0.0, 1.0, -1.0)], ti.f32)
+    best_val = -1e30
+    for d in ti.static(range(2)):
+        o = 1 - d
+        for sgn in ti.static((-1.0, 1.0)):
+            if ti.abs(n[o]) > 1e-6:
+                q = ti.Vector([0.0, 0.0], ti.f32)
+                q[d] = sgn * eta[d]
+                q[o] = (c - n[d] * q[d]) / n[o]
+                if ti.abs(q[o]) <= eta[o] * 1.0001 and tang.dot(q) > best_val:
+                    best_val = tang.dot(q)
+                    best = q
+    return best
+
+
+@ti.func
+def seg_distance(q, a, b):
+    """(distance from q to segment [a, b], the parameter w in [0, 1] of its closest point)."""
+    e = b - a
+    ee = e.dot(e)
+    w = 0.0
+    if ee > 1e-24:
+        w = ti.min(ti.max((q - a).dot(e) / ee, 0.0), 1.0)
+    c = a + w * e
+    return ti.sqrt((q - c).dot(q - c)), w
+
+
+@ti.data_oriented
+class FrontKernels:
+    """Kernels of one front solve on a 2D GridField; targets are binned once (set_targets)."""
+
+    def __init__(self, field, n_targets: int, radii):
+        assert field.dim == 2, "the front solver is 2D"
+        self.field = field
+        self.n_targets = max(int(n_targets), 1)
+        # radius 0 is the success radius; smaller ones end the certificates' paths inside it
+        self.radii = tuple(float(r) for r in radii)
+        assert all(r <= self.radii[0] for r in self.radii)
+        self.n_layers = len(self.radii)
+        self.bin_size = self.radii[0]
+        self.target = ti.Vector.field(2, ti.f32, self.n_targets)
+        shape = (self.n_layers, self.n_targets)
+        self.arrival = ti.field(ti.f32, shape)  # D/U after release; INF: not yet
+        self.hit_x = ti.Vector.field(2, ti.f32, shape)  # where the front touched the disk
+        self.hit_p = ti.Vector.field(2, ti.f32, shape)  # the front's normal there
+        self.n_new = ti.field(ti.i32, ())
+        self.bin_origin = (0.0, 0.0)
+        self.bins = (1, 1)
+        self.bin_start = None
+        self.bin_items = ti.field(ti.i32, self.n_targets)
+        self.bin_open = None
+
+    def set_targets(self, targets, origin, bins, starts, items):
+        """Targets (n, 2), the bin grid (origin, (nbx, nby)) and its CSR lists."""
+        import numpy as np
+
+        self.bin_origin = (float(origin[0]), float(origin[1]))
+        if self.bin_start is None or self.bins != tuple(bins):
+            self.bins = tuple(int(b) for b in bins)
+            nb = self.bins[0] * self.bins[1]
+            self.bin_start = ti.field(ti.i32, nb + 1)
+            self.bin_open = ti.field(ti.i32, nb)
+        pad = np.zeros((self.n_targets, 2), np.float32)
+        pad[: len(targets)] = targets
+        self.target.from_numpy(pad)
+        it = np.zeros(self.n_targets, np.int32)
+        it[: len(items)] = items
+        self.bin_items.from_numpy(it)
+        self.bin_start.from_numpy(np.asarray(starts, np.int32))
+        self.arrival.fill(INF)
+        self.bin_open.fill(1)
+
+    @ti.func
+    def _rhs(self, x, p, t: ti.f32, eta, delta: ti.f32, h: ti.f32, wall, side: ti.f32):
+        """(x', p', flag) of the extremal ODE; dv/dx by central differences over h. With a
+        wall normal (wall != 0, out of the body), the control is the best one that does not
+        swim into the wall (wall_control): the swimmer slides along it."""
+        v, flag = self.field.sample(x, t)
+        ex = ti.Vector([h, 0.0], ti.f32)
+        ey = ti.Vector([0.0, h], ti.f32)
+        vxp, f1 = self.field.sample(x + ex, t)
+        vxm, f2 = self.field.sample(x - ex, t)
+        vyp, f3 = self.field.sample(x + ey, t)
+        vym, f4 = self.field.sample(x - ey, t)
+        dvx = (vxp - vxm) / (2.0 * h)  # d v / d x (both components)
+        dvy = (vyp - vym) / (2.0 * h)
+        dp = -ti.Vector([dvx.dot(p), dvy.dot(p)], ti.f32)
+        u = control(p, eta, delta)
+        if side != 0.0:
+            u = slide_control(eta, wall, side, v)
+        return v + u, dp, flag
+
+    @ti.func
+    def solid(self, x) -> ti.f32:
+        """The body's mask interpolated bilinearly at x (0 in the fluid, 1 inside)."""
+        base, frac, _ = self.field.cell(x)
+        i, j = base[0], base[1]
+        s00 = ti.cast(self.field.solid[i, j], ti.f32)
+        s10 = ti.cast(self.field.solid[i + 1, j], ti.f32)
+        s01 = ti.cast(self.field.solid[i, j + 1], ti.f32)
+        s11 = ti.cast(self.field.solid[i + 1, j + 1], ti.f32)
+        return ((s00 * (1 - frac[0]) + s10 * frac[0]) * (1 - frac[1])
+                + (s01 * (1 - frac[0]) + s11 * frac[0]) * frac[1])
+
+    @ti.func
+    def in_body(self, x) -> ti.i32:
+        """1 inside the body: where its bilinear mask exceeds 1/2, a smooth wall within half
+        a grid step of the swimmers' nearest-node test, along which a point can slide."""
+        hit = 0
+        if ti.static(self.field.has_body):
+            inside = 1
+            for d in ti.static(range(2)):
+                if (x[d] < self.field.body_box[d][0] - self.field.spacing[d]
+                        or x[d] > self.field.body_box[d][1] + self.field.spacing[d]):
+                    inside = 0
+            if inside and self.solid(x) > 0.5:
+                hit = 1
+        return hit
+
+    @ti.func
+    def wall_normal(self, x):
+        """Unit normal out of the body near x (down the mask's gradient); 0 far from it."""
+        n = ti.Vector([0.0, 0.0], ti.f32)
+        if ti.static(self.field.has_body):
+            for d in ti.static(range(2)):
+                e = ti.Vector([0.0, 0.0], ti.f32)
+                e[d] = self.field.spacing[d]
+                n[d] = self.solid(x - e) - self.solid(x + e)
+            norm = ti.sqrt(n.dot(n))
+            if norm > 1e-6:
+                n = n / norm
+            else:
+                n = ti.Vector([0.0, 0.0], ti.f32)
+        return n
+
+    @ti.func
+    def _rk4(self, x0, p0, t: ti.f32, dt: ti.f32, eta, delta: ti.f32, h: ti.f32, wall,
+             side: ti.f32):
+        k1x, k1p, f1 = self._rhs(x0, p0, t, eta, delta, h, wall, side)
+        k2x, k2p, f2 = self._rhs(x0 + 0.5 * dt * k1x, p0 + 0.5 * dt * k1p, t + 0.5 * dt, eta,
+                                 delta, h, wall, side)
+        k3x, k3p, f3 = self._rhs(x0 + 0.5 * dt * k2x, p0 + 0.5 * dt * k2p, t + 0.5 * dt, eta,
+                                 delta, h, wall, side)
+        k4x, k4p, f4 = self._rhs(x0 + dt * k3x, p0 + dt * k3p, t + dt, eta, delta, h, wall,
+                                 side)
+        x1 = x0 + (dt / 6.0) * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+        p1 = p0 + (dt / 6.0) * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+        p1 = p1 / (ti.sqrt(p1.dot(p1)) + 1e-20)  # only its direction matters
+        _, _, fs = self.field.cell(x1)
+        flag = ti.max(ti.max(f1, f2), ti.max(ti.max(f3, f4), fs))
+        return x1, p1, flag
+
+    @ti.func
+    def _step(self, x: ti.template(), p: ti.template(), alive: ti.template(),
+              slide: ti.template(), i: ti.i32, t: ti.f32, dt: ti.f32, eta, delta: ti.f32,
+              h: ti.f32):
+        """Advance point i. A free point (slide 0) follows its extremal; one whose step would
+        end in the body attaches to the wall instead (slide +-1, the way along the wall it
+        was heading) and from then on slides along it at the best speed the bounds allow
+        (slide_control): the front's corner on a wall, from which the refinement emits the
+        free extremals that leave it. A point that leaves the field, or ends in the body
+        all the same, dies."""
+        x0 = ti.Vector([x[i, 0], x[i, 1]], ti.f32)
+        p0 = ti.Vector([p[i, 0], p[i, 1]], ti.f32)
+        zero = ti.Vector([0.0, 0.0], ti.f32)
+        side = ti.cast(slide[i], ti.f32)
+        x1, p1, flag = x0, p0, 0
+        wall = zero
+        if side == 0.0:
+            x1, p1, flag = self._rk4(x0, p0, t, dt, eta, delta, h, zero, 0.0)
+            if flag == 0 and self.in_body(x1) != 0:
+                wall = self.wall_normal(x0)
+                if wall.dot(wall) > 0.0:
+                    v, _ = self.field.sample(x0, t)
+                    tang = ti.Vector([-wall[1], wall[0]], ti.f32)
+                    side = ti.select(tang.dot(v + control(p0, eta, delta)) >= 0.0, 1.0, -1.0)
+        if side != 0.0:
+            wall = self.wall_normal(x0)
+            if wall.dot(wall) == 0.0:  # carried off the wall: free again
+                side = 0.0
+                x1, p1, flag = self._rk4(x0, p0, t, dt, eta, delta, h, zero, 0.0)
+            else:
+                x1, p1, flag = self._rk4(x0, p0, t, dt, eta, delta, h, wall, side)
+                for _ in range(8):  # the wall curves away under a chord: step back out
+                    if self.in_body(x1) != 0:
+                        x1 = x1 + 0.125 * self.field.spacing[0] * wall
+        slide[i] = ti.cast(side, ti.i32)
+        if flag != 0 or self.in_body(x1) != 0:
+            alive[i] = 0
+        else:
+            x[i, 0] = x1[0]
+            x[i, 1] = x1[1]
+            p[i, 0] = p1[0]
+            p[i, 1] = p1[1]
+
+    @ti.kernel
+    def advance(self, x: ti.types.ndarray(), p: ti.types.ndarray(),
+                alive: ti.types.ndarray(), slide: ti.types.ndarray(), n: ti.i32, t: ti.f32,
+                dt: ti.f32,
+                eta0: ti.f32, eta1: ti.f32, delta: ti.f32, h: ti.f32):
+        """One RK4 step (dt < 0: backward) of points 0..n-1 that are alive, from wake time
+        t; a point whose step leaves the field or ends in the body dies (alive = 0) and
+        keeps its last state."""
+        eta = ti.Vector([eta0, eta1], ti.f32)
+        for i in range(n):
+            if alive[i] != 0:
+                self._step(x, p, alive, slide, i, t, dt, eta, delta, h)
+
+    @ti.kernel
+    def advance_each(self, x: ti.types.ndarray(), p: ti.types.ndarray(),
+                     alive: ti.types.ndarray(), slide: ti.types.ndarray(),
+                     t: ti.types.ndarray(),
+                     dt: ti.types.ndarray(), n: ti.i32, eta0: ti.f32, eta1: ti.f32,
+                     delta: ti.f32, h: ti.f32):
+        """advance with a wake time and a step of its own for each point."""
+        eta = ti.Vector([eta0, eta1], ti.f32)
+        for i in range(n):
+            if alive[i] != 0 and dt[i] != 0.0:
+                self._step(x, p, alive, slide, i, t[i], dt[i], eta, delta, h)
+
+    @ti.func
+    def _visit(self, x0: ti.template(), x1: ti.template(), p0: ti.template(),
+               p1: ti.template(), a: ti.i32, b: ti.i32, t0: ti.f32, dt: ti.f32,
+               record: ti.template()):
+        """Targets near segment (a, b) over the step from t0, for every radius: the first
+        arrival (record=False: an atomic min) or, record=True, where the segment that set
+        it touched the disk and the front's normal there."""
+        a0 = ti.Vector([x0[a, 0], x0[a, 1]], ti.f32)
+        b0 = ti.Vector([x0[b, 0], x0[b, 1]], ti.f32)
+        a1 = ti.Vector([x1[a, 0], x1[a, 1]], ti.f32)
+        b1 = ti.Vector([x1[b, 0], x1[b, 1]], ti.f32)
+        reach = self.radii[0]
+        lo = ti.min(a1, b1) - reach
+        hi = ti.max(a1, b1) + reach
+        inv = 1.0 / self.bin_size
+        i_lo = ti.max(ti.cast(ti.floor((lo[0] - self.bin_origin[0]) * inv), ti.i32), 0)
+        j_lo = ti.max(ti.cast(ti.floor((lo[1] - self.bin_origin[1]) * inv), ti.i32), 0)
+        i_hi = ti.min(ti.cast(ti.floor((hi[0] - self.bin_origin[0]) * inv), ti.i32),
+                      self.bins[0] - 1)
+        j_hi = ti.min(ti.cast(ti.floor((hi[1] - self.bin_origin[1]) * inv), ti.i32),
+                      self.bins[1] - 1)
+        for bi in range(i_lo, i_hi + 1):
+            for bj in range(j_lo, j_hi + 1):
+                bn = bi * self.bins[1] + bj
+                if self.bin_open[bn] != 0:
+                    for s in range(self.bin_start[bn], self.bin_start[bn + 1]):
+                        k = self.bin_items[s]
+                        q = self.target[k]
+                        d1, _ = seg_distance(q, a1, b1)
+                        if d1 <= reach:
+                            d0, _ = seg_distance(q, a0, b0)
+                            for layer in ti.static(range(self.n_layers)):
+                                r = self.radii[layer]
+                                if self.arrival[layer, k] >= t0 and d1 <= r:
+                                    frac = 0.0
+                                    if d0 > r:
+                                        frac = (d0 - r) / ti.max(d0 - d1, 1e-12)
+                                    frac = ti.min(ti.max(frac, 0.0), 1.0)
+                                    tc = t0 + frac * dt
+                                    if ti.static(not record):
+                                        old = ti.atomic_min(self.arrival[layer, k], tc)
+                                        if tc < old and old >= INF:
+                                            self.n_new[None] += 1
+                                    elif tc == self.arrival[layer, k]:
+                                        self._touch(p0, p1, a, b, a0, b0, a1, b1, q, frac,
+                                                    layer, k)
+
+    @ti.func
+    def _touch(self, p0: ti.template(), p1: ti.template(), a: ti.i32, b: ti.i32, a0, b0,
+               a1, b1, q, frac: ti.f32, layer: ti.i32, k: ti.i32):
+        """Record where segment (a, b), `frac` into the step, is nearest target k."""
+        xa = a0 + frac * (a1 - a0)
+        xb = b0 + frac * (b1 - b0)
+        _, w = seg_distance(q, xa, xb)
+        pa0 = ti.Vector([p0[a, 0], p0[a, 1]], ti.f32)
+        pb0 = ti.Vector([p0[b, 0], p0[b, 1]], ti.f32)
+        pa1 = ti.Vector([p1[a, 0], p1[a, 1]], ti.f32)
+        pb1 = ti.Vector([p1[b, 0], p1[b, 1]], ti.f32)
+        pn = (pa0 + frac * (pa1 - pa0)) * (1.0 - w) + (pb0 + frac * (pb1 - pb0)) * w
+        self.hit_x[layer, k] = xa + w * (xb - xa)
+        self.hit_p[layer, k] = pn / (ti.sqrt(pn.dot(pn)) + 1e-20)
+
+    @ti.kernel
+    def sweep(self, x0: ti.types.ndarray(), x1: ti.types.ndarray(), p0: ti.types.ndarray(),
+              p1: ti.types.ndarray(), sa: ti.types.ndarray(), sb: ti.types.ndarray(),
+              m: ti.i32, t0: ti.f32, dt: ti.f32):
+        """First arrivals over one step at the targets near the m segments (sa[s], sb[s])."""
+        for s in range(m):
+            self._visit(x0, x1, p0, p1, sa[s], sb[s], t0, dt, False)
+
+    @ti.kernel
+    def record(self, x0: ti.types.ndarray(), x1: ti.types.ndarray(), p0: ti.types.ndarray(),
+               p1: ti.types.ndarray(), sa: ti.types.ndarray(), sb: ti.types.ndarray(),
+               m: ti.i32, t0: ti.f32, dt: ti.f32):
+        """Where and with what normal the front first touched each target reached this
+        step (run after sweep, with the same arguments)."""
+        for s in range(m):
+            self._visit(x0, x1, p0, p1, sa[s], sb[s], t0, dt, True)
+
+    @ti.kernel
+    def close_bins(self):
+        """A bin whose targets are all reached is skipped from then on."""
+        for bn in range(self.bins[0] * self.bins[1]):
+            if self.bin_open[bn] != 0:
+                still = 0
+                for s in range(self.bin_start[bn], self.bin_start[bn + 1]):
+                    for layer in ti.static(range(self.n_layers)):
+                        if self.arrival[layer, self.bin_items[s]] >= INF:
+                            still = 1
+                self.bin_open[bn] = still

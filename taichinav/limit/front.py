@@ -1,0 +1,323 @@
+"""The forward time-optimal limit in 2D by front tracking: T* at every target, exactly where
+a grid loses it.
+
+A level set on a fixed grid loses (or leaks through) the thin filaments that the wake's strain
+draws the reached set into (docs/reachability.md). Here the front itself is the unknown: a
+closed curve of Pontryagin extremals from the start (kernels.front), each carrying the
+front's normal as its costate. The curve is kept resolved by inserting a point wherever two
+neighbours drift more than `spacing` apart (or their normals turn by more than ANGLE); points
+that leave the field or hit the body are dropped, the segment they leave being bisected
+down to spacing / 64 first, so that the front ends at the obstacle. A target's T* is the
+first time a segment of the front comes within the success radius (the disk first meets the
+reached set on its boundary, and the boundary lies on the front), with the time interpolated
+inside the step.
+
+Every point of the front is where a swimmer can be (its controls lie in the bounds): the
+solve errs only by the resolution of the curve (spacing, dt), which the error check measures
+by solving again at twice both.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+ANGLE = 0.35  # rad: neighbours whose normals turn more than this are split (a corner)
+DELTA = 0.01  # sgn(p_i) is smoothed where |p_i| < DELTA |p| (kernels.front.control)
+INITIAL_POINTS = 64
+MAX_POINTS = 4_000_000
+DEATH_BISECTIONS = 6
+PRUNE_EVERY = 4  # steps between prunings of the folded front (FrontSolver._behind)
+SIDE_CELLS = 3.0  # how far off the front (raster cells) each side is sampled
+
+
+@dataclass
+class FrontArrivals:
+    """A forward front solve from one start.
+
+    t_star : (n_layers, n) D/U after release, the first arrival within each radius (radius 0
+        is the success radius; inf: none by max_time); hit_x, hit_p : (n_layers, n, 2) where
+        the front touched each disk and its outward normal there
+    radii : the radii (D); start (2,) D; release wake time (D/U)
+    steps, max_points, wall_seconds : the solve's cost
+    front, front_link : the front when the solve stopped, (m, 2) D, and which point is
+        joined to the next (cyclic)
+    """
+
+    t_star: np.ndarray
+    hit_x: np.ndarray
+    hit_p: np.ndarray
+    radii: tuple
+    start: np.ndarray
+    release: float
+    max_time: float
+    dt: float
+    spacing: float
+    steps: int
+    max_points: int
+    wall_seconds: float
+    front: np.ndarray = None
+    front_link: np.ndarray = None
+
+    def at(self, layer: int = 0) -> np.ndarray:
+        return self.t_star[layer]
+
+
+class FrontSolver:
+    """Front-tracking forward solves on one 2D GridField (kernels compiled once per target
+    count and radii).
+
+    bounds : (2,) eta, U; spacing : D, the largest gap between neighbouring points;
+    dt : D/U, the RK4 step of the extremals
+    """
+
+    def __init__(self, field, bounds, spacing: float, dt: float):
+        if field.dim != 2:
+            raise ValueError("front tracking is 2D; a 3D limit uses the level set")
+        self.field = field
+        self.eta = tuple(float(b) for b in bounds[:2])
+        if min(self.eta) <= 0:
+            raise ValueError("the time-optimal limit needs positive bounds on every axis")
+        self.spacing = float(spacing)
+        self.dt = float(dt)
+        self.h = 0.5 * min(field.spacing)  # the costate's velocity gradient: central, h
+        self._kernels: dict = {}
+
+    def kernels(self, n_targets: int, radii):
+        from ..kernels.front import FrontKernels
+
+        key = (int(n_targets), tuple(float(r) for r in radii))
+        if key not in self._kernels:
+            self._kernels[key] = FrontKernels(self.field, n_targets, radii)
+        return self._kernels[key]
+
+    def _advance(self, kern, x, p, alive, slide, t, dt):
+        kern.advance(x, p, alive, slide, len(x), float(t), float(dt), self.eta[0],
+                     self.eta[1], DELTA, self.h)
+
+    def from_start(self, start, release: float, max_time: float, targets, radii,
+                   progress: bool = False) -> FrontArrivals:
+        """First arrival within each of `radii` (D; the first is the success radius) at
+        every (n, 2) target from `start` released at wake time `release`, up to max_time."""
+        from tqdm import tqdm
+
+        targets = np.ascontiguousarray(np.asarray(targets, float)[:, :2], np.float32)
+        radii = tuple(float(r) for r in radii)
+        kern = self.kernels(len(targets), radii)
+        _bin_targets(kern, targets, radii[0])
+        start = np.asarray(start, float)[:2]
+        th = (np.arange(INITIAL_POINTS) + 0.5) * (2 * np.pi / INITIAL_POINTS)
+        x = np.tile(start.astype(np.float32), (INITIAL_POINTS, 1))
+        p = np.stack([np.cos(th), np.sin(th)], 1).astype(np.float32)
+        link = np.ones(INITIAL_POINTS, bool)  # point i is joined to point i + 1 (cyclic)
+        slide = np.zeros(INITIAL_POINTS, np.int32)  # 0 free, +-1 sliding along a wall
+        n_steps = max(1, math.ceil(max_time / self.dt - 1e-9))
+        dt = max_time / n_steps
+        t0 = time.perf_counter()
+        bar = tqdm(total=n_steps, desc="time-optimal limit (front)", unit="step",
+                   disable=not progress, leave=False)
+        most, steps, open_targets = len(x), 0, len(targets) * len(radii)
+        for k in range(n_steps):
+            t = k * dt
+            x, p, link, slide = self._refine(x, p, link, slide)
+            x0, p0, slide0 = x.copy(), p.copy(), slide.copy()
+            alive = np.ones(len(x), np.int32)
+            self._advance(kern, x, p, alive, slide, release + t, dt)
+            if not alive.all():
+                x0, p0, x, p, alive, link, slide = self._bisect_deaths(
+                    kern, x0, p0, slide0, x, p, alive, link, slide, release + t, dt)
+            nxt = np.roll(np.arange(len(x)), -1)
+            seg = link & (alive != 0) & (alive[nxt] != 0)
+            sa = np.flatnonzero(seg).astype(np.int32)
+            sb = nxt[sa].astype(np.int32)
+            kern.n_new[None] = 0
+            if len(sa):
+                kern.sweep(x0, x, p0, p, sa, sb, len(sa), float(t), float(dt))
+                new = int(kern.n_new[None])
+                if new:
+                    kern.record(x0, x, p0, p, sa, sb, len(sa), float(t), float(dt))
+                    kern.close_bins()
+                    open_targets -= new
+            if not alive.all():  # drop the dead; a point before one loses its segment
+                keep = alive != 0
+                link = link & keep[nxt]
+                x, p, link, slide = x[keep], p[keep], link[keep], slide[keep]
+            if k % PRUNE_EVERY == PRUNE_EVERY - 1 and len(x) > INITIAL_POINTS:
+                keep = self._behind(x, p)
+                if not keep.all():
+                    nxt = np.roll(np.arange(len(x)), -1)
+                    link = link & keep[nxt]
+                    x, p, link, slide = x[keep], p[keep], link[keep], slide[keep]
+            steps += 1
+            most = max(most, len(x))
+            bar.update(1)
+            if progress and k % 40 == 0:
+                bar.set_postfix(points=len(x), open=open_targets, refresh=False)
+            if open_targets <= 0 or len(x) == 0:
+                break
+            if len(x) > MAX_POINTS:
+                raise RuntimeError(f"the front grew past {MAX_POINTS} points; "
+                                   f"use a coarser spacing than {self.spacing} D")
+        bar.close()
+        t_star = kern.arrival.to_numpy()[:, : len(targets)].astype(float)
+        t_star[t_star >= 1e29] = np.inf
+        return FrontArrivals(
+            t_star=t_star, hit_x=kern.hit_x.to_numpy()[:, : len(targets)].astype(float),
+            hit_p=kern.hit_p.to_numpy()[:, : len(targets)].astype(float), radii=radii,
+            start=start, release=float(release), max_time=float(max_time), dt=dt,
+            spacing=self.spacing, steps=steps, max_points=most,
+            wall_seconds=time.perf_counter() - t0, front=x.copy(), front_link=link.copy())
+
+    def _refine(self, x, p, link, slide):
+        """Split every joined pair farther apart than spacing, or whose normals turn by
+        more than ANGLE (and which are more than spacing / 8 apart), until none is; a pair
+        both sliding on the wall is not split (the wall is its chord), and a wall point
+        within spacing / 4 of the wall point before it is merged into it (they slide as
+        one)."""
+        if len(x) > 2 and (slide != 0).any():
+            prev = np.roll(np.arange(len(x)), 1)
+            near = np.sqrt(((x - x[prev]) ** 2).sum(1)) < self.spacing / 4
+            dup = (slide != 0) & (slide[prev] != 0) & link[prev] & near
+            dup[0] = False
+            if dup.any():
+                keep = ~dup
+                # a dropped point's predecessor takes over its link
+                link = link.copy()
+                for i in np.flatnonzero(dup)[::-1]:
+                    link[prev[i]] = link[i]
+                x, p, link, slide = x[keep], p[keep], link[keep], slide[keep]
+        for _ in range(8):
+            n = len(x)
+            nxt = np.roll(np.arange(n), -1)
+            gap = np.sqrt(((x[nxt] - x) ** 2).sum(1))
+            cos = (p * p[nxt]).sum(1)
+            walled = (slide != 0) & (slide[nxt] != 0)  # both on the wall: its chord
+            split = link & ~walled & ((gap > self.spacing)
+                                      | ((cos < math.cos(ANGLE)) & (gap > self.spacing / 8)))
+            if not split.any():
+                break
+            i = np.flatnonzero(split)
+            xm = 0.5 * (x[i] + x[nxt[i]])
+            pm = _unit(p[i] + p[nxt[i]], p[i])
+            x = np.insert(x, i + 1, xm, axis=0)
+            p = np.insert(p, i + 1, pm, axis=0)
+            link = np.insert(link, i + 1, True)
+            slide = np.insert(slide, i + 1, 0)  # a new point leaves the wall: free
+        return x, p, link, slide
+
+    def _behind(self, x, p) -> np.ndarray:
+        """(n,) bool, False for the points with the reached set on both sides: the part of
+        the front that folded behind itself (a swallowtail), no longer on the boundary.
+
+        The reached set is where the front winds around a place (winding number not 0; a
+        hole the set closes around has 0), computed on a raster of spacing / 2 by crossings
+        of each row; a gap the dead left is closed by its chord for this. A point is kept
+        when the raster a few cells out along its normal, or back, is outside."""
+        c = 0.5 * self.spacing
+        o, shape = self._raster
+        n = len(x)
+        nxt = np.roll(np.arange(n), -1)
+        a, b = x.astype(np.float64), x[nxt].astype(np.float64)
+        ya, yb = (a[:, 1] - o[1]) / c - 0.5, (b[:, 1] - o[1]) / c - 0.5
+        lo, hi = np.minimum(ya, yb), np.maximum(ya, yb)
+        j0 = np.ceil(lo).astype(np.int64)
+        j1 = np.ceil(hi).astype(np.int64) - 1  # rows j with lo <= j < hi (half open)
+        cnt = np.maximum(j1 - j0 + 1, 0)
+        seg = np.repeat(np.arange(n), cnt)
+        j = j0[seg] + (np.arange(len(seg)) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+        f = (j - ya[seg]) / (yb[seg] - ya[seg])
+        xc = (a[seg, 0] + f * (b[seg, 0] - a[seg, 0]) - o[0]) / c - 0.5
+        col = np.clip(np.ceil(xc).astype(np.int64), 0, shape[0])
+        ok = (j >= 0) & (j < shape[1])
+        sign = np.where(yb[seg] > ya[seg], 1.0, -1.0)
+        diff = np.bincount(j[ok] * (shape[0] + 1) + col[ok], weights=sign[ok],
+                           minlength=shape[1] * (shape[0] + 1))
+        wind = np.cumsum(diff.reshape(shape[1], shape[0] + 1), axis=1)[:, : shape[0]]
+        inside = np.abs(wind) > 0.5  # (ny, nx)
+        out = np.zeros(n, bool)
+        for s in (SIDE_CELLS, -SIDE_CELLS):
+            q = (x + s * c * p - np.asarray(o)) / c
+            i = np.floor(q[:, 0]).astype(np.int64)
+            jj = np.floor(q[:, 1]).astype(np.int64)
+            off = (i < 0) | (i >= shape[0]) | (jj < 0) | (jj >= shape[1])
+            val = np.zeros(n, bool)
+            val[~off] = inside[jj[~off], i[~off]]
+            out |= ~val
+        return out
+
+    @property
+    def _raster(self):
+        """(origin, (nx, ny)) of the pruning raster over the field."""
+        c = 0.5 * self.spacing
+        f = self.field
+        ext = [(n - 1) * h for n, h in zip(f.grid_shape, f.spacing)]
+        return (tuple(f.origin), (int(math.ceil(ext[0] / c)) + 1,
+                                  int(math.ceil(ext[1] / c)) + 1))
+
+    def _bisect_deaths(self, kern, x0, p0, slide0, x, p, alive, link, slide, t, dt):
+        """Where a joined pair has one point dying this step, insert midpoints (at the step's
+        start, then advanced) until the survivors' end lies within spacing / 64 of the
+        obstacle or the field's edge."""
+        for _ in range(DEATH_BISECTIONS):
+            n = len(x)
+            nxt = np.roll(np.arange(n), -1)
+            gap = np.sqrt(((x0[nxt] - x0) ** 2).sum(1))
+            split = link & ((alive != 0) != (alive[nxt] != 0)) & (gap > self.spacing / 64)
+            if not split.any():
+                break
+            i = np.flatnonzero(split)
+            xm = np.ascontiguousarray(0.5 * (x0[i] + x0[nxt[i]]), np.float32)
+            pm = np.ascontiguousarray(_unit(p0[i] + p0[nxt[i]], p0[i]), np.float32)
+            xm1, pm1 = xm.copy(), pm.copy()
+            am = np.ones(len(i), np.int32)
+            sm = np.zeros(len(i), np.int32)
+            self._advance(kern, xm1, pm1, am, sm, t, dt)
+            x0 = np.insert(x0, i + 1, xm, axis=0)
+            p0 = np.insert(p0, i + 1, pm, axis=0)
+            x = np.insert(x, i + 1, xm1, axis=0)
+            p = np.insert(p, i + 1, pm1, axis=0)
+            alive = np.insert(alive, i + 1, am)
+            link = np.insert(link, i + 1, True)
+            slide0 = np.insert(slide0, i + 1, 0)
+            slide = np.insert(slide, i + 1, sm)
+        return x0, p0, x, p, alive, link, slide
+
+
+_SOLVERS: dict = {}
+
+
+def front_solver(field, bounds, settings, radius: float) -> FrontSolver:
+    """The process's FrontSolver on this field for these bounds, settings and success radius:
+    points hj.FRONT_SPACING radii / settings.refine apart, stepped by hj.FRONT_CFL such gaps
+    at the fastest speed anywhere (max |v| + |eta|)."""
+    from .hj import FRONT_CFL, FRONT_SPACING
+
+    k = float(settings.refine)
+    key = (id(field), tuple(float(b) for b in bounds[:2]), k, float(radius))
+    if key not in _SOLVERS:
+        spacing = FRONT_SPACING * float(radius) / k
+        speed = float(np.sqrt((np.asarray(field.max_speed(), float) ** 2).sum())
+                      + np.hypot(*bounds[:2]))
+        _SOLVERS[key] = FrontSolver(field, bounds, spacing, FRONT_CFL * spacing / speed)
+    return _SOLVERS[key]
+
+
+def _unit(v, fallback):
+    """Rows of v normalised; where v vanishes (opposite normals), the fallback's."""
+    n = np.sqrt((v * v).sum(1, keepdims=True))
+    return np.where(n > 1e-6, v / np.maximum(n, 1e-12), fallback).astype(np.float32)
+
+
+def _bin_targets(kern, targets, bin_size):
+    """Sort the targets into square bins of the success radius (CSR) on the kernels."""
+    lo = targets.min(0) - 1e-3
+    nb = np.maximum(np.ceil((targets.max(0) + 1e-3 - lo) / bin_size).astype(int), 1)
+    ij = np.floor((targets - lo) / bin_size).astype(int)
+    flat = ij[:, 0] * nb[1] + ij[:, 1]
+    order = np.argsort(flat, kind="stable").astype(np.int32)
+    counts = np.bincount(flat, minlength=nb[0] * nb[1])
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    kern.set_targets(targets, lo, (int(nb[0]), int(nb[1])), starts, order)

@@ -1,0 +1,93 @@
+"""The forward limit by front tracking (taichinav.limit.front): a closed form in a uniform
+current, a start inside the disk, a straining flow against a much finer solve, and flown
+certificates that replay."""
+
+import numpy as np
+import pytest
+
+from taichinav.limit import certificates as cert
+from taichinav.limit.front import front_solver
+from taichinav.limit.hj import LimitSettings, t_star_error
+from taichinav.navigation.field import to_device
+from taichinav.wake import analytic
+
+from .test_hj import POINTS, RADIUS, box_time
+
+DT = 0.05
+
+
+@pytest.mark.parametrize("current", [pytest.param((0.0, 0.0), marks=pytest.mark.slow),
+                                     (0.3, 0.1)])
+def test_front_matches_the_closed_form_in_a_uniform_current(current):
+    """In a uniform current the reached set is a box that grows at eta and drifts with the
+    current (test_hj.box_time): the front's T* matches to 0.02 D/U at every target, 0 where
+    the start lies in the disk."""
+    wake = analytic.uniform(velocity=current, extent=((-3.0, 3.0), (-3.0, 3.0)), spacing=0.1)
+    field = to_device(wake, "float32")
+    fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=1), RADIUS)
+    t_max = 4.0
+    fa = fs.from_start((0.0, 0.0), 0.0, t_max, POINTS, (RADIUS,))
+    exact = np.array([box_time(p, current, (0.9, 0.2), RADIUS) for p in POINTS])
+    exact = np.where(exact <= t_max, exact, np.inf)
+    got = fa.t_star[0]
+    assert np.array_equal(np.isfinite(got), np.isfinite(exact))
+    fin = np.isfinite(exact)
+    np.testing.assert_allclose(got[fin], exact[fin], atol=0.02)
+    inside = np.hypot(*POINTS.T) <= RADIUS
+    assert inside.any() and np.all(got[inside] == 0.0)
+
+
+@pytest.fixture(scope="module")
+def gyre():
+    wake = analytic.double_gyre(amplitude=0.1, spacing=0.04, snapshots=40)
+    return to_device(wake, "float32")
+
+
+@pytest.mark.slow  # two minutes here: three fronts, the finest with thousands of points
+def test_front_in_a_straining_flow_matches_a_much_finer_front(gyre):
+    """The double gyre draws the reachable set of a slow swimmer into filaments thinner than
+    its grid. The front at refine 2 agrees with one four times finer (refine 8) within the
+    tolerance at 99% of the targets both reach, and on reachability at 99.5%; its measured
+    error (refine 1) says so wherever it is within the tolerance."""
+    bounds, radius, t_max = (0.03, 0.03), 0.06, 12.0
+    start = (0.7, 0.45)
+    X, Y = np.meshgrid(np.linspace(0.1, 1.9, 40), np.linspace(0.1, 0.9, 20), indexing="ij")
+    targets = np.c_[X.ravel(), Y.ravel()]
+    t = {k: front_solver(gyre, bounds, LimitSettings(refine=k), radius).from_start(
+        start, 0.0, t_max, targets, (radius,)).t_star[0] for k in (1, 2, 8)}
+    reach = {k: v <= t_max for k, v in t.items()}
+    both = reach[2] & reach[8]
+    assert both.mean() > 0.3
+    assert np.mean(np.abs(t[2] - t[8])[both] <= 0.25) >= 0.99
+    assert np.mean(reach[2] == reach[8]) >= 0.995
+    err = t_star_error(t[2], t[1], t_max)
+    ok = (err <= 0.25) & both
+    assert np.all(np.abs(t[2] - t[8])[ok] <= 0.25 + err[ok])
+
+
+@pytest.mark.slow  # three minutes here: the replay swarm and the front's kernels compile
+def test_front_certificates_are_flown_paths_that_replay():
+    """Backtracked from where the front touched each disk and flown through the swimmers'
+    plant, the extremals arrive for most targets (measured 23 of 34 here: an open-loop path
+    through the street's strain drifts, as the level set's do), none before T* less a plant
+    step, close to T* in the median; their controls lie in the bounds and replay to the
+    stored time."""
+    wake = analytic.karman(extent=((-2, 10), (-3.5, 3.5)), spacing=0.1)
+    field = to_device(wake, "float32")
+    bounds = (0.9, 0.2)
+    fs = front_solver(field, bounds, LimitSettings(refine=1), RADIUS)
+    start, release, t_max = np.array([4.0, -2.5]), 1.3, 14.0
+    rng = np.random.default_rng(0)
+    targets = np.c_[rng.uniform(0.5, 9.5, 60), rng.uniform(-3.0, 3.0, 60)]
+    fa = fs.from_start(start, release, t_max, targets, (RADIUS, 0.7 * RADIUS, 0.4 * RADIUS))
+    t_star = fa.t_star[0]
+    c = cert.certify_front(fs, fa, field, targets, bounds, RADIUS, DT)
+    flown = np.isfinite(t_star) & (t_star > 0)
+    assert flown.sum() >= 30
+    arrived = flown & np.isfinite(c.nav_time)
+    assert arrived.sum() >= 0.6 * flown.sum(), (arrived.sum(), flown.sum())
+    assert np.all(c.nav_time[arrived] >= t_star[arrived] - DT)
+    assert np.median(c.nav_time[arrived] / t_star[arrived]) < 1.05
+    assert np.all(np.abs(c.controls) <= np.array(bounds) + 1e-6)
+    again = cert.fly(field, start, targets, release, c.controls, c.n_steps, bounds, RADIUS, DT)
+    np.testing.assert_array_equal(again[arrived], c.nav_time[arrived])
