@@ -133,6 +133,23 @@ def test_the_limit_in_a_uniform_stream_matches_the_closed_form():
         tn.solve_limit(wake)
 
 
+def test_the_front_limit_through_the_library():
+    """The same stream with settings.forward = "front": T* within 0.02 D/U of the closed form,
+    a small measured error, a flown certificate no earlier than T* less a plant step."""
+    wake = tn.Wake.analytic("uniform", spacing=0.1, extent=((-1.0, 7.0), (-2.0, 2.0)))
+    bounds, d, r = (0.5, 0.5), 4.0, 1.0 / 3.0
+    exact = (d - r) / 1.5
+    fwd = tn.solve_limit(wake, start=(1.0, 0.0), bounds=bounds, max_time=5.0, radius=r,
+                         settings=tn.LimitSettings(forward="front", refine=1))
+    assert fwd.t_star.shape == (len(wake.x), len(wake.y))
+    t = fwd.at([(1.0 + d, 0.0)])[0]
+    assert abs(t - exact) <= 0.02
+    i, j = np.argmin(np.abs(fwd.x - 5.0)), np.argmin(np.abs(fwd.y))
+    assert fwd.error[i, j] <= 0.05 and fwd.converged()[i, j]
+    c = fwd.certify([(1.0 + d, 0.0)])
+    assert np.isfinite(c.nav_time[0]) and c.nav_time[0] >= t - 0.05
+
+
 def test_wake_generate_on_a_tiny_lattice(tmp_path):
     tiny = {"resolution": 6, "x_min": -3.0, "x_max": 14.0, "y_half": 5.0, "sponge": 1.5,
             "spinup": 1.0, "record": 1.0, "out_spacing": 0.25}

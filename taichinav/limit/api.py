@@ -96,6 +96,8 @@ class LimitMap:
         achieved arrival (D/U), an upper bound on T*, and whose controls replay."""
         from .certificates import certify
 
+        if isinstance(self.raw, FrontMap):
+            return self.raw.certify(np.atleast_2d(np.asarray(targets, float)), self.field_)
         if self.mode != "from_start" or getattr(self.raw, "history", None) is None:
             raise ValueError("certificates need a forward map (start=) solved with "
                              "settings.certify")
@@ -150,6 +152,36 @@ class LimitMap:
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
+class FrontMap:
+    """A forward front solve (taichinav.limit.front) as LimitMap's raw map: T* at any
+    points, each new set of points solved (and kept) on demand."""
+
+    def __init__(self, solver, start, release: float, max_time: float, radius: float,
+                 progress: bool = False):
+        self.solver, self.start, self.release = solver, np.asarray(start, float), release
+        self.max_time, self.radius, self.progress = max_time, radius, progress
+        self._done: dict = {}
+
+    def _solve(self, points, radii):
+        key = (points.tobytes(), radii)
+        if key not in self._done:
+            self._done = {key: self.solver.from_start(self.start, self.release, self.max_time,
+                                                      points, radii, progress=self.progress)}
+        return self._done[key]
+
+    def at(self, points) -> np.ndarray:
+        pts = np.ascontiguousarray(np.atleast_2d(np.asarray(points, float))[:, :2])
+        return self._solve(pts, (self.radius,)).t_star[0]
+
+    def certify(self, targets, field):
+        from .certificates import certify_front
+
+        pts = np.ascontiguousarray(targets[:, :2])
+        r = self.radius
+        fa = self._solve(pts, (r, 0.7 * r, 0.4 * r))
+        return certify_front(self.solver, fa, field, pts, self.solver.eta, r)
+
+
 def solve(field, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
           max_time: float = 40.0, radius: float = 1.0 / 3.0,
           settings: LimitSettings | None = None, progress: bool = False) -> LimitMap:
@@ -169,7 +201,22 @@ def solve(field, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
                        if settings.error_check else [])
     maps = []
     rel = np.atleast_1d(np.asarray(release, float))
+    front = start is not None and dim == 2 and settings.forward == "front"
+    if front:  # T* at the wake's own nodes (a front has no grid of its own)
+        axes = [field.origin[d] + field.spacing[d] * np.arange(field.grid_shape[d])
+                for d in range(dim)]
     for k, sv in enumerate(solvers):
+        if front:
+            from .front import front_solver
+
+            st = settings if k == 0 else companion(settings)
+            anchor = np.asarray(start, float)[:dim]
+            if len(rel) != 1:
+                raise ValueError("a forward solve (start=) takes one release time")
+            maps.append(FrontMap(front_solver(field, bounds, st, float(radius)), anchor,
+                                 float(rel[0]), float(max_time), float(radius), progress))
+            mode = "from_start"
+            continue
         if start is not None:
             anchor = np.asarray(start, float)[:dim]
             if len(rel) != 1:

@@ -54,7 +54,8 @@ class LimitSettings:
     forward : how a 2D map from a start is solved: "level_set" (the grid, above) or "front"
         (taichinav.limit.front: the reached set's boundary tracked as a curve of extremals,
         FRONT_SPACING success radii / refine apart, stepped by FRONT_CFL such gaps at the
-        fastest speed; no grid to lose a filament). 3D maps and the backward time to go always use the level set.
+        fastest speed; no grid to lose a filament). 3D maps and the backward time to go
+        always use the level set.
     """
 
     scheme: str = "weno5"
