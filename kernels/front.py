@@ -86,6 +86,8 @@ class FrontKernels:
         self.arrival = ti.field(ti.f32, shape)  # D/U after release; INF: not yet
         self.hit_x = ti.Vector.field(2, ti.f32, shape)  # where the front touched the disk
         self.hit_p = ti.Vector.field(2, ti.f32, shape)  # the front's normal there
+        self.hit_seg = ti.field(ti.i32, shape)  # the segment (its index in sa) that did
+        self.n_real = 0
         self.n_new = ti.field(ti.i32, ())
         self.bin_origin = (0.0, 0.0)
         self.bins = (1, 1)
@@ -111,6 +113,8 @@ class FrontKernels:
         self.bin_items.from_numpy(it)
         self.bin_start.from_numpy(np.asarray(starts, np.int32))
         self.arrival.fill(INF)
+        self.hit_seg.fill(-1)
+        self.n_real = len(targets)
         self.bin_open.fill(1)
 
     @ti.func
@@ -263,8 +267,8 @@ class FrontKernels:
 
     @ti.func
     def _visit(self, x0: ti.template(), x1: ti.template(), p0: ti.template(),
-               p1: ti.template(), a: ti.i32, b: ti.i32, t0: ti.f32, dt: ti.f32,
-               record: ti.template()):
+               p1: ti.template(), seg: ti.i32, a: ti.i32, b: ti.i32, t0: ti.f32,
+               dt: ti.f32, record: ti.template()):
         """Targets near segment (a, b) over the step from t0, for every radius: the first
         arrival (record=False: an atomic min) or, record=True, where the segment that set
         it touched the disk and the front's normal there."""
@@ -307,6 +311,7 @@ class FrontKernels:
                                     elif tc == self.arrival[layer, k]:
                                         self._touch(p0, p1, a, b, a0, b0, a1, b1, q, frac,
                                                     layer, k)
+                                        self.hit_seg[layer, k] = seg
 
     @ti.func
     def _touch(self, p0: ti.template(), p1: ti.template(), a: ti.i32, b: ti.i32, a0, b0,
@@ -329,7 +334,7 @@ class FrontKernels:
               m: ti.i32, t0: ti.f32, dt: ti.f32):
         """First arrivals over one step at the targets near the m segments (sa[s], sb[s])."""
         for s in range(m):
-            self._visit(x0, x1, p0, p1, sa[s], sb[s], t0, dt, False)
+            self._visit(x0, x1, p0, p1, s, sa[s], sb[s], t0, dt, False)
 
     @ti.kernel
     def record(self, x0: ti.types.ndarray(), x1: ti.types.ndarray(), p0: ti.types.ndarray(),
@@ -338,7 +343,7 @@ class FrontKernels:
         """Where and with what normal the front first touched each target reached this
         step (run after sweep, with the same arguments)."""
         for s in range(m):
-            self._visit(x0, x1, p0, p1, sa[s], sb[s], t0, dt, True)
+            self._visit(x0, x1, p0, p1, s, sa[s], sb[s], t0, dt, True)
 
     @ti.kernel
     def close_bins(self):

@@ -67,11 +67,10 @@ def test_front_in_a_straining_flow_matches_a_much_finer_front(gyre):
 
 @pytest.mark.slow  # three minutes here: the replay swarm and the front's kernels compile
 def test_front_certificates_are_flown_paths_that_replay():
-    """Backtracked from where the front touched each disk and flown through the swimmers'
-    plant, the extremals arrive for most targets (measured 23 of 34 here: an open-loop path
-    through the street's strain drifts, as the level set's do), none before T* less a plant
-    step, close to T* in the median; their controls lie in the bounds and replay to the
-    stored time."""
+    """Followed back through the kept front from the extremal that touched each disk, to
+    the start itself, and flown through the swimmers' plant, the optimal paths arrive for
+    most targets, none before T* less a plant step, close to T* in the median; their
+    controls lie in the bounds and replay to the stored time."""
     wake = analytic.karman(extent=((-2, 10), (-3.5, 3.5)), spacing=0.1)
     field = to_device(wake, "float32")
     bounds = (0.9, 0.2)
@@ -79,13 +78,15 @@ def test_front_certificates_are_flown_paths_that_replay():
     start, release, t_max = np.array([4.0, -2.5]), 1.3, 14.0
     rng = np.random.default_rng(0)
     targets = np.c_[rng.uniform(0.5, 9.5, 60), rng.uniform(-3.0, 3.0, 60)]
-    fa = fs.from_start(start, release, t_max, targets, (RADIUS, 0.7 * RADIUS, 0.4 * RADIUS))
+    fa = fs.from_start(start, release, t_max, targets, (RADIUS, 0.7 * RADIUS, 0.4 * RADIUS),
+                       keep_every=DT)
     t_star = fa.t_star[0]
     c = cert.certify_front(fs, fa, field, targets, bounds, RADIUS, DT)
     flown = np.isfinite(t_star) & (t_star > 0)
     assert flown.sum() >= 30
     arrived = flown & np.isfinite(c.nav_time)
-    assert arrived.sum() >= 0.6 * flown.sum(), (arrived.sum(), flown.sum())
+    assert arrived.sum() >= 0.8 * flown.sum(), (arrived.sum(), flown.sum())
+    assert np.all(c.start_gap[flown] < 1e-6)
     assert np.all(c.nav_time[arrived] >= t_star[arrived] - DT)
     assert np.median(c.nav_time[arrived] / t_star[arrived]) < 1.05
     assert np.all(np.abs(c.controls) <= np.array(bounds) + 1e-6)

@@ -162,11 +162,12 @@ class FrontMap:
         self.max_time, self.radius, self.progress = max_time, radius, progress
         self._done: dict = {}
 
-    def _solve(self, points, radii):
-        key = (points.tobytes(), radii)
+    def _solve(self, points, radii, keep_every=None):
+        key = (points.tobytes(), radii, keep_every)
         if key not in self._done:
             self._done = {key: self.solver.from_start(self.start, self.release, self.max_time,
-                                                      points, radii, progress=self.progress)}
+                                                      points, radii, progress=self.progress,
+                                                      keep_every=keep_every)}
         return self._done[key]
 
     def at(self, points) -> np.ndarray:
@@ -178,7 +179,7 @@ class FrontMap:
 
         pts = np.ascontiguousarray(targets[:, :2])
         r = self.radius
-        fa = self._solve(pts, (r, 0.7 * r, 0.4 * r))
+        fa = self._solve(pts, (r, 0.7 * r, 0.4 * r), keep_every=0.05)
         return certify_front(self.solver, fa, field, pts, self.solver.eta, r)
 
 

@@ -272,66 +272,21 @@ def certify(am, field, targets, bounds, radius: float, dt: float = 0.05,
                         start_gap=gap0, dt=dt)
 
 
-def backtrack_front(solver, fa, layer: int, dt: float):
-    """The optimal path's controls to each target of a front solve (taichinav.limit.front):
-    the extremal that touched the target's disk, integrated back in time from where and with
-    the normal it touched (the same RK4 as forward) to the release, one plant step at a time
-    (the first partial). Returns (controls (n, n_steps_max, 2) float32, n_steps (n,),
-    start_gap (n,) D, path (n, n_steps_max + 1, 2) D)."""
-    from .front import DELTA
-
-    t_star = fa.t_star[layer]
-    ok = np.isfinite(t_star) & (t_star > 0)
-    n = len(t_star)
-    n_steps = np.where(ok, np.ceil(np.where(ok, t_star, 0.0) / dt - 1e-6), 0).astype(int)
-    n_max = int(n_steps.max()) if n else 0
-    eta = np.asarray(solver.eta, float)
-    controls = np.zeros((n, max(n_max, 1), 2), np.float32)
-    path = np.zeros((n, max(n_max, 1) + 1, 2))
-    x = np.ascontiguousarray(np.where(ok[:, None], fa.hit_x[layer], 0.0), np.float32)
-    p = np.ascontiguousarray(np.where(ok[:, None], fa.hit_p[layer], 1.0), np.float32)
-    path[np.arange(n), n_steps] = x
-    tau = np.where(ok, t_star, 0.0)
-    kern = solver.kernels(max(n, 1), fa.radii)
-    alive = ok.astype(np.int32)
-    slide = np.zeros(n, np.int32)
-
-    def u_of(q):
-        norm = np.sqrt((q.astype(float) ** 2).sum(1, keepdims=True)) + 1e-20
-        return eta * np.clip(q / (DELTA * norm), -1.0, 1.0)
-
-    for j in range(n_max):
-        k = n_steps - 1 - j  # the plant step this backward step undoes
-        act = ok & (k >= 0)
-        if not act.any():
-            break
-        t_lo = np.maximum(k, 0) * dt
-        h = np.where(act, tau - t_lo, 0.0)
-        u_end = u_of(p)
-        kern.advance_each(x, p, alive, slide, np.ascontiguousarray(fa.release + tau, np.float32),
-                          np.ascontiguousarray(-h, np.float32), n, solver.eta[0],
-                          solver.eta[1], DELTA, solver.h)
-        u = 0.5 * (u_end + u_of(p))  # the step's control: the mean of its ends (a switch)
-        rows = np.flatnonzero(act)
-        controls[rows, k[rows]] = u[rows]
-        path[rows, k[rows]] = x[rows]
-        tau = np.where(act, t_lo, tau)
-    gap = np.where(ok, np.sqrt(((x - fa.start[:2]) ** 2).sum(1)), np.nan)
-    return controls, n_steps, gap, path
-
-
 def certify_front(solver, fa, field, targets, bounds, radius: float, dt: float = 0.05,
                   integrator: str = "rk4", t_star=None) -> Certificates:
-    """A flown certificate per target of a front solve: for each of its radii (the success
-    radius, then smaller disks: later but more forgiving ends), the extremal that touched
-    the disk is backtracked (backtrack_front) and flown through the swimmers' plant, tracking
-    its positions; the earliest arrival is kept with the controls it applied."""
+    """A flown certificate per target of a front solve kept every plant step
+    (FrontSolver.from_start(..., keep_every=dt)): for each of its radii (the success radius,
+    then smaller disks: later but more forgiving ends), the extremal that touched the disk,
+    followed back through the front's history (FrontArrivals.paths), is flown through the
+    swimmers' plant tracking its positions; the earliest arrival is kept with the controls
+    it applied."""
     targets = np.asarray(targets, float)
     n = len(targets)
     best = np.full(n, np.inf)
     best_controls, best_steps, gap0 = None, np.zeros(n, int), None
     for layer in range(len(fa.radii)):
-        controls, n_steps, gap, path = backtrack_front(solver, fa, layer, dt)
+        controls, n_steps, path = fa.paths(layer, dt, solver.eta)
+        gap = np.where(n_steps > 0, np.sqrt(((path[:, 0] - fa.start[:2]) ** 2).sum(1)), np.nan)
         if t_star is not None:
             n_steps = np.where(np.isfinite(t_star), n_steps, 0)
         nav, applied = fly(field, fa.start, targets, fa.release, controls, n_steps, bounds,

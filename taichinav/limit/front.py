@@ -61,6 +61,54 @@ class FrontArrivals:
     wall_seconds: float
     front: np.ndarray = None
     front_link: np.ndarray = None
+    history: "_History | None" = None
+    parent: np.ndarray = None
+
+    def paths(self, layer: int, dt: float, eta):
+        """The optimal path to each target from the kept front: the extremal that touched
+        the disk, back through the points it was inserted beside to the start, at every plant
+        step dt (D/U). Returns (controls (n, n_steps_max, 2) float32, eta sgn(p) held over
+        each step; n_steps (n,); path (n, n_steps_max + 1, 2) D, positions at the steps'
+        starts and the touch point last), zero where T* is inf or 0."""
+        if self.history is None:
+            raise ValueError("paths need a solve with keep_every (the front's history)")
+        h = self.history
+        t_star = self.t_star[layer]
+        ok = np.isfinite(t_star) & (t_star > 0) & (h.ray[layer] >= 0)
+        n = len(t_star)
+        n_steps = np.where(ok, np.ceil(np.where(ok, t_star, 0.0) / dt - 1e-6), 0).astype(int)
+        n_max = max(int(n_steps.max()) if n else 0, 1)
+        controls = np.zeros((n, n_max, 2), np.float32)
+        path = np.zeros((n, n_max + 1, 2))
+        rows = np.arange(n)
+        path[rows[ok], n_steps[ok]] = self.hit_x[layer][ok]
+        ray = np.where(ok, h.ray[layer], -1)
+        eta = np.asarray(eta, float)[:2]
+        for k in range(n_max - 1, -1, -1):
+            act = ok & (k < n_steps)
+            if not act.any():
+                continue
+            j = min(int(round(k * dt / h.every)), len(h.times) - 1)
+            ids, x, p = h.ids[j], h.x[j], h.p[j]
+            order = np.argsort(ids)
+            sid = ids[order]
+            want = ray.copy()
+            found = np.zeros(n, bool)
+            for _ in range(64):  # walk back through the parents to the one alive then
+                pos = np.clip(np.searchsorted(sid, want), 0, len(sid) - 1)
+                hit = act & ~found & (sid[pos] == want)
+                found |= hit
+                idx = order[pos]
+                path[hit, k] = x[idx[hit]]
+                q = p[idx[hit]].astype(float)
+                norm = np.sqrt((q * q).sum(1, keepdims=True)) + 1e-20
+                controls[hit, k] = eta * np.clip(q / (DELTA * norm), -1.0, 1.0)
+                miss = act & ~found
+                if not miss.any():
+                    break
+                want[miss] = self.parent[np.maximum(want[miss], 0)]
+            ray = np.where(act & found, want, ray)
+        return controls, n_steps, path
 
     def at(self, layer: int = 0) -> np.ndarray:
         return self.t_star[layer]
@@ -94,14 +142,24 @@ class FrontSolver:
             self._kernels[key] = FrontKernels(self.field, n_targets, radii)
         return self._kernels[key]
 
+    def _name(self, left):
+        """Names for points inserted after the points named `left` (their parents)."""
+        start = len(self._parent)
+        self._parent.extend(int(v) for v in np.atleast_1d(left))
+        return np.arange(start, len(self._parent), dtype=np.int64)
+
     def _advance(self, kern, x, p, alive, slide, t, dt):
         kern.advance(x, p, alive, slide, len(x), float(t), float(dt), self.eta[0],
                      self.eta[1], DELTA, self.h)
 
     def from_start(self, start, release: float, max_time: float, targets, radii,
-                   progress: bool = False) -> FrontArrivals:
+                   progress: bool = False, keep_every: float | None = None) -> FrontArrivals:
         """First arrival within each of `radii` (D; the first is the success radius) at
-        every (n, 2) target from `start` released at wake time `release`, up to max_time."""
+        every (n, 2) target from `start` released at wake time `release`, up to max_time.
+
+        keep_every : D/U; keep the front (its points' names, positions and normals) so
+            often, and which extremal touched each disk: what FrontArrivals.paths rebuilds
+            the optimal paths from (the certificates). None keeps nothing."""
         from tqdm import tqdm
 
         targets = np.ascontiguousarray(np.asarray(targets, float)[:, :2], np.float32)
@@ -114,6 +172,9 @@ class FrontSolver:
         p = np.stack([np.cos(th), np.sin(th)], 1).astype(np.float32)
         link = np.ones(INITIAL_POINTS, bool)  # point i is joined to point i + 1 (cyclic)
         slide = np.zeros(INITIAL_POINTS, np.int32)  # 0 free, +-1 sliding along a wall
+        ids = np.arange(INITIAL_POINTS, dtype=np.int64)  # each extremal's name
+        self._parent = list(range(INITIAL_POINTS))  # an inserted point's neighbour before it
+        hist = _History(keep_every)
         n_steps = max(1, math.ceil(max_time / self.dt - 1e-9))
         dt = max_time / n_steps
         t0 = time.perf_counter()
@@ -122,13 +183,14 @@ class FrontSolver:
         most, steps, open_targets = len(x), 0, len(targets) * len(radii)
         for k in range(n_steps):
             t = k * dt
-            x, p, link, slide = self._refine(x, p, link, slide)
+            x, p, link, slide, ids = self._refine(x, p, link, slide, ids)
+            hist.keep(t, ids, x, p)
             x0, p0, slide0 = x.copy(), p.copy(), slide.copy()
             alive = np.ones(len(x), np.int32)
             self._advance(kern, x, p, alive, slide, release + t, dt)
             if not alive.all():
-                x0, p0, x, p, alive, link, slide = self._bisect_deaths(
-                    kern, x0, p0, slide0, x, p, alive, link, slide, release + t, dt)
+                x0, p0, x, p, alive, link, slide, ids = self._bisect_deaths(
+                    kern, x0, p0, slide0, x, p, alive, link, slide, ids, release + t, dt)
             nxt = np.roll(np.arange(len(x)), -1)
             seg = link & (alive != 0) & (alive[nxt] != 0)
             sa = np.flatnonzero(seg).astype(np.int32)
@@ -139,18 +201,20 @@ class FrontSolver:
                 new = int(kern.n_new[None])
                 if new:
                     kern.record(x0, x, p0, p, sa, sb, len(sa), float(t), float(dt))
+                    hist.touched(kern, x, sa, sb, ids)
                     kern.close_bins()
                     open_targets -= new
             if not alive.all():  # drop the dead; a point before one loses its segment
                 keep = alive != 0
                 link = link & keep[nxt]
-                x, p, link, slide = x[keep], p[keep], link[keep], slide[keep]
+                x, p, link, slide, ids = x[keep], p[keep], link[keep], slide[keep], ids[keep]
             if k % PRUNE_EVERY == PRUNE_EVERY - 1 and len(x) > INITIAL_POINTS:
                 keep = self._behind(x, p)
                 if not keep.all():
                     nxt = np.roll(np.arange(len(x)), -1)
                     link = link & keep[nxt]
-                    x, p, link, slide = x[keep], p[keep], link[keep], slide[keep]
+                    x, p, link, slide, ids = (x[keep], p[keep], link[keep], slide[keep],
+                                              ids[keep])
             steps += 1
             most = max(most, len(x))
             bar.update(1)
@@ -169,9 +233,10 @@ class FrontSolver:
             hit_p=kern.hit_p.to_numpy()[:, : len(targets)].astype(float), radii=radii,
             start=start, release=float(release), max_time=float(max_time), dt=dt,
             spacing=self.spacing, steps=steps, max_points=most,
-            wall_seconds=time.perf_counter() - t0, front=x.copy(), front_link=link.copy())
+            wall_seconds=time.perf_counter() - t0, front=x.copy(), front_link=link.copy(),
+            history=hist if keep_every else None, parent=np.asarray(self._parent, np.int64))
 
-    def _refine(self, x, p, link, slide):
+    def _refine(self, x, p, link, slide, ids):
         """Split every joined pair farther apart than spacing, or whose normals turn by
         more than ANGLE (and which are more than spacing / 8 apart), until none is; a pair
         both sliding on the wall is not split (the wall is its chord), and a wall point
@@ -188,7 +253,7 @@ class FrontSolver:
                 link = link.copy()
                 for i in np.flatnonzero(dup)[::-1]:
                     link[prev[i]] = link[i]
-                x, p, link, slide = x[keep], p[keep], link[keep], slide[keep]
+                x, p, link, slide, ids = x[keep], p[keep], link[keep], slide[keep], ids[keep]
         for _ in range(8):
             n = len(x)
             nxt = np.roll(np.arange(n), -1)
@@ -206,7 +271,8 @@ class FrontSolver:
             p = np.insert(p, i + 1, pm, axis=0)
             link = np.insert(link, i + 1, True)
             slide = np.insert(slide, i + 1, 0)  # a new point leaves the wall: free
-        return x, p, link, slide
+            ids = np.insert(ids, i + 1, self._name(ids[i]))
+        return x, p, link, slide, ids
 
     def _behind(self, x, p) -> np.ndarray:
         """(n,) bool, False for the points with the reached set on both sides: the part of
@@ -257,7 +323,7 @@ class FrontSolver:
         return (tuple(f.origin), (int(math.ceil(ext[0] / c)) + 1,
                                   int(math.ceil(ext[1] / c)) + 1))
 
-    def _bisect_deaths(self, kern, x0, p0, slide0, x, p, alive, link, slide, t, dt):
+    def _bisect_deaths(self, kern, x0, p0, slide0, x, p, alive, link, slide, ids, t, dt):
         """Where a joined pair has one point dying this step, insert midpoints (at the step's
         start, then advanced) until the survivors' end lies within spacing / 64 of the
         obstacle or the field's edge."""
@@ -283,7 +349,42 @@ class FrontSolver:
             link = np.insert(link, i + 1, True)
             slide0 = np.insert(slide0, i + 1, 0)
             slide = np.insert(slide, i + 1, sm)
-        return x0, p0, x, p, alive, link, slide
+            ids = np.insert(ids, i + 1, self._name(ids[i]))
+        return x0, p0, x, p, alive, link, slide, ids
+
+
+class _History:
+    """The front kept every `every` D/U of a solve (names, positions, normals) and, per
+    radius and target, the name of the extremal that first touched its disk."""
+
+    def __init__(self, every):
+        self.every = float(every) if every else 0.0
+        self.times, self.ids, self.x, self.p = [], [], [], []
+        self.ray = None
+
+    def keep(self, t, ids, x, p):
+        if self.every and t >= len(self.times) * self.every - 1e-9:
+            self.times.append(t)
+            self.ids.append(ids.copy())
+            self.x.append(x.copy())
+            self.p.append(p.copy())
+
+    def touched(self, kern, x, sa, sb, ids):
+        """After kern.record: name each newly touched target's extremal (the nearer end of
+        the segment that touched it)."""
+        if not self.every:
+            return
+        seg = kern.hit_seg.to_numpy()[:, : kern.n_real]
+        if self.ray is None:
+            self.ray = np.full(seg.shape, -1, np.int64)
+        new = (seg >= 0) & (self.ray < 0)
+        if not new.any():
+            return
+        s = seg[new]
+        hx = kern.hit_x.to_numpy()[:, : kern.n_real][new]
+        a, b = sa[s], sb[s]
+        near_a = ((x[a] - hx) ** 2).sum(1) <= ((x[b] - hx) ** 2).sum(1)
+        self.ray[new] = np.where(near_a, ids[a], ids[b])
 
 
 _SOLVERS: dict = {}

@@ -228,7 +228,8 @@ def _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star, cert, pro
     for r in np.unique(rel):
         rows = np.flatnonzero(rel == r)
         targets = np.asarray(sc.target, float)[rows]
-        fa = fs.from_start(start, float(r), horizon, targets, radii, progress=progress)
+        fa = fs.from_start(start, float(r), horizon, targets, radii, progress=progress,
+                           keep_every=float(cfg.swimmer.dt) if cert is not None else None)
         t_star[rows] = fa.t_star[0]
         wall += fa.wall_seconds
         if cert is not None:
