@@ -1,20 +1,23 @@
-"""The forward time-optimal limit in 2D by front tracking: T* at every target, exactly where
-a grid loses it.
+"""The forward time-optimal limit in 2D by front tracking: T* at every target, without a grid
+to lose the reached set's filaments.
 
 A level set on a fixed grid loses (or leaks through) the thin filaments that the wake's strain
 draws the reached set into (docs/reachability.md). Here the front itself is the unknown: a
 closed curve of Pontryagin extremals from the start (kernels.front), each carrying the
 front's normal as its costate. The curve is kept resolved by inserting a point wherever two
-neighbours drift more than `spacing` apart (or their normals turn by more than ANGLE); points
-that leave the field or hit the body are dropped, the segment they leave being bisected
-down to spacing / 64 first, so that the front ends at the obstacle. A target's T* is the
+neighbours drift more than `spacing` apart (or their normals turn by more than ANGLE); a point
+whose step would enter the body slides along the wall instead (kernels.front), one that
+leaves the field is dropped, the segment it leaves being bisected down to spacing / 64
+first, so that the front ends at the edge; every PRUNE_EVERY steps the points with the
+reached set on both sides (folded behind the front) are dropped. A target's T* is the
 first time a segment of the front comes within the success radius (the disk first meets the
 reached set on its boundary, and the boundary lies on the front), with the time interpolated
 inside the step.
 
 Every point of the front is where a swimmer can be (its controls lie in the bounds): the
 solve errs only by the resolution of the curve (spacing, dt), which the error check measures
-by solving again at twice both.
+by solving again at twice both. Not yet converged beside the body: the extremals that leave
+the wall are only interpolated between the wall point and its neighbour (docs/reachability.md).
 """
 
 from __future__ import annotations
@@ -35,8 +38,8 @@ SIDE_CELLS = 3.0  # how far off the front (raster cells) each side is sampled
 
 
 class FrontSolver:
-    """Front-tracking forward solves on one 2D GridField (kernels compiled once per target
-    count and radii).
+    """Front-tracking forward solves on one 2D GridField. The kernels hold the targets: they
+    compile once per target count and radii (about 30 s here), so a sweep should keep both.
 
     bounds : (2,) eta, U; spacing : D, the largest gap between neighbouring points;
     dt : D/U, the RK4 step of the extremals
