@@ -117,13 +117,41 @@ def backward_3d_case(lim, wake, label, max_time, threads, arch):
             "cpu": cpu_model()}
 
 
+def _against_finest(t, refines, max_time):
+    """Each coarser solve of {refine: T*} against the finest: the shares of the targets both
+    call reachable whose T* differs by more than 0.25 and 1 D/U (and within 0.25),
+    reachable-or-not agreement, and how honest the measured error is (each against the one
+    at half its resolution: of the rows it settles within 0.25 D/U, the share the finest puts
+    further)."""
+    from taichinav.limit.hj import t_star_error
+
+    ref = t[refines[-1]]
+    cases = []
+    for i, k in enumerate(refines[:-1]):
+        both = np.isfinite(t[k]) & np.isfinite(ref)
+        d = np.abs(t[k] - ref)[both]
+        case = {"refine": k, "off_by_0.25": float((d > 0.25).mean()),
+                "within_0.25": float((d <= 0.25).mean()), "off_by_1": float((d > 1).mean()),
+                "reachable_agree": float((np.isfinite(t[k]) == np.isfinite(ref)).mean())}
+        if i > 0:
+            err = t_star_error(t[k], t[refines[i - 1]], max_time)
+            true = t_star_error(t[k], ref, max_time)
+            either = np.isfinite(t[k]) | np.isfinite(ref)
+            settled = (err <= 0.25) & either
+            case["settled_fraction_of_reachable"] = float(settled.sum() / max(either.sum(), 1))
+            case["settled_but_off_by_0.25"] = float((true[settled] > 0.25).mean())
+        cases.append(case)
+    return cases
+
+
 def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     """The 2D forward map from the case start at phase 0 on the reach_start grid (200 x 100
     targets) at each refinement: wall time, and against the finest: the share of the targets
     both call reachable whose T* differs by more than 0.25 and 1 D/U, reachable-or-not
     agreement; and how honest the measured error (each solve against the one at half its
-    resolution) is: of the rows it puts within 0.25 D/U, the share the finest puts further."""
-    from taichinav.limit.hj import Limit, LimitSettings, t_star_error
+    resolution) is: of the rows it puts within 0.25 D/U, the share the finest puts further
+    (_against_finest)."""
+    from taichinav.limit.hj import Limit, LimitSettings
     from taichinav.navigation.field import to_device
     from taichinav.navigation.scenarios import phase_origin
 
@@ -138,25 +166,12 @@ def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
         am = lim.from_start(start, t0, max_time, 1 / 3)
         t[k], walls[k] = np.where((ts := am.at(targets)) <= max_time, ts, np.inf), \
             am.wall_seconds
-    ref = t[refines[-1]]
     out = {"what": "HJ forward map (2D): convergence against the finest refinement",
            "wake": label, "targets": len(targets), "max_time": max_time,
            "reference_refine": refines[-1], "arch": arch, "threads": threads,
-           "cpu": cpu_model(), "cases": []}
-    for i, k in enumerate(refines[:-1]):
-        both = np.isfinite(t[k]) & np.isfinite(ref)
-        d = np.abs(t[k] - ref)[both]
-        case = {"refine": k, "wall_seconds": walls[k],
-                "off_by_0.25": float((d > 0.25).mean()), "off_by_1": float((d > 1).mean()),
-                "reachable_agree": float((np.isfinite(t[k]) == np.isfinite(ref)).mean())}
-        if i > 0:
-            err = t_star_error(t[k], t[refines[i - 1]], max_time)
-            true = t_star_error(t[k], ref, max_time)
-            settled = (err <= 0.25) & (np.isfinite(t[k]) | np.isfinite(ref))
-            case["settled_fraction_of_reachable"] = float(settled.sum() / max(
-                (np.isfinite(t[k]) | np.isfinite(ref)).sum(), 1))
-            case["settled_but_off_by_0.25"] = float((true[settled] > 0.25).mean())
-        out["cases"].append(case)
+           "cpu": cpu_model(),
+           "cases": [dict(c, wall_seconds=walls[c["refine"]])
+                     for c in _against_finest(t, refines, max_time)]}
     out["reference_wall_seconds"] = walls[refines[-1]]
     return out
 
@@ -169,7 +184,7 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     how many targets the level set puts earlier by more than 0.25 D/U (the front lost a path
     there, or the level set leaked) and later (a filament the grid lost)."""
     from taichinav.limit.front import front_solver
-    from taichinav.limit.hj import Limit, LimitSettings, t_star_error
+    from taichinav.limit.hj import Limit, LimitSettings
     from taichinav.navigation.field import to_device
     from taichinav.navigation.scenarios import phase_origin
 
@@ -189,19 +204,9 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     out = {"what": "front-tracking forward map (2D): convergence against the finest front",
            "wake": label, "targets": len(targets), "max_time": max_time,
            "reference_refine": refines[-1], "arch": arch, "threads": threads,
-           "cpu": cpu_model(), "cases": []}
-    for i, k in enumerate(refines[:-1]):
-        both = np.isfinite(t[k]) & np.isfinite(ref)
-        d = np.abs(t[k] - ref)[both]
-        case = {"refine": k, "wall_seconds": walls[k], "max_points": points[k],
-                "within_0.25": float((d <= 0.25).mean()), "off_by_1": float((d > 1).mean()),
-                "reachable_agree": float((np.isfinite(t[k]) == np.isfinite(ref)).mean())}
-        if i > 0:
-            err = t_star_error(t[k], t[refines[i - 1]], max_time)
-            true = t_star_error(t[k], ref, max_time)
-            settled = (err <= 0.25) & (np.isfinite(t[k]) | np.isfinite(ref))
-            case["settled_but_off_by_0.25"] = float((true[settled] > 0.25).mean())
-        out["cases"].append(case)
+           "cpu": cpu_model(),
+           "cases": [dict(c, wall_seconds=walls[c["refine"]], max_points=points[c["refine"]])
+                     for c in _against_finest(t, refines, max_time)]}
     out["reference_wall_seconds"] = walls[refines[-1]]
     out["reference_max_points"] = points[refines[-1]]
     lim = Limit(field, (0.9, 0.2), LimitSettings(refine=2))

@@ -239,9 +239,7 @@ def certify(am, field, targets, bounds, radius: float, dt: float = 0.05,
     earliest arrival of those flights, with the controls it applied (they replay open loop).
     am must carry a history kept every plant step or finer."""
     targets = np.asarray(targets, float)
-    n, dim = targets.shape
-    best = np.full(n, np.inf)
-    best_controls, best_steps, gap0 = None, np.zeros(n, int), None
+    best = _Earliest(len(targets), dt)
     for inset in insets:
         end = t_end = None  # the full disk: T* and its node (backtrack's default)
         if inset:
@@ -255,21 +253,36 @@ def certify(am, field, targets, bounds, radius: float, dt: float = 0.05,
         controls, n_steps, gap, path = backtrack(am, field, targets, bounds, dt, t_end, end)
         nav, applied = fly(field, am.start, targets, am.release, controls, n_steps, bounds,
                            radius, dt, integrator, path=path, record=True)
-        nav = np.where(n_steps > 0, nav, np.inf)  # no path flown: no certificate
-        if gap0 is None:
-            gap0 = gap
-        if best_controls is None:
-            best_controls = np.zeros_like(applied)
-        if applied.shape[1] > best_controls.shape[1]:
-            pad = np.zeros((n, applied.shape[1] - best_controls.shape[1], dim), np.float32)
-            best_controls = np.concatenate([best_controls, pad], 1)
-        better = nav < best
-        best[better] = nav[better]
-        best_controls[better] = 0.0
-        best_controls[better, : applied.shape[1]] = applied[better]
-        best_steps[better] = np.round(nav[better] / dt).astype(int)
-    return Certificates(nav_time=best, controls=best_controls, n_steps=best_steps,
-                        start_gap=gap0, dt=dt)
+        best.add(np.where(n_steps > 0, nav, np.inf), applied, gap)  # no path: none
+    return best.certificates()
+
+
+class _Earliest:
+    """The earliest of several flights per target, with the controls it applied; the start
+    gap is the first flight's."""
+
+    def __init__(self, n: int, dt: float):
+        self.n, self.dt = n, dt
+        self.nav = np.full(n, np.inf)
+        self.controls, self.steps, self.gap = None, np.zeros(n, int), None
+
+    def add(self, nav, applied, gap):
+        if self.gap is None:
+            self.gap = gap
+            self.controls = np.zeros_like(applied)
+        if applied.shape[1] > self.controls.shape[1]:
+            pad = np.zeros((self.n, applied.shape[1] - self.controls.shape[1],
+                            applied.shape[2]), np.float32)
+            self.controls = np.concatenate([self.controls, pad], 1)
+        better = nav < self.nav
+        self.nav[better] = nav[better]
+        self.controls[better] = 0.0
+        self.controls[better, : applied.shape[1]] = applied[better]
+        self.steps[better] = np.round(nav[better] / self.dt).astype(int)
+
+    def certificates(self) -> Certificates:
+        return Certificates(nav_time=self.nav, controls=self.controls, n_steps=self.steps,
+                            start_gap=self.gap, dt=self.dt)
 
 
 def certify_front(solver, fa, field, targets, bounds, radius: float, dt: float = 0.05,
@@ -281,28 +294,13 @@ def certify_front(solver, fa, field, targets, bounds, radius: float, dt: float =
     swimmers' plant tracking its positions; the earliest arrival is kept with the controls
     it applied."""
     targets = np.asarray(targets, float)
-    n = len(targets)
-    best = np.full(n, np.inf)
-    best_controls, best_steps, gap0 = None, np.zeros(n, int), None
+    best = _Earliest(len(targets), dt)
     for layer in range(len(fa.radii)):
         controls, n_steps, path = fa.paths(layer, dt, solver.eta)
         gap = np.where(n_steps > 0, np.sqrt(((path[:, 0] - fa.start[:2]) ** 2).sum(1)), np.nan)
-        if t_star is not None:
+        if t_star is not None:  # rows the caller leaves out are not flown
             n_steps = np.where(np.isfinite(t_star), n_steps, 0)
         nav, applied = fly(field, fa.start, targets, fa.release, controls, n_steps, bounds,
                            radius, dt, integrator, path=path, record=True)
-        nav = np.where(n_steps > 0, nav, np.inf)
-        if gap0 is None:
-            gap0 = gap
-        if best_controls is None:
-            best_controls = np.zeros_like(applied)
-        if applied.shape[1] > best_controls.shape[1]:
-            pad = np.zeros((n, applied.shape[1] - best_controls.shape[1], 2), np.float32)
-            best_controls = np.concatenate([best_controls, pad], 1)
-        better = nav < best
-        best[better] = nav[better]
-        best_controls[better] = 0.0
-        best_controls[better, : applied.shape[1]] = applied[better]
-        best_steps[better] = np.round(nav[better] / dt).astype(int)
-    return Certificates(nav_time=best, controls=best_controls, n_steps=best_steps,
-                        start_gap=gap0, dt=dt)
+        best.add(np.where(n_steps > 0, nav, np.inf), applied, gap)
+    return best.certificates()

@@ -156,7 +156,7 @@ class FrontSolver:
             hit_p=kern.hit_p.to_numpy()[:, : len(targets)].astype(float), radii=radii,
             start=start, release=float(release), max_time=float(max_time), dt=dt,
             spacing=self.spacing, steps=steps, max_points=most,
-            wall_seconds=time.perf_counter() - t0, front=x.copy(), front_link=link.copy(),
+            wall_seconds=time.perf_counter() - t0,
             history=hist if keep_every else None, parent=np.asarray(self._parent, np.int64))
 
     def _refine(self, x, p, link, slide, ids):

@@ -54,8 +54,6 @@ class FrontArrivals:
         the front touched each disk and its outward normal there
     radii : the radii (D); start (2,) D; release wake time (D/U)
     steps, max_points, wall_seconds : the solve's cost
-    front, front_link : the front when the solve stopped, (m, 2) D, and which point is
-        joined to the next (cyclic)
     """
 
     t_star: np.ndarray
@@ -70,8 +68,6 @@ class FrontArrivals:
     steps: int
     max_points: int
     wall_seconds: float
-    front: np.ndarray = None
-    front_link: np.ndarray = None
     history: History | None = None
     parent: np.ndarray = None
 
@@ -120,6 +116,3 @@ class FrontArrivals:
                 want[miss] = self.parent[np.maximum(want[miss], 0)]
             ray = np.where(act & found, want, ray)
         return controls, n_steps, path
-
-    def at(self, layer: int = 0) -> np.ndarray:
-        return self.t_star[layer]
