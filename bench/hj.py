@@ -2,7 +2,7 @@
 
     python bench/hj.py [--threads N] [--arch cpu] [--quick] [--max-time 40] [--repeat 3]
     python bench/hj.py --converge     # the 2D map at refine 1 and 2 against refine 4
-    python bench/hj.py --front        # the front-tracking map at refine 1, 2 against 4
+    python bench/hj.py --front        # the front-tracking map at refine 1, 2, 4 against 8
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
@@ -176,13 +176,14 @@ def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     return out
 
 
-def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
+def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
     """The 2D forward map by front tracking (limit.forward = "front") from the case start at
     phase 0 on the reach_start grid, to max_time + 2.5 D/U, at each refinement: wall time,
     the front's largest size, and against the finest front the same shares as
     convergence_case; then the level set at refine 2 (the default) against the finest front:
     how many targets the level set puts earlier by more than 0.25 D/U (the front lost a path
     there, or the level set leaked) and later (a filament the grid lost)."""
+    from taichinav.limit.certificates import certify
     from taichinav.limit.front import front_solver
     from taichinav.limit.hj import Limit, LimitSettings
     from taichinav.navigation.field import to_device
@@ -193,12 +194,13 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     X, Y = np.meshgrid(np.linspace(-2, 12, 200), np.linspace(-4, 4, 100), indexing="ij")
     targets = np.c_[X.ravel(), Y.ravel()]
     start = np.asarray(CASE_START[:2])
-    t, walls, points = {}, {}, {}
+    t, raw, walls, points = {}, {}, {}, {}
     for k in refines:
         fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=k), 1 / 3)
         fs.from_start(start, t0, 0.2, targets[:10], (1 / 3,))  # compile
         fa = fs.from_start(start, t0, max_time + 2.5, targets, (1 / 3,))
-        t[k] = np.where(fa.t_star[0] <= max_time, fa.t_star[0], np.inf)
+        raw[k] = fa.t_star[0]  # to max_time + 2.5: a flight at max_time is judged fairly
+        t[k] = np.where(raw[k] <= max_time, raw[k], np.inf)
         walls[k], points[k] = fa.wall_seconds, fa.max_points
     ref = t[refines[-1]]
     out = {"what": "front-tracking forward map (2D): convergence against the finest front",
@@ -210,15 +212,22 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     out["reference_wall_seconds"] = walls[refines[-1]]
     out["reference_max_points"] = points[refines[-1]]
     lim = Limit(field, (0.9, 0.2), LimitSettings(refine=2))
-    am = lim.from_start(start, t0, max_time, 1 / 3)
+    am = lim.from_start(start, t0, max_time, 1 / 3, history_interval=0.05)
     ls = np.where((v := am.at(targets)) <= max_time, v, np.inf)
     both = np.isfinite(ls) & np.isfinite(ref)
     d = (ls - ref)[both]
+    # the level set's flown certificates are admissible paths through the plant: one that
+    # arrives before a front's T* (by more than 0.25 D/U) is a path that front missed
+    flown = certify(am, field, targets, (0.9, 0.2), 1 / 3, t_star=ls).nav_time
     out["level_set_refine_2"] = {
         "wall_seconds": am.wall_seconds, "within_0.25": float((np.abs(d) <= 0.25).mean()),
         "earlier_by_0.25": int((d < -0.25).sum()), "later_by_0.25": int((d > 0.25).sum()),
         "only_level_set_reaches": int((np.isfinite(ls) & ~np.isfinite(ref)).sum()),
-        "only_front_reaches": int((~np.isfinite(ls) & np.isfinite(ref)).sum())}
+        "only_front_reaches": int((~np.isfinite(ls) & np.isfinite(ref)).sum()),
+        "certificates_arrived": int(np.isfinite(flown).sum()),
+        "certificates_before_front_by_0.25": {
+            str(k): int(((flown <= max_time) & (flown < raw[k] - 0.25)).sum())
+            for k in refines}}
     return out
 
 
@@ -237,8 +246,8 @@ def main(argv=None):
                    help="only the 2D map's convergence: refine 1 and 2 against refine 4 (the "
                    "last takes minutes; docs/reachability.md quotes it)")
     p.add_argument("--front", action="store_true",
-                   help="only the front-tracking 2D map: refine 1 and 2 against refine 4, "
-                   "and the level set against it")
+                   help="only the front-tracking 2D map: refine 1, 2 and 4 against refine 8 "
+                   "(which takes minutes), and the level set against it")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)
     from taichinav.backend import runtime

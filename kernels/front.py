@@ -19,6 +19,7 @@ the reached set there first, and the front bounds the set).
 import taichi as ti
 
 INF = 1e30
+MAX_BINS = 1 << 20  # target bins (the host caps them at 1024 a side)
 
 
 @ti.func
@@ -72,46 +73,50 @@ def seg_distance(q, a, b):
 class FrontKernels:
     """Kernels of one front solve on a 2D GridField; targets are binned once (set_targets)."""
 
-    def __init__(self, field, n_targets: int, radii):
+    def __init__(self, field, capacity: int, n_layers: int):
         assert field.dim == 2, "the front solver is 2D"
         self.field = field
-        self.n_targets = max(int(n_targets), 1)
-        # radius 0 is the success radius; smaller ones end the certificates' paths inside it
-        self.radii = tuple(float(r) for r in radii)
-        assert all(r <= self.radii[0] for r in self.radii)
-        self.n_layers = len(self.radii)
-        self.bin_size = self.radii[0]
-        self.target = ti.Vector.field(2, ti.f32, self.n_targets)
-        shape = (self.n_layers, self.n_targets)
+        self.capacity = max(int(capacity), 1)
+        # layer 0 is the success radius; smaller ones end the certificates' paths inside it.
+        # The targets, radii and bins are data, not constants: one compile serves every
+        # target set up to this capacity
+        self.n_layers = int(n_layers)
+        self.radii = ti.field(ti.f32, self.n_layers)
+        self.target = ti.Vector.field(2, ti.f32, self.capacity)
+        shape = (self.n_layers, self.capacity)
         self.arrival = ti.field(ti.f32, shape)  # D/U after release; INF: not yet
         self.hit_x = ti.Vector.field(2, ti.f32, shape)  # where the front touched the disk
         self.hit_p = ti.Vector.field(2, ti.f32, shape)  # the front's normal there
         self.hit_seg = ti.field(ti.i32, shape)  # the segment (its index in sa) that did
         self.n_real = 0
         self.n_new = ti.field(ti.i32, ())
-        self.bin_origin = (0.0, 0.0)
-        self.bins = (1, 1)
-        self.bin_start = None
-        self.bin_items = ti.field(ti.i32, self.n_targets)
-        self.bin_open = None
+        self.bin_origin = ti.Vector.field(2, ti.f32, ())
+        self.bin_size = ti.field(ti.f32, ())
+        self.bins = ti.Vector.field(2, ti.i32, ())
+        self.bin_start = ti.field(ti.i32, MAX_BINS + 1)
+        self.bin_open = ti.field(ti.i32, MAX_BINS)
+        self.bin_items = ti.field(ti.i32, self.capacity)
 
-    def set_targets(self, targets, origin, bins, starts, items):
-        """Targets (n, 2), the bin grid (origin, (nbx, nby)) and its CSR lists."""
+    def set_targets(self, targets, radii, origin, bin_size, bins, starts, items):
+        """Targets (n, 2), the radii (n_layers,), the bin grid (origin, bin_size,
+        (nbx, nby)) and its CSR lists."""
         import numpy as np
 
-        self.bin_origin = (float(origin[0]), float(origin[1]))
-        if self.bin_start is None or self.bins != tuple(bins):
-            self.bins = tuple(int(b) for b in bins)
-            nb = self.bins[0] * self.bins[1]
-            self.bin_start = ti.field(ti.i32, nb + 1)
-            self.bin_open = ti.field(ti.i32, nb)
-        pad = np.zeros((self.n_targets, 2), np.float32)
+        assert len(targets) <= self.capacity and len(radii) == self.n_layers
+        assert bins[0] * bins[1] <= MAX_BINS
+        self.radii.from_numpy(np.asarray(radii, np.float32))
+        self.bin_origin[None] = [float(origin[0]), float(origin[1])]
+        self.bin_size[None] = float(bin_size)
+        self.bins[None] = [int(bins[0]), int(bins[1])]
+        pad = np.zeros((self.capacity, 2), np.float32)
         pad[: len(targets)] = targets
         self.target.from_numpy(pad)
-        it = np.zeros(self.n_targets, np.int32)
+        it = np.zeros(self.capacity, np.int32)
         it[: len(items)] = items
         self.bin_items.from_numpy(it)
-        self.bin_start.from_numpy(np.asarray(starts, np.int32))
+        st = np.zeros(MAX_BINS + 1, np.int32)
+        st[: len(starts)] = starts
+        self.bin_start.from_numpy(st)
         self.arrival.fill(INF)
         self.hit_seg.fill(-1)
         self.n_real = len(targets)
@@ -241,6 +246,33 @@ class FrontKernels:
             p[i, 1] = p1[1]
 
     @ti.kernel
+    def departure(self, x: ti.types.ndarray(), slide: ti.types.ndarray(),
+                  q: ti.types.ndarray(), n: ti.i32, t: ti.f32, eta0: ti.f32, eta1: ti.f32,
+                  delta: ti.f32):
+        """q[i], for each point i sliding on a wall: the costate of the free extremal that
+        leaves the wall there, the one whose control is the sliding control (the costate is
+        continuous where a path leaves a wall: its component along the box's unsaturated
+        axis is 0, to within the smoothing). 0 for free points."""
+        eta = ti.Vector([eta0, eta1], ti.f32)
+        for i in range(n):
+            q[i, 0] = 0.0
+            q[i, 1] = 0.0
+            if slide[i] != 0:
+                xi = ti.Vector([x[i, 0], x[i, 1]], ti.f32)
+                wall = self.wall_normal(xi)
+                if wall.dot(wall) > 0.0:
+                    v, _ = self.field.sample(xi, t)
+                    u = slide_control(eta, wall, ti.cast(slide[i], ti.f32), v)
+                    c = ti.Vector([0.0, 0.0], ti.f32)
+                    for d in ti.static(range(2)):
+                        c[d] = ti.select(ti.abs(u[d]) >= eta[d] * 0.9999,
+                                         ti.select(u[d] > 0.0, 1.0, -1.0),
+                                         delta * u[d] / eta[d])
+                    c = c / (ti.sqrt(c.dot(c)) + 1e-20)
+                    q[i, 0] = c[0]
+                    q[i, 1] = c[1]
+
+    @ti.kernel
     def advance(self, x: ti.types.ndarray(), p: ti.types.ndarray(),
                 alive: ti.types.ndarray(), slide: ti.types.ndarray(), n: ti.i32, t: ti.f32,
                 dt: ti.f32,
@@ -279,16 +311,16 @@ class FrontKernels:
         reach = self.radii[0]
         lo = ti.min(a1, b1) - reach
         hi = ti.max(a1, b1) + reach
-        inv = 1.0 / self.bin_size
-        i_lo = ti.max(ti.cast(ti.floor((lo[0] - self.bin_origin[0]) * inv), ti.i32), 0)
-        j_lo = ti.max(ti.cast(ti.floor((lo[1] - self.bin_origin[1]) * inv), ti.i32), 0)
-        i_hi = ti.min(ti.cast(ti.floor((hi[0] - self.bin_origin[0]) * inv), ti.i32),
-                      self.bins[0] - 1)
-        j_hi = ti.min(ti.cast(ti.floor((hi[1] - self.bin_origin[1]) * inv), ti.i32),
-                      self.bins[1] - 1)
+        inv = 1.0 / self.bin_size[None]
+        o = self.bin_origin[None]
+        nb = self.bins[None]
+        i_lo = ti.max(ti.cast(ti.floor((lo[0] - o[0]) * inv), ti.i32), 0)
+        j_lo = ti.max(ti.cast(ti.floor((lo[1] - o[1]) * inv), ti.i32), 0)
+        i_hi = ti.min(ti.cast(ti.floor((hi[0] - o[0]) * inv), ti.i32), nb[0] - 1)
+        j_hi = ti.min(ti.cast(ti.floor((hi[1] - o[1]) * inv), ti.i32), nb[1] - 1)
         for bi in range(i_lo, i_hi + 1):
             for bj in range(j_lo, j_hi + 1):
-                bn = bi * self.bins[1] + bj
+                bn = bi * nb[1] + bj
                 if self.bin_open[bn] != 0:
                     for s in range(self.bin_start[bn], self.bin_start[bn + 1]):
                         k = self.bin_items[s]
@@ -348,7 +380,7 @@ class FrontKernels:
     @ti.kernel
     def close_bins(self):
         """A bin whose targets are all reached is skipped from then on."""
-        for bn in range(self.bins[0] * self.bins[1]):
+        for bn in range(self.bins[None][0] * self.bins[None][1]):
             if self.bin_open[bn] != 0:
                 still = 0
                 for s in range(self.bin_start[bn], self.bin_start[bn + 1]):

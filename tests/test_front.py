@@ -35,6 +35,15 @@ def test_front_matches_the_closed_form_in_a_uniform_current(current):
     np.testing.assert_allclose(got[fin], exact[fin], atol=0.02)
     inside = np.hypot(*POINTS.T) <= RADIUS
     assert inside.any() and np.all(got[inside] == 0.0)
+    # the same kernels serve other targets, as many or fewer: the targets and bins are data
+    for moved in (POINTS[::-1] * 0.7 + (0.4, -0.3), POINTS[: len(POINTS) // 3] * 1.2):
+        again = fs.from_start((0.0, 0.0), 0.0, t_max, moved, (RADIUS,)).t_star[0]
+        exact = np.array([box_time(p, current, (0.9, 0.2), RADIUS) for p in moved])
+        exact = np.where(exact <= t_max, exact, np.inf)
+        assert np.array_equal(np.isfinite(again), np.isfinite(exact))
+        np.testing.assert_allclose(again[np.isfinite(exact)], exact[np.isfinite(exact)],
+                                   atol=0.02)
+    assert len(fs._kernels) == 1
 
 
 @pytest.fixture(scope="module")

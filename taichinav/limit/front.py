@@ -6,18 +6,21 @@ draws the reached set into (docs/reachability.md). Here the front itself is the 
 closed curve of Pontryagin extremals from the start (kernels.front), each carrying the
 front's normal as its costate. The curve is kept resolved by inserting a point wherever two
 neighbours drift more than `spacing` apart (or their normals turn by more than ANGLE); a point
-whose step would enter the body slides along the wall instead (kernels.front), one that
-leaves the field is dropped, the segment it leaves being bisected down to spacing / 64
-first, so that the front ends at the edge; every PRUNE_EVERY steps the points with the
-reached set on both sides (folded behind the front) are dropped. A target's T* is the
-first time a segment of the front comes within the success radius (the disk first meets the
-reached set on its boundary, and the boundary lies on the front), with the time interpolated
-inside the step.
+whose step would enter the body slides along the wall instead (kernels.front), and beside it
+the inserted points are not interpolated but emitted: fresh extremals leaving the wall from
+the wall point (paths that hug the body leave it all along). A point that leaves the field is
+dropped, the segment it leaves being bisected down to spacing / 64 first, so that the front
+ends at the edge; every PRUNE_EVERY steps the points with the reached set on both sides
+(folded behind the front) are dropped, the body counting as never reached. A target's T* is
+the first time a segment of the front comes within the success radius (the disk first meets
+the reached set on its boundary, and the boundary lies on the front), with the time
+interpolated inside the step.
 
 Every point of the front is where a swimmer can be (its controls lie in the bounds): the
 solve errs only by the resolution of the curve (spacing, dt), which the error check measures
-by solving again at twice both. Not yet converged beside the body: the extremals that leave
-the wall are only interpolated between the wall point and its neighbour (docs/reachability.md).
+by solving again at twice both. The error is one-signed where it matters: a coarser front
+samples the wall's departures more sparsely and arrives later, never earlier
+(docs/reachability.md).
 """
 
 from __future__ import annotations
@@ -38,8 +41,8 @@ SIDE_CELLS = 3.0  # how far off the front (raster cells) each side is sampled
 
 
 class FrontSolver:
-    """Front-tracking forward solves on one 2D GridField. The kernels hold the targets: they
-    compile once per target count and radii (about 30 s here), so a sweep should keep both.
+    """Front-tracking forward solves on one 2D GridField. The kernels take the targets as
+    data: they compile once per capacity (a power of two) and number of radii.
 
     bounds : (2,) eta, U; spacing : D, the largest gap between neighbouring points;
     dt : D/U, the RK4 step of the extremals
@@ -56,13 +59,16 @@ class FrontSolver:
         self.dt = float(dt)
         self.h = 0.5 * min(field.spacing)  # the costate's velocity gradient: central, h
         self._kernels: dict = {}
+        self._solid = None  # the body's mask on the host (_in_body), read once
 
-    def kernels(self, n_targets: int, radii):
+    def kernels(self, n_targets: int, n_layers: int):
+        """Kernels for up to n_targets targets (rounded up to a power of two, at least
+        1024) and n_layers radii: compiled once per capacity and layer count."""
         from ..kernels.front import FrontKernels
 
-        key = (int(n_targets), tuple(float(r) for r in radii))
+        key = (max(1024, 1 << max(int(n_targets) - 1, 0).bit_length()), int(n_layers))
         if key not in self._kernels:
-            self._kernels[key] = FrontKernels(self.field, n_targets, radii)
+            self._kernels[key] = FrontKernels(self.field, *key)
         return self._kernels[key]
 
     def _name(self, left):
@@ -87,8 +93,8 @@ class FrontSolver:
 
         targets = np.ascontiguousarray(np.asarray(targets, float)[:, :2], np.float32)
         radii = tuple(float(r) for r in radii)
-        kern = self.kernels(len(targets), radii)
-        _bin_targets(kern, targets, radii[0])
+        kern = self.kernels(len(targets), len(radii))
+        _bin_targets(kern, targets, radii)
         start = np.asarray(start, float)[:2]
         th = (np.arange(INITIAL_POINTS) + 0.5) * (2 * np.pi / INITIAL_POINTS)
         x = np.tile(start.astype(np.float32), (INITIAL_POINTS, 1))
@@ -106,7 +112,8 @@ class FrontSolver:
         most, steps, open_targets = len(x), 0, len(targets) * len(radii)
         for k in range(n_steps):
             t = k * dt
-            x, p, link, slide, ids = self._refine(x, p, link, slide, ids)
+            q = self._departures(kern, x, slide, release + t)
+            x, p, link, slide, ids = self._refine(x, p, link, slide, ids, q)
             hist.keep(t, ids, x, p)
             x0, p0, slide0 = x.copy(), p.copy(), slide.copy()
             alive = np.ones(len(x), np.int32)
@@ -132,7 +139,8 @@ class FrontSolver:
                 link = link & keep[nxt]
                 x, p, link, slide, ids = x[keep], p[keep], link[keep], slide[keep], ids[keep]
             if k % PRUNE_EVERY == PRUNE_EVERY - 1 and len(x) > INITIAL_POINTS:
-                keep = self._behind(x, p)
+                # a point sliding on the wall is on the boundary (the body is never reached)
+                keep = self._behind(x, p) | (slide != 0)
                 if not keep.all():
                     nxt = np.roll(np.arange(len(x)), -1)
                     link = link & keep[nxt]
@@ -159,7 +167,17 @@ class FrontSolver:
             wall_seconds=time.perf_counter() - t0,
             history=hist if keep_every else None, parent=np.asarray(self._parent, np.int64))
 
-    def _refine(self, x, p, link, slide, ids):
+    def _departures(self, kern, x, slide, t):
+        """(n, 2) the costate of the extremal leaving the wall at each sliding point (0 at
+        free points), or None when no point slides."""
+        if not (slide != 0).any():
+            return None
+        q = np.zeros((len(x), 2), np.float32)
+        kern.departure(np.ascontiguousarray(x, np.float32), slide, q, len(x), float(t),
+                       self.eta[0], self.eta[1], DELTA)
+        return q
+
+    def _refine(self, x, p, link, slide, ids, q=None):
         """Split every joined pair farther apart than spacing, or whose normals turn by
         more than ANGLE (and which are more than spacing / 8 apart), until none is; a pair
         both sliding on the wall is not split (the wall is its chord), and a wall point
@@ -177,6 +195,7 @@ class FrontSolver:
                 for i in np.flatnonzero(dup)[::-1]:
                     link[prev[i]] = link[i]
                 x, p, link, slide, ids = x[keep], p[keep], link[keep], slide[keep], ids[keep]
+                q = None if q is None else q[keep]
         for _ in range(8):
             n = len(x)
             nxt = np.roll(np.arange(n), -1)
@@ -188,13 +207,23 @@ class FrontSolver:
             if not split.any():
                 break
             i = np.flatnonzero(split)
-            xm = 0.5 * (x[i] + x[nxt[i]])
-            pm = _unit(p[i] + p[nxt[i]], p[i])
+            j = nxt[i]
+            xm = 0.5 * (x[i] + x[j])
+            pm = _unit(p[i] + p[j], p[i])
+            parent = ids[i]
+            if q is not None:
+                # beside a wall point, the new point is an extremal leaving the wall from
+                # it (emitted, not interpolated: paths that hug the body leave it all along)
+                w = np.where(slide[i] != 0, i, j)
+                emit = (slide[i] != 0) != (slide[j] != 0)
+                xm[emit], pm[emit], parent = x[w[emit]], q[w[emit]], parent.copy()
+                parent[emit] = ids[w[emit]]
+                q = np.insert(q, i + 1, 0.0, axis=0)
             x = np.insert(x, i + 1, xm, axis=0)
             p = np.insert(p, i + 1, pm, axis=0)
             link = np.insert(link, i + 1, True)
             slide = np.insert(slide, i + 1, 0)  # a new point leaves the wall: free
-            ids = np.insert(ids, i + 1, self._name(ids[i]))
+            ids = np.insert(ids, i + 1, self._name(parent))
         return x, p, link, slide, ids
 
     def _behind(self, x, p) -> np.ndarray:
@@ -206,7 +235,10 @@ class FrontSolver:
         of each row; a gap the dead left is closed by its chord for this. A point is kept
         when the raster a few cells out along its normal, or back, is outside."""
         c = 0.5 * self.spacing
-        o, shape = self._raster
+        # the raster covers the front's box (and the samples off it), not the whole field
+        pad = (SIDE_CELLS + 2.0) * c
+        o = x.min(0).astype(np.float64) - pad
+        shape = tuple(int(v) for v in np.ceil((x.max(0) + pad - o) / c) + 1)
         n = len(x)
         nxt = np.roll(np.arange(n), -1)
         a, b = x.astype(np.float64), x[nxt].astype(np.float64)
@@ -234,17 +266,26 @@ class FrontSolver:
             off = (i < 0) | (i >= shape[0]) | (jj < 0) | (jj >= shape[1])
             val = np.zeros(n, bool)
             val[~off] = inside[jj[~off], i[~off]]
-            out |= ~val
+            # the body is never reached: a point with it on one side is on the boundary,
+            # even where a chord between two wall points closes the front across the body
+            out |= ~val | self._in_body(x + s * c * p)
         return out
 
-    @property
-    def _raster(self):
-        """(origin, (nx, ny)) of the pruning raster over the field."""
-        c = 0.5 * self.spacing
+    def _in_body(self, q) -> np.ndarray:
+        """(n,) bool: q inside the body by the kernels' test (bilinear mask > 1/2)."""
+        if not self.field.has_body:
+            return np.zeros(len(q), bool)
+        if self._solid is None:
+            self._solid = self.field.solid.to_numpy().astype(np.float32)
         f = self.field
-        ext = [(n - 1) * h for n, h in zip(f.grid_shape, f.spacing)]
-        return (tuple(f.origin), (int(math.ceil(ext[0] / c)) + 1,
-                                  int(math.ceil(ext[1] / c)) + 1))
+        g = (q - np.asarray(f.origin[:2])) / np.asarray(f.spacing[:2])
+        i0 = np.clip(np.floor(g).astype(np.int64), 0, np.asarray(f.grid_shape[:2]) - 2)
+        w = np.clip(g - i0, 0.0, 1.0)
+        m = self._solid
+        a, b = i0[:, 0], i0[:, 1]
+        val = ((m[a, b] * (1 - w[:, 0]) + m[a + 1, b] * w[:, 0]) * (1 - w[:, 1])
+               + (m[a, b + 1] * (1 - w[:, 0]) + m[a + 1, b + 1] * w[:, 0]) * w[:, 1])
+        return val > 0.5
 
     def _bisect_deaths(self, kern, x0, p0, slide0, x, p, alive, link, slide, ids, t, dt):
         """Where a joined pair has one point dying this step, insert midpoints (at the step's
@@ -301,13 +342,16 @@ def _unit(v, fallback):
     return np.where(n > 1e-6, v / np.maximum(n, 1e-12), fallback).astype(np.float32)
 
 
-def _bin_targets(kern, targets, bin_size):
-    """Sort the targets into square bins of the success radius (CSR) on the kernels."""
+def _bin_targets(kern, targets, radii):
+    """Sort the targets into square bins (CSR) on the kernels: the success radius a side, or
+    more where that would make more than 1024 a side."""
     lo = targets.min(0) - 1e-3
-    nb = np.maximum(np.ceil((targets.max(0) + 1e-3 - lo) / bin_size).astype(int), 1)
-    ij = np.floor((targets - lo) / bin_size).astype(int)
+    extent = targets.max(0) + 1e-3 - lo
+    bin_size = max(float(radii[0]), float(extent.max()) / 1024)
+    nb = np.clip(np.ceil(extent / bin_size).astype(int), 1, 1024)
+    ij = np.minimum(np.floor((targets - lo) / bin_size).astype(int), nb - 1)
     flat = ij[:, 0] * nb[1] + ij[:, 1]
     order = np.argsort(flat, kind="stable").astype(np.int32)
     counts = np.bincount(flat, minlength=nb[0] * nb[1])
     starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
-    kern.set_targets(targets, lo, (int(nb[0]), int(nb[1])), starts, order)
+    kern.set_targets(targets, radii, lo, bin_size, (int(nb[0]), int(nb[1])), starts, order)
