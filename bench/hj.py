@@ -176,6 +176,13 @@ def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     return out
 
 
+def _signed(t, ref):
+    """How many targets both reach t puts later, and earlier, than ref by over 0.25 D/U."""
+    both = np.isfinite(t) & np.isfinite(ref)
+    d = t[both] - ref[both]
+    return {"later_by_0.25": int((d > 0.25).sum()), "earlier_by_0.25": int((d < -0.25).sum())}
+
+
 def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
     """The 2D forward map by front tracking (limit.forward = "front") from the case start at
     phase 0 on the reach_start grid, to max_time + 2.5 D/U, at each refinement: wall time,
@@ -207,15 +214,15 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
            "wake": label, "targets": len(targets), "max_time": max_time,
            "reference_refine": refines[-1], "arch": arch, "threads": threads,
            "cpu": cpu_model(),
-           "cases": [dict(c, wall_seconds=walls[c["refine"]], max_points=points[c["refine"]])
+           "cases": [dict(c, wall_seconds=walls[c["refine"]], max_points=points[c["refine"]],
+                          **_signed(t[c["refine"]], t[refines[-1]]))
                      for c in _against_finest(t, refines, max_time)]}
     out["reference_wall_seconds"] = walls[refines[-1]]
     out["reference_max_points"] = points[refines[-1]]
     lim = Limit(field, (0.9, 0.2), LimitSettings(refine=2))
     am = lim.from_start(start, t0, max_time, 1 / 3, history_interval=0.05)
     ls = np.where((v := am.at(targets)) <= max_time, v, np.inf)
-    both = np.isfinite(ls) & np.isfinite(ref)
-    d = (ls - ref)[both]
+    d = ls[np.isfinite(ls) & np.isfinite(ref)] - ref[np.isfinite(ls) & np.isfinite(ref)]
     # the level set's flown certificates are admissible paths through the plant: one that
     # arrives before a front's T* (by more than 0.25 D/U) is a path that front missed
     flown = certify(am, field, targets, (0.9, 0.2), 1 / 3, t_star=ls).nav_time

@@ -220,7 +220,7 @@ def main(argv=None) -> int:
         "--out", str(out), "--quiet")
     take(out / "reach_start-1phases" / "limit_certificates_phase0.png",
          "limit_certificates_2d.png")
-    # the same map by front tracking ([limit] forward = "front", 1.5 min)
+    # the same map by front tracking ([limit] forward = "front", 2 min)
     cli("reach", "experiments/reach_start_front.toml", "--limit-only", "--dims", "2",
         "--phases", "1", "--out", str(out), "--quiet")
     take(out / "reach_start_front-1phases" / "limit_certificates_phase0.png",

@@ -210,8 +210,8 @@ class FrontKernels:
         end in the body attaches to the wall instead (slide +-1, the way along the wall it
         was heading) and from then on slides along it at the best speed the bounds allow
         (slide_control): the front's corner on a wall, from which the refinement emits the
-        free extremals that leave it. A point that leaves the field, or ends in the body
-        all the same, dies."""
+        free extremals that leave it (departure). A point that leaves the field, or ends in
+        the body all the same, dies."""
         x0 = ti.Vector([x[i, 0], x[i, 1]], ti.f32)
         p0 = ti.Vector([p[i, 0], p[i, 1]], ti.f32)
         zero = ti.Vector([0.0, 0.0], ti.f32)
