@@ -181,3 +181,21 @@ def test_a_stale_cached_default_wake_is_used_with_a_warning(monkeypatch, tmp_pat
         f.attrs["generate_config"] = wakegen.default_config(3, 300.0).to_json()
     wakegen.ensure_default_wake(3, 300.0)
     assert capsys.readouterr().err == ""
+
+
+def test_a_kill_stops_generation_as_ctrl_c_does():
+    """SIGTERM inside the run loop raises KeyboardInterrupt (which saves a checkpoint: a
+    background job ignores SIGINT, so a kill is how it is stopped), and the previous handler
+    is back afterwards."""
+    import os
+    import signal
+    import time
+
+    from taichinav.wake.lbm_run import sigterm_as_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt):
+        with sigterm_as_interrupt():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)  # the handler interrupts this at once
+    assert signal.getsignal(signal.SIGTERM) is before

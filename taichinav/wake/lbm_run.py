@@ -7,9 +7,12 @@ The run loop alone owns time, output cadence, checkpoints and health checks; the
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -22,6 +25,24 @@ from .lattice import _KERNEL_CACHE, _initial_velocity, _solver
 from .lbm_config import CS, GenerateConfig
 
 CHECKPOINT_VERSION = 1
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt():
+    """SIGTERM (kill, a scheduler's stop) ends the run as Ctrl-C does: with a checkpoint.
+    A job started in the background has SIGINT ignored, so SIGTERM is how it is stopped."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 class InstabilityError(RuntimeError):
@@ -368,7 +389,8 @@ def _generate_locked(cfg, out, resume, progress, checkpoint_every, keep_work, st
             print(f"resuming from {run.ckpt} at t = {run.k * cfg.out_interval:.2f} D/U",
                   file=sys.stderr)
         run.warm_up()
-        info = run.run(stop_at=stop_at)
+        with sigterm_as_interrupt():  # a kill saves a checkpoint, as Ctrl-C does
+            info = run.run(stop_at=stop_at)
         if not info["complete"]:
             return {**info, "wall_seconds": time.monotonic() - t0, "path": None}
         stats = run.write_output()
