@@ -218,12 +218,10 @@ class FrontSolver:
                 emit = (slide[i] != 0) != (slide[j] != 0)
                 xm[emit], pm[emit], parent = x[w[emit]], q[w[emit]], parent.copy()
                 parent[emit] = ids[w[emit]]
-                q = np.insert(q, i + 1, 0.0, axis=0)
-            x = np.insert(x, i + 1, xm, axis=0)
-            p = np.insert(p, i + 1, pm, axis=0)
-            link = np.insert(link, i + 1, True)
-            slide = np.insert(slide, i + 1, 0)  # a new point leaves the wall: free
-            ids = np.insert(ids, i + 1, self._name(parent))
+                (q,) = _insert_after(i, (q, 0.0))
+            # a new point leaves the wall: free
+            x, p, link, slide, ids = _insert_after(
+                i, (x, xm), (p, pm), (link, True), (slide, 0), (ids, self._name(parent)))
         return x, p, link, slide, ids
 
     def _behind(self, x, p) -> np.ndarray:
@@ -305,15 +303,9 @@ class FrontSolver:
             am = np.ones(len(i), np.int32)
             sm = np.zeros(len(i), np.int32)
             self._advance(kern, xm1, pm1, am, sm, t, dt)
-            x0 = np.insert(x0, i + 1, xm, axis=0)
-            p0 = np.insert(p0, i + 1, pm, axis=0)
-            x = np.insert(x, i + 1, xm1, axis=0)
-            p = np.insert(p, i + 1, pm1, axis=0)
-            alive = np.insert(alive, i + 1, am)
-            link = np.insert(link, i + 1, True)
-            slide0 = np.insert(slide0, i + 1, 0)
-            slide = np.insert(slide, i + 1, sm)
-            ids = np.insert(ids, i + 1, self._name(ids[i]))
+            x0, p0, x, p, alive, link, slide0, slide, ids = _insert_after(
+                i, (x0, xm), (p0, pm), (x, xm1), (p, pm1), (alive, am), (link, True),
+                (slide0, 0), (slide, sm), (ids, self._name(ids[i])))
         return x0, p0, x, p, alive, link, slide, ids
 
 
@@ -334,6 +326,22 @@ def front_solver(field, bounds, settings, radius: float) -> FrontSolver:
                       + np.hypot(*bounds[:2]))
         _SOLVERS[key] = FrontSolver(field, bounds, spacing, FRONT_CFL * spacing / speed)
     return _SOLVERS[key]
+
+
+def _insert_after(i, *columns):
+    """Each (array, values) of columns with values inserted after its rows i (ascending),
+    as np.insert(array, i + 1, values) does, the destination rows found once for all."""
+    n, m = len(columns[0][0]), len(i)
+    new = i + 1 + np.arange(m)
+    old = np.ones(n + m, bool)
+    old[new] = False
+    out = []
+    for a, v in columns:
+        b = np.empty((n + m,) + a.shape[1:], a.dtype)
+        b[old] = a
+        b[new] = v
+        out.append(b)
+    return out
 
 
 def _unit(v, fallback):
