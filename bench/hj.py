@@ -222,7 +222,8 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
     lim = Limit(field, (0.9, 0.2), LimitSettings(refine=2))
     am = lim.from_start(start, t0, max_time, 1 / 3, history_interval=0.05)
     ls = np.where((v := am.at(targets)) <= max_time, v, np.inf)
-    d = ls[np.isfinite(ls) & np.isfinite(ref)] - ref[np.isfinite(ls) & np.isfinite(ref)]
+    both = np.isfinite(ls) & np.isfinite(ref)
+    d = ls[both] - ref[both]
     # the level set's flown certificates are admissible paths through the plant: one that
     # arrives before a front's T* (by more than 0.25 D/U) is a path that front missed
     flown = certify(am, field, targets, (0.9, 0.2), 1 / 3, t_star=ls).nav_time

@@ -246,6 +246,12 @@ class FrontKernels:
             p[i, 1] = p1[1]
 
     @ti.kernel
+    def in_body_at(self, q: ti.types.ndarray(), out: ti.types.ndarray(), n: ti.i32):
+        """out[i] = in_body(q[i]): the wall the front slides on, for the host's pruning."""
+        for i in range(n):
+            out[i] = self.in_body(ti.Vector([q[i, 0], q[i, 1]], ti.f32))
+
+    @ti.kernel
     def departure(self, x: ti.types.ndarray(), slide: ti.types.ndarray(),
                   q: ti.types.ndarray(), n: ti.i32, t: ti.f32, eta0: ti.f32, eta1: ti.f32,
                   delta: ti.f32):

@@ -59,7 +59,6 @@ class FrontSolver:
         self.dt = float(dt)
         self.h = 0.5 * min(field.spacing)  # the costate's velocity gradient: central, h
         self._kernels: dict = {}
-        self._solid = None  # the body's mask on the host (_in_body), read once
 
     def kernels(self, n_targets: int, n_layers: int):
         """Kernels for up to n_targets targets (rounded up to a power of two, at least
@@ -140,7 +139,7 @@ class FrontSolver:
                 x, p, link, slide, ids = x[keep], p[keep], link[keep], slide[keep], ids[keep]
             if k % PRUNE_EVERY == PRUNE_EVERY - 1 and len(x) > INITIAL_POINTS:
                 # a point sliding on the wall is on the boundary (the body is never reached)
-                keep = self._behind(x, p) | (slide != 0)
+                keep = self._behind(kern, x, p) | (slide != 0)
                 if not keep.all():
                     nxt = np.roll(np.arange(len(x)), -1)
                     link = link & keep[nxt]
@@ -216,15 +215,14 @@ class FrontSolver:
                 # it (emitted, not interpolated: paths that hug the body leave it all along)
                 w = np.where(slide[i] != 0, i, j)
                 emit = (slide[i] != 0) != (slide[j] != 0)
-                xm[emit], pm[emit], parent = x[w[emit]], q[w[emit]], parent.copy()
-                parent[emit] = ids[w[emit]]
+                xm[emit], pm[emit], parent[emit] = x[w[emit]], q[w[emit]], ids[w[emit]]
                 (q,) = _insert_after(i, (q, 0.0))
             # a new point leaves the wall: free
             x, p, link, slide, ids = _insert_after(
                 i, (x, xm), (p, pm), (link, True), (slide, 0), (ids, self._name(parent)))
         return x, p, link, slide, ids
 
-    def _behind(self, x, p) -> np.ndarray:
+    def _behind(self, kern, x, p) -> np.ndarray:
         """(n,) bool, False for the points with the reached set on both sides: the part of
         the front that folded behind itself (a swallowtail), no longer on the boundary.
 
@@ -266,24 +264,16 @@ class FrontSolver:
             val[~off] = inside[jj[~off], i[~off]]
             # the body is never reached: a point with it on one side is on the boundary,
             # even where a chord between two wall points closes the front across the body
-            out |= ~val | self._in_body(x + s * c * p)
+            out |= ~val | self._in_body(kern, x + s * c * p)
         return out
 
-    def _in_body(self, q) -> np.ndarray:
-        """(n,) bool: q inside the body by the kernels' test (bilinear mask > 1/2)."""
+    def _in_body(self, kern, q) -> np.ndarray:
+        """(n,) bool: q inside the body by the kernels' own test (the wall they slide on)."""
         if not self.field.has_body:
             return np.zeros(len(q), bool)
-        if self._solid is None:
-            self._solid = self.field.solid.to_numpy().astype(np.float32)
-        f = self.field
-        g = (q - np.asarray(f.origin[:2])) / np.asarray(f.spacing[:2])
-        i0 = np.clip(np.floor(g).astype(np.int64), 0, np.asarray(f.grid_shape[:2]) - 2)
-        w = np.clip(g - i0, 0.0, 1.0)
-        m = self._solid
-        a, b = i0[:, 0], i0[:, 1]
-        val = ((m[a, b] * (1 - w[:, 0]) + m[a + 1, b] * w[:, 0]) * (1 - w[:, 1])
-               + (m[a, b + 1] * (1 - w[:, 0]) + m[a + 1, b + 1] * w[:, 0]) * w[:, 1])
-        return val > 0.5
+        out = np.zeros(len(q), np.int32)
+        kern.in_body_at(np.ascontiguousarray(q, np.float32), out, len(q))
+        return out != 0
 
     def _bisect_deaths(self, kern, x0, p0, slide0, x, p, alive, link, slide, ids, t, dt):
         """Where a joined pair has one point dying this step, insert midpoints (at the step's
