@@ -58,6 +58,14 @@ def slide_control(eta, n, side: ti.f32, v):
 
 
 @ti.func
+def wall_held(eta, n, v) -> ti.i32:
+    """1 where some control inside the bounds cancels the flow's component along the wall
+    normal n (the swimmer can stay on the wall), 0 where the flow carries it off or in."""
+    return ti.select(ti.abs(n.dot(v)) <= eta[0] * ti.abs(n[0]) + eta[1] * ti.abs(n[1]),
+                     1, 0)
+
+
+@ti.func
 def seg_distance(q, a, b):
     """(distance from q to segment [a, b], the parameter w in [0, 1] of its closest point)."""
     e = b - a
@@ -126,16 +134,26 @@ class FrontKernels:
     def _rhs(self, x, p, t: ti.f32, eta, delta: ti.f32, h: ti.f32, wall, side: ti.f32):
         """(x', p', flag) of the extremal ODE; dv/dx by central differences over h. With a
         wall normal (wall != 0, out of the body), the control is the best one that does not
-        swim into the wall (wall_control): the swimmer slides along it."""
-        v, flag = self.field.sample(x, t)
-        ex = ti.Vector([h, 0.0], ti.f32)
-        ey = ti.Vector([0.0, h], ti.f32)
-        vxp, f1 = self.field.sample(x + ex, t)
-        vxm, f2 = self.field.sample(x - ex, t)
-        vyp, f3 = self.field.sample(x + ey, t)
-        vym, f4 = self.field.sample(x - ey, t)
-        dvx = (vxp - vxm) / (2.0 * h)  # d v / d x (both components)
-        dvy = (vyp - vym) / (2.0 * h)
+        swim into the wall (wall_control): the swimmer slides along it. The five samples
+        are one loop, not five copies: the field's sampling is compiled once (inlined
+        copies made a kernel take minutes to compile)."""
+        v = ti.Vector([0.0, 0.0], ti.f32)
+        dvx = ti.Vector([0.0, 0.0], ti.f32)  # d v / d x (both components)
+        dvy = ti.Vector([0.0, 0.0], ti.f32)
+        flag = 0
+        for k in range(5):
+            off = ti.Vector([0.0, 0.0], ti.f32)
+            if k == 1 or k == 2:
+                off[0] = ti.select(k == 1, h, -h)
+            elif k >= 3:
+                off[1] = ti.select(k == 3, h, -h)
+            vk, fk = self.field.sample(x + off, t)
+            if k == 0:
+                v, flag = vk, fk
+            elif k <= 2:
+                dvx += ti.select(k == 1, 1.0, -1.0) * vk / (2.0 * h)
+            else:
+                dvy += ti.select(k == 3, 1.0, -1.0) * vk / (2.0 * h)
         dp = -ti.Vector([dvx.dot(p), dvy.dot(p)], ti.f32)
         u = control(p, eta, delta)
         if side != 0.0:
@@ -170,6 +188,27 @@ class FrontKernels:
         return hit
 
     @ti.func
+    def onto_wall(self, x, fallback):
+        """x moved along the wall normal onto the wall (just outside the mask's 1/2
+        contour, by bisection within a grid step either side); x itself where no wall lies
+        within that step."""
+        n = self.wall_normal(x)
+        if n.dot(n) == 0.0:
+            n = fallback
+        step = self.field.spacing[0]
+        lo, hi = -step, step  # inside (mask > 1/2) at lo, outside at hi
+        out = x
+        if self.solid(x + lo * n) > 0.5 and self.solid(x + hi * n) <= 0.5:
+            for _ in range(16):
+                mid = 0.5 * (lo + hi)
+                if self.solid(x + mid * n) > 0.5:
+                    lo = mid
+                else:
+                    hi = mid
+            out = x + hi * n
+        return out
+
+    @ti.func
     def wall_normal(self, x):
         """Unit normal out of the body near x (down the mask's gradient); 0 far from it."""
         n = ti.Vector([0.0, 0.0], ti.f32)
@@ -188,19 +227,26 @@ class FrontKernels:
     @ti.func
     def _rk4(self, x0, p0, t: ti.f32, dt: ti.f32, eta, delta: ti.f32, h: ti.f32, wall,
              side: ti.f32):
-        k1x, k1p, f1 = self._rhs(x0, p0, t, eta, delta, h, wall, side)
-        k2x, k2p, f2 = self._rhs(x0 + 0.5 * dt * k1x, p0 + 0.5 * dt * k1p, t + 0.5 * dt, eta,
-                                 delta, h, wall, side)
-        k3x, k3p, f3 = self._rhs(x0 + 0.5 * dt * k2x, p0 + 0.5 * dt * k2p, t + 0.5 * dt, eta,
-                                 delta, h, wall, side)
-        k4x, k4p, f4 = self._rhs(x0 + dt * k3x, p0 + dt * k3p, t + dt, eta, delta, h, wall,
-                                 side)
-        x1 = x0 + (dt / 6.0) * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        p1 = p0 + (dt / 6.0) * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
+        """One classical RK4 step of the extremal ODE; the stages are one loop (compiled
+        once)."""
+        kx = ti.Vector([0.0, 0.0], ti.f32)
+        kp = ti.Vector([0.0, 0.0], ti.f32)
+        sx = ti.Vector([0.0, 0.0], ti.f32)
+        sp = ti.Vector([0.0, 0.0], ti.f32)
+        flag = 0
+        for stage in range(4):
+            c = ti.select(stage == 0, 0.0, ti.select(stage == 3, 1.0, 0.5))
+            kx, kp, f = self._rhs(x0 + c * dt * kx, p0 + c * dt * kp, t + c * dt, eta, delta,
+                                  h, wall, side)
+            w = ti.select(stage == 0 or stage == 3, 1.0, 2.0)
+            sx += w * kx
+            sp += w * kp
+            flag = ti.max(flag, f)
+        x1 = x0 + (dt / 6.0) * sx
+        p1 = p0 + (dt / 6.0) * sp
         p1 = p1 / (ti.sqrt(p1.dot(p1)) + 1e-20)  # only its direction matters
         _, _, fs = self.field.cell(x1)
-        flag = ti.max(ti.max(f1, f2), ti.max(ti.max(f3, f4), fs))
-        return x1, p1, flag
+        return x1, p1, ti.max(flag, fs)
 
     @ti.func
     def _step(self, x: ti.template(), p: ti.template(), alive: ti.template(),
@@ -216,26 +262,39 @@ class FrontKernels:
         p0 = ti.Vector([p[i, 0], p[i, 1]], ti.f32)
         zero = ti.Vector([0.0, 0.0], ti.f32)
         side = ti.cast(slide[i], ti.f32)
-        x1, p1, flag = x0, p0, 0
-        wall = zero
-        if side == 0.0:
-            x1, p1, flag = self._rk4(x0, p0, t, dt, eta, delta, h, zero, 0.0)
-            if flag == 0 and self.in_body(x1) != 0:
-                wall = self.wall_normal(x0)
-                if wall.dot(wall) > 0.0:
-                    v, _ = self.field.sample(x0, t)
-                    tang = ti.Vector([-wall[1], wall[0]], ti.f32)
-                    side = ti.select(tang.dot(v + control(p0, eta, delta)) >= 0.0, 1.0, -1.0)
-        if side != 0.0:
-            wall = self.wall_normal(x0)
-            if wall.dot(wall) == 0.0:  # carried off the wall: free again
-                side = 0.0
-                x1, p1, flag = self._rk4(x0, p0, t, dt, eta, delta, h, zero, 0.0)
-            else:
+        v0, flag0 = self.field.sample(x0, t)
+        x1, p1, flag = x0, p0, flag0 * 0
+        # at most two tries, one RK4 in the code (compiled once): a free step that would end
+        # in the body is taken again, sliding
+        again = 1
+        for attempt in range(2):
+            if again != 0:
+                again = 0
+                wall = zero
+                if side != 0.0:
+                    wall = self.wall_normal(x0)
+                    if wall.dot(wall) == 0.0:  # carried off the wall: free again
+                        side = 0.0
                 x1, p1, flag = self._rk4(x0, p0, t, dt, eta, delta, h, wall, side)
-                for _ in range(8):  # the wall curves away under a chord: step back out
-                    if self.in_body(x1) != 0:
-                        x1 = x1 + 0.125 * self.field.spacing[0] * wall
+                if side == 0.0:
+                    if attempt == 0 and flag == 0 and self.in_body(x1) != 0:
+                        wall = self.wall_normal(x0)
+                        if wall.dot(wall) > 0.0:  # attach, the way it was heading
+                            tang = ti.Vector([-wall[1], wall[0]], ti.f32)
+                            side = ti.select(tang.dot(v0 + control(p0, eta, delta)) >= 0.0,
+                                             1.0, -1.0)
+                            again = 1
+                else:
+                    if slide[i] != 0 and wall_held(eta, wall, v0) != 0:
+                        # sliding since the step's start, and the bounds hold it on the
+                        # wall: a step along the wall's tangent leaves a curved wall (or
+                        # cuts into it) by its sagitta, so put it back on the wall, where
+                        # it sees the wall's own (slowest) flow at every resolution
+                        # instead of drifting out into faster flow
+                        x1 = self.onto_wall(x1, wall)
+                    for _push in range(8):  # the wall curves away under a chord: back out
+                        if self.in_body(x1) != 0:
+                            x1 = x1 + 0.125 * self.field.spacing[0] * wall
         slide[i] = ti.cast(side, ti.i32)
         if flag != 0 or self.in_body(x1) != 0:
             alive[i] = 0
@@ -302,6 +361,45 @@ class FrontKernels:
         for i in range(n):
             if alive[i] != 0 and dt[i] != 0.0:
                 self._step(x, p, alive, slide, i, t[i], dt[i], eta, delta, h)
+
+    @ti.kernel
+    def bisect_edge(self, x0: ti.types.ndarray(), p0: ti.types.ndarray(),
+                    live: ti.types.ndarray(), dead: ti.types.ndarray(),
+                    xm0: ti.types.ndarray(), pm0: ti.types.ndarray(),
+                    xm1: ti.types.ndarray(), pm1: ti.types.ndarray(),
+                    found: ti.types.ndarray(), m: ti.i32, t: ti.f32, dt: ti.f32,
+                    eta0: ti.f32, eta1: ti.f32, delta: ti.f32, h: ti.f32, rounds: ti.i32):
+        """For each of the m pairs (live[s], dead[s]) whose second point dies this step
+        (x0, p0: the step's start): bisect their chord `rounds` times for the point nearest
+        the dying one whose free step from t survives; its start (xm0, pm0) and end (xm1,
+        pm1), found[s] = 1 (0 where none survives)."""
+        eta = ti.Vector([eta0, eta1], ti.f32)
+        zero = ti.Vector([0.0, 0.0], ti.f32)
+        for s in range(m):
+            a, b = live[s], dead[s]
+            xa = ti.Vector([x0[a, 0], x0[a, 1]], ti.f32)
+            xb = ti.Vector([x0[b, 0], x0[b, 1]], ti.f32)
+            pa = ti.Vector([p0[a, 0], p0[a, 1]], ti.f32)
+            pb = ti.Vector([p0[b, 0], p0[b, 1]], ti.f32)
+            lo, hi = 0.0, 1.0  # the chord's share at which the step survives, dies
+            found[s] = 0
+            for _ in range(rounds):
+                mid = 0.5 * (lo + hi)
+                xs = xa + mid * (xb - xa)
+                ps = pa + mid * (pb - pa)
+                norm = ti.sqrt(ps.dot(ps))
+                ps = ti.select(norm > 1e-6, ps / ti.max(norm, 1e-12), pa)
+                x1, p1, flag = self._rk4(xs, ps, t, dt, eta, delta, h, zero, 0.0)
+                if flag == 0 and self.in_body(x1) == 0:
+                    lo = mid
+                    found[s] = 1
+                    for d in ti.static(range(2)):
+                        xm0[s, d] = xs[d]
+                        pm0[s, d] = ps[d]
+                        xm1[s, d] = x1[d]
+                        pm1[s, d] = p1[d]
+                else:
+                    hi = mid
 
     @ti.func
     def _visit(self, x0: ti.template(), x1: ti.template(), p0: ti.template(),

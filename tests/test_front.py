@@ -101,3 +101,47 @@ def test_front_certificates_are_flown_paths_that_replay():
     assert np.all(np.abs(c.controls) <= np.array(bounds) + 1e-6)
     again = cert.fly(field, start, targets, release, c.controls, c.n_steps, bounds, RADIUS, DT)
     np.testing.assert_array_equal(again[arrived], c.nav_time[arrived])
+
+
+def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
+    """Pushed counterclockwise along a cylinder in still water, a wall point slides on the
+    wall at the box's speed along it (eta / max(|cos phi|, |sin phi|) with eta on both
+    axes): after 1.2 D/U its angle matches the quadrature of R dphi/dt = s(phi) to 1%, and
+    it stays on the wall (the mask's bilinear half contour, within a tenth of a grid step)
+    instead of drifting off it by a step's sagitta each step."""
+    from taichinav.limit.front import FrontSolver
+    from taichinav.wake.file import Wake
+
+    h, radius, eta = 0.02, 0.5, 0.5
+    ax = np.arange(-1.0, 1.0 + h / 2, h)
+    X, Y = np.meshgrid(ax, ax, indexing="ij")
+    solid = (X**2 + Y**2 < radius**2).astype(np.uint8)
+    wake = Wake(x=ax, y=ax, t=np.array([0.0, 10.0]),
+                velocity=np.zeros((2, len(ax), len(ax), 2), np.float32), solid=solid)
+    dt, n_steps = 0.02, 60
+    kern = FrontSolver(to_device(wake, "float32"), (eta, eta), 0.01, dt).kernels(1, 1)
+
+    def mask(q):  # the kernels' wall: the bilinear mask, 1/2 on the wall
+        s = (q - ax[0]) / h
+        i, j = np.floor(s).astype(int)
+        fx, fy = s - (i, j)
+        m = solid[i:i + 2, j:j + 2].astype(float)
+        return ((m[0, 0] * (1 - fx) + m[1, 0] * fx) * (1 - fy)
+                + (m[0, 1] * (1 - fx) + m[1, 1] * fx) * fy)
+
+    x = np.array([[0.0, -radius - 0.02]], np.float32)  # off the bottom, sliding +x
+    p = np.array([[0.0, -1.0]], np.float32)
+    alive, slide = np.ones(1, np.int32), np.ones(1, np.int32)
+    phi, gaps = [], []
+    for k in range(n_steps):
+        kern.advance(x, p, alive, slide, 1, k * dt, dt, eta, eta, 0.02, 0.5 * h)
+        phi.append(np.arctan2(x[0, 1], x[0, 0]))
+        gaps.append(abs(mask(x[0].astype(float)) - 0.5))
+    assert alive[0] == 1 and slide[0] == 1
+    assert max(gaps[1:]) < 0.1  # the mask climbs 1 a grid step: a tenth of a step
+    wall = np.hypot(*x[0])
+    f, t = phi[0], dt  # the quadrature, from the first step's end
+    for _ in range(int(round((n_steps - 1) * dt / 1e-4))):
+        f += 1e-4 * eta / max(abs(np.cos(f)), abs(np.sin(f))) / wall
+        t += 1e-4
+    assert abs(np.unwrap(phi)[-1] - f) < 0.01 * abs(f - phi[0])

@@ -9,8 +9,8 @@ neighbours drift more than `spacing` apart (or their normals turn by more than A
 whose step would enter the body slides along the wall instead (kernels.front), and beside it
 the inserted points are not interpolated but emitted: fresh extremals leaving the wall from
 the wall point (paths that hug the body leave it all along). A point that leaves the field is
-dropped, the segment it leaves being bisected down to spacing / 64 first, so that the front
-ends at the edge; every PRUNE_EVERY steps the points with the reached set on both sides
+dropped, the segment it leaves being bisected first (kernels.front.bisect_edge), so that the
+front ends at the edge; every PRUNE_EVERY steps the points with the reached set on both sides
 (folded behind the front) are dropped, the body counting as never reached. A target's T* is
 the first time a segment of the front comes within the success radius (the disk first meets
 the reached set on its boundary, and the boundary lies on the front), with the time
@@ -35,7 +35,7 @@ from .front_result import DELTA, FrontArrivals, History
 ANGLE = 0.35  # rad: neighbours whose normals turn more than this are split (a corner)
 INITIAL_POINTS = 64
 MAX_POINTS = 4_000_000
-DEATH_BISECTIONS = 6
+DEATH_BISECTIONS = 8  # the front ends within 1/256 of a gap of the field's edge
 PRUNE_EVERY = 4  # steps between prunings of the folded front (FrontSolver._behind)
 SIDE_CELLS = 3.0  # how far off the front (raster cells) each side is sampled
 
@@ -114,12 +114,12 @@ class FrontSolver:
             q = self._departures(kern, x, slide, release + t)
             x, p, link, slide, ids = self._refine(x, p, link, slide, ids, q)
             hist.keep(t, ids, x, p)
-            x0, p0, slide0 = x.copy(), p.copy(), slide.copy()
+            x0, p0 = x.copy(), p.copy()
             alive = np.ones(len(x), np.int32)
             self._advance(kern, x, p, alive, slide, release + t, dt)
             if not alive.all():
                 x0, p0, x, p, alive, link, slide, ids = self._bisect_deaths(
-                    kern, x0, p0, slide0, x, p, alive, link, slide, ids, release + t, dt)
+                    kern, x0, p0, x, p, alive, link, slide, ids, release + t, dt)
             nxt = np.roll(np.arange(len(x)), -1)
             seg = link & (alive != 0) & (alive[nxt] != 0)
             sa = np.flatnonzero(seg).astype(np.int32)
@@ -199,20 +199,29 @@ class FrontSolver:
             n = len(x)
             nxt = np.roll(np.arange(n), -1)
             gap = np.sqrt(((x[nxt] - x) ** 2).sum(1))
-            cos = (p * p[nxt]).sum(1)
+            turn = np.arccos(np.clip((p * p[nxt]).sum(1), -1.0, 1.0))
             walled = (slide != 0) & (slide[nxt] != 0)  # both on the wall: its chord
-            split = link & ~walled & ((gap > self.spacing)
-                                      | ((cos < math.cos(ANGLE)) & (gap > self.spacing / 8)))
-            if not split.any():
-                break
-            i = np.flatnonzero(split)
-            j = nxt[i]
-            xm = 0.5 * (x[i] + x[j])
-            pm = _unit(p[i] + p[j], p[i])
-            parent = ids[i]
+            # the points each joined pair needs, evenly along it, all in one pass: enough to
+            # bring its gaps under spacing and (more than spacing / 8 apart) its normals'
+            # turns under ANGLE
+            need = np.maximum(np.ceil(gap / self.spacing) - 1,
+                              np.where(gap > self.spacing / 8, np.ceil(turn / ANGLE) - 1, 0))
+            need = np.where(link & ~walled, np.minimum(need, 1024), 0).astype(np.int64)
             if q is not None:
                 # beside a wall point, the new point is an extremal leaving the wall from
-                # it (emitted, not interpolated: paths that hug the body leave it all along)
+                # it (emitted, not interpolated: paths that hug the body leave it all
+                # along); the next pass fills the gap it leaves
+                need[(need > 0) & ((slide != 0) != (slide[nxt] != 0))] = 1
+            if not need.any():
+                break
+            i = np.repeat(np.arange(n), need)
+            k = np.arange(len(i)) - np.repeat(np.cumsum(need) - need, need) + 1
+            f = (k / (need[i] + 1.0))[:, None]
+            j = nxt[i]
+            xm = x[i] + f * (x[j] - x[i])
+            pm = _unit(p[i] + f * (p[j] - p[i]), p[i])
+            parent = ids[i]
+            if q is not None:
                 w = np.where(slide[i] != 0, i, j)
                 emit = (slide[i] != 0) != (slide[j] != 0)
                 xm[emit], pm[emit], parent[emit] = x[w[emit]], q[w[emit]], ids[w[emit]]
@@ -250,18 +259,22 @@ class FrontSolver:
         col = np.clip(np.ceil(xc).astype(np.int64), 0, shape[0])
         ok = (j >= 0) & (j < shape[1])
         sign = np.where(yb[seg] > ya[seg], 1.0, -1.0)
-        diff = np.bincount(j[ok] * (shape[0] + 1) + col[ok], weights=sign[ok],
-                           minlength=shape[1] * (shape[0] + 1))
-        wind = np.cumsum(diff.reshape(shape[1], shape[0] + 1), axis=1)[:, : shape[0]]
-        inside = np.abs(wind) > 0.5  # (ny, nx)
+        # the winding number at a cell is the sum of the crossings' signs left of it in its
+        # row: sorted by (row, column), a prefix sum answers every query without the raster
+        key = j[ok] * (shape[0] + 1) + col[ok]
+        order = np.argsort(key, kind="stable")
+        key = key[order]
+        acc = np.concatenate([[0.0], np.cumsum(sign[ok][order])])
         out = np.zeros(n, bool)
         for s in (SIDE_CELLS, -SIDE_CELLS):
             q = (x + s * c * p - np.asarray(o)) / c
             i = np.floor(q[:, 0]).astype(np.int64)
             jj = np.floor(q[:, 1]).astype(np.int64)
             off = (i < 0) | (i >= shape[0]) | (jj < 0) | (jj >= shape[1])
-            val = np.zeros(n, bool)
-            val[~off] = inside[jj[~off], i[~off]]
+            row = jj * (shape[0] + 1)
+            wind = (acc[np.searchsorted(key, row + i, side="right")]
+                    - acc[np.searchsorted(key, row, side="left")])
+            val = ~off & (np.abs(wind) > 0.5)
             # the body is never reached: a point with it on one side is on the boundary,
             # even where a chord between two wall points closes the front across the body
             out |= ~val | self._in_body(kern, x + s * c * p)
@@ -275,27 +288,32 @@ class FrontSolver:
         kern.in_body_at(np.ascontiguousarray(q, np.float32), out, len(q))
         return out != 0
 
-    def _bisect_deaths(self, kern, x0, p0, slide0, x, p, alive, link, slide, ids, t, dt):
-        """Where a joined pair has one point dying this step, insert midpoints (at the step's
-        start, then advanced) until the survivors' end lies within spacing / 64 of the
-        obstacle or the field's edge."""
-        for _ in range(DEATH_BISECTIONS):
-            n = len(x)
-            nxt = np.roll(np.arange(n), -1)
-            gap = np.sqrt(((x0[nxt] - x0) ** 2).sum(1))
-            split = link & ((alive != 0) != (alive[nxt] != 0)) & (gap > self.spacing / 64)
-            if not split.any():
-                break
-            i = np.flatnonzero(split)
-            xm = np.ascontiguousarray(0.5 * (x0[i] + x0[nxt[i]]), np.float32)
-            pm = np.ascontiguousarray(_unit(p0[i] + p0[nxt[i]], p0[i]), np.float32)
-            xm1, pm1 = xm.copy(), pm.copy()
-            am = np.ones(len(i), np.int32)
-            sm = np.zeros(len(i), np.int32)
-            self._advance(kern, xm1, pm1, am, sm, t, dt)
-            x0, p0, x, p, alive, link, slide0, slide, ids = _insert_after(
-                i, (x0, xm), (p0, pm), (x, xm1), (p, pm1), (alive, am), (link, True),
-                (slide0, 0), (slide, sm), (ids, self._name(ids[i])))
+    def _bisect_deaths(self, kern, x0, p0, x, p, alive, link, slide, ids, t, dt):
+        """Where a joined pair has one point dying this step, insert the point between them
+        (on their chord at the step's start, then advanced) nearest the dying one that
+        survives: DEATH_BISECTIONS bisections in one kernel, so that the front ends within
+        a 2**-DEATH_BISECTIONS share of the gap from the field's edge."""
+        nxt = np.roll(np.arange(len(x)), -1)
+        split = link & ((alive != 0) != (alive[nxt] != 0))
+        if not split.any():
+            return x0, p0, x, p, alive, link, slide, ids
+        i = np.flatnonzero(split)
+        j = nxt[i]
+        live = np.where(alive[i] != 0, i, j).astype(np.int32)
+        dead = np.where(alive[i] != 0, j, i).astype(np.int32)
+        m = len(i)
+        xm0, pm0, xm1, pm1 = (np.zeros((m, 2), np.float32) for _ in range(4))
+        found = np.zeros(m, np.int32)
+        kern.bisect_edge(np.ascontiguousarray(x0, np.float32),
+                         np.ascontiguousarray(p0, np.float32), live, dead, xm0, pm0, xm1,
+                         pm1, found, m, float(t), float(dt), self.eta[0], self.eta[1], DELTA,
+                         self.h, DEATH_BISECTIONS)
+        ok = found != 0
+        if not ok.any():
+            return x0, p0, x, p, alive, link, slide, ids
+        x0, p0, x, p, alive, link, slide, ids = _insert_after(
+            i[ok], (x0, xm0[ok]), (p0, pm0[ok]), (x, xm1[ok]), (p, pm1[ok]),
+            (alive, 1), (link, True), (slide, 0), (ids, self._name(ids[live[ok]])))
         return x0, p0, x, p, alive, link, slide, ids
 
 
