@@ -43,7 +43,7 @@ def test_front_matches_the_closed_form_in_a_uniform_current(current):
         assert np.array_equal(np.isfinite(again), np.isfinite(exact))
         np.testing.assert_allclose(again[np.isfinite(exact)], exact[np.isfinite(exact)],
                                    atol=0.02)
-    assert len(fs._kernels) == 1
+    assert len(fs._targets) == 1
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +119,7 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     wake = Wake(x=ax, y=ax, t=np.array([0.0, 10.0]),
                 velocity=np.zeros((2, len(ax), len(ax), 2), np.float32), solid=solid)
     dt, n_steps = 0.02, 60
-    kern = FrontSolver(to_device(wake, "float32"), (eta, eta), 0.01, dt).kernels(1, 1)
+    kern = FrontSolver(to_device(wake, "float32"), (eta, eta), 0.01, dt).kernels()
 
     def mask(q):  # the kernels' wall: the bilinear mask, 1/2 on the wall
         s = (q - ax[0]) / h

@@ -41,8 +41,9 @@ SIDE_CELLS = 3.0  # how far off the front (raster cells) each side is sampled
 
 
 class FrontSolver:
-    """Front-tracking forward solves on one 2D GridField. The kernels take the targets as
-    data: they compile once per capacity (a power of two) and number of radii.
+    """Front-tracking forward solves on one 2D GridField. The front's kernels compile once;
+    the targets' take them as data, compiled once per capacity (a power of two) and number
+    of radii.
 
     bounds : (2,) eta, U; spacing : D, the largest gap between neighbouring points;
     dt : D/U, the RK4 step of the extremals
@@ -58,17 +59,26 @@ class FrontSolver:
         self.spacing = float(spacing)
         self.dt = float(dt)
         self.h = 0.5 * min(field.spacing)  # the costate's velocity gradient: central, h
-        self._kernels: dict = {}
+        self._kernels = None
+        self._targets: dict = {}
 
-    def kernels(self, n_targets: int, n_layers: int):
-        """Kernels for up to n_targets targets (rounded up to a power of two, at least
-        1024) and n_layers radii: compiled once per capacity and layer count."""
+    def kernels(self):
+        """The front's kernels on this field (compiled once)."""
         from ..kernels.front import FrontKernels
 
+        if self._kernels is None:
+            self._kernels = FrontKernels(self.field)
+        return self._kernels
+
+    def targets(self, n_targets: int, n_layers: int):
+        """Target kernels for up to n_targets targets (rounded up to a power of two, at least
+        1024) and n_layers radii: compiled once per capacity and layer count."""
+        from ..kernels.front_targets import FrontTargets
+
         key = (max(1024, 1 << max(int(n_targets) - 1, 0).bit_length()), int(n_layers))
-        if key not in self._kernels:
-            self._kernels[key] = FrontKernels(self.field, *key)
-        return self._kernels[key]
+        if key not in self._targets:
+            self._targets[key] = FrontTargets(*key)
+        return self._targets[key]
 
     def _name(self, left):
         """Names for points inserted after the points named `left` (their parents)."""
@@ -92,8 +102,8 @@ class FrontSolver:
 
         targets = np.ascontiguousarray(np.asarray(targets, float)[:, :2], np.float32)
         radii = tuple(float(r) for r in radii)
-        kern = self.kernels(len(targets), len(radii))
-        _bin_targets(kern, targets, radii)
+        kern, tgt = self.kernels(), self.targets(len(targets), len(radii))
+        _bin_targets(tgt, targets, radii)
         start = np.asarray(start, float)[:2]
         th = (np.arange(INITIAL_POINTS) + 0.5) * (2 * np.pi / INITIAL_POINTS)
         x = np.tile(start.astype(np.float32), (INITIAL_POINTS, 1))
@@ -124,14 +134,14 @@ class FrontSolver:
             seg = link & (alive != 0) & (alive[nxt] != 0)
             sa = np.flatnonzero(seg).astype(np.int32)
             sb = nxt[sa].astype(np.int32)
-            kern.n_new[None] = 0
+            tgt.n_new[None] = 0
             if len(sa):
-                kern.sweep(x0, x, p0, p, sa, sb, len(sa), float(t), float(dt))
-                new = int(kern.n_new[None])
+                tgt.sweep(x0, x, p0, p, sa, sb, len(sa), float(t), float(dt))
+                new = int(tgt.n_new[None])
                 if new:
-                    kern.record(x0, x, p0, p, sa, sb, len(sa), float(t), float(dt))
-                    hist.touched(kern, x, sa, sb, ids)
-                    kern.close_bins()
+                    tgt.record(x0, x, p0, p, sa, sb, len(sa), float(t), float(dt))
+                    hist.touched(tgt, x, sa, sb, ids)
+                    tgt.close_bins()
                     open_targets -= new
             if not alive.all():  # drop the dead; a point before one loses its segment
                 keep = alive != 0
@@ -156,11 +166,11 @@ class FrontSolver:
                 raise RuntimeError(f"the front grew past {MAX_POINTS} points; "
                                    f"use a coarser spacing than {self.spacing} D")
         bar.close()
-        t_star = kern.arrival.to_numpy()[:, : len(targets)].astype(float)
+        t_star = tgt.arrival.to_numpy()[:, : len(targets)].astype(float)
         t_star[t_star >= 1e29] = np.inf
         return FrontArrivals(
-            t_star=t_star, hit_x=kern.hit_x.to_numpy()[:, : len(targets)].astype(float),
-            hit_p=kern.hit_p.to_numpy()[:, : len(targets)].astype(float), radii=radii,
+            t_star=t_star, hit_x=tgt.hit_x.to_numpy()[:, : len(targets)].astype(float),
+            hit_p=tgt.hit_p.to_numpy()[:, : len(targets)].astype(float), radii=radii,
             start=start, release=float(release), max_time=float(max_time), dt=dt,
             spacing=self.spacing, steps=steps, max_points=most,
             wall_seconds=time.perf_counter() - t0,
@@ -358,7 +368,7 @@ def _unit(v, fallback):
     return np.where(n > 1e-6, v / np.maximum(n, 1e-12), fallback).astype(np.float32)
 
 
-def _bin_targets(kern, targets, radii):
+def _bin_targets(tgt, targets, radii):
     """Sort the targets into square bins (CSR) on the kernels: the success radius a side, or
     more where that would make more than 1024 a side."""
     lo = targets.min(0) - 1e-3
@@ -370,4 +380,4 @@ def _bin_targets(kern, targets, radii):
     order = np.argsort(flat, kind="stable").astype(np.int32)
     counts = np.bincount(flat, minlength=nb[0] * nb[1])
     starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
-    kern.set_targets(targets, radii, lo, bin_size, (int(nb[0]), int(nb[1])), starts, order)
+    tgt.set_targets(targets, radii, lo, bin_size, (int(nb[0]), int(nb[1])), starts, order)

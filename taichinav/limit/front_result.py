@@ -27,19 +27,19 @@ class History:
             self.x.append(x.copy())
             self.p.append(p.copy())
 
-    def touched(self, kern, x, sa, sb, ids):
-        """After kern.record: name each newly touched target's extremal (the nearer end of
-        the segment that touched it)."""
+    def touched(self, tgt, x, sa, sb, ids):
+        """After tgt.record (kernels.front_targets): name each newly touched target's
+        extremal (the nearer end of the segment that touched it)."""
         if not self.every:
             return
-        seg = kern.hit_seg.to_numpy()[:, : kern.n_real]
+        seg = tgt.hit_seg.to_numpy()[:, : tgt.n_real]
         if self.ray is None:
             self.ray = np.full(seg.shape, -1, np.int64)
         new = (seg >= 0) & (self.ray < 0)
         if not new.any():
             return
         s = seg[new]
-        hx = kern.hit_x.to_numpy()[:, : kern.n_real][new]
+        hx = tgt.hit_x.to_numpy()[:, : tgt.n_real][new]
         a, b = sa[s], sb[s]
         near_a = ((x[a] - hx) ** 2).sum(1) <= ((x[b] - hx) ** 2).sum(1)
         self.ray[new] = np.where(near_a, ids[a], ids[b])
