@@ -129,8 +129,9 @@ def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
 # another revision is recomputed (limit.identity). 2: first-order slopes beside the body and
 # the edges in the backward solve (WENO overshot on the cap there and made spurious zeros).
 # 3: T* over the whole success disk (not less the start disk's radius), 0 from a start inside
-# it; the forward level set reinitialised.
-SOLVER_REVISION = 3
+# it; the forward level set reinitialised. 4: the front's wall points held on the wall, its
+# insertions in one pass.
+SOLVER_REVISION = 4
 
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:

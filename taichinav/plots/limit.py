@@ -131,7 +131,7 @@ def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
                            cmap="viridis", vmin=0, vmax=tolerance, shading="nearest")
         fig.colorbar(im, ax=ax, label="measured error of T*, D/U")
         conv = (reach & (err <= tolerance)).sum() / max(reach.sum(), 1)
-        ax.set_title(f"{dim}D{when}: T* within {tolerance:g} D/U at {100 * conv:.0f}% of the "
+        ax.set_title(f"{dim}D{when}: T* within {tolerance:g} D/U at {100 * conv:.1f}% of the "
                      f"reachable\n(pink: not converged; white: out of reach)", fontsize=9)
         ax = row[1]
         flown = reach & (ts > 0)
