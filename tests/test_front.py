@@ -110,6 +110,7 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     it stays on the wall (the mask's bilinear half contour, within a tenth of a grid step)
     instead of drifting off it by a step's sagitta each step."""
     from taichinav.limit.front import FrontSolver
+    from taichinav.limit.front_result import DELTA
     from taichinav.wake.file import Wake
 
     h, radius, eta = 0.02, 0.5, 0.5
@@ -134,14 +135,13 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     alive, slide = np.ones(1, np.int32), np.ones(1, np.int32)
     phi, gaps = [], []
     for k in range(n_steps):
-        kern.advance(x, p, alive, slide, 1, k * dt, dt, eta, eta, 0.02, 0.5 * h)
+        kern.advance(x, p, alive, slide, 1, k * dt, dt, eta, eta, DELTA, 0.5 * h)
         phi.append(np.arctan2(x[0, 1], x[0, 0]))
         gaps.append(abs(mask(x[0].astype(float)) - 0.5))
     assert alive[0] == 1 and slide[0] == 1
     assert max(gaps[1:]) < 0.1  # the mask climbs 1 a grid step: a tenth of a step
     wall = np.hypot(*x[0])
-    f, t = phi[0], dt  # the quadrature, from the first step's end
+    f = phi[0]  # the quadrature, from the first step's end
     for _ in range(int(round((n_steps - 1) * dt / 1e-4))):
         f += 1e-4 * eta / max(abs(np.cos(f)), abs(np.sin(f))) / wall
-        t += 1e-4
     assert abs(np.unwrap(phi)[-1] - f) < 0.01 * abs(f - phi[0])
