@@ -3,8 +3,8 @@ step (the baseline case) beside the in-place schemes, measured in one run.
 
     python bench/lbm.py [--threads 2] [--arch cpu] [--quick] [--res3d 16] [--bgk]
 
-For each lattice every scheme is built, then timed in turns (baseline, aa f32, aa f16s,
-baseline, ...) so that a neighbour's load on a shared machine falls on all of them alike; each
+For each lattice every scheme is built, then timed in turns (baseline, aa f32 one cell per
+thread, aa f32 in lanes, aa f16s in lanes, baseline, ...; in 2D the lanes do not apply) so that a neighbour's load on a shared machine falls on all of them alike; each
 time is the median over the repeats, of an even number of steps (the in-place step alternates
 a neighbour step and a local step). Prints one JSON object per case, with its speed relative
 to the baseline of the same lattice, and writes them all to bench/results/lbm.json.
@@ -18,7 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-SCHEMES = (("pull", "f32"), ("aa", "f32"), ("aa", "f16s"))  # the first: the baseline case
+# (streaming, storage, lanes): the first is the baseline case, today's two-buffer step; "auto"
+# lanes are the CPU's 4 cells along z per thread in 3D (kernels/lbm/lanes.py), 1 elsewhere
+SCHEMES = (("pull", "f32", 1), ("aa", "f32", 1), ("aa", "f32", "auto"), ("aa", "f16s", "auto"))
 
 
 def cpu_model() -> str:
@@ -31,7 +33,7 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def build(dim, collision, resolution, steps, streaming, storage):
+def build(dim, collision, resolution, steps, streaming, storage, lanes):
     from taichinav.kernels.lbm.solver import SolverConfig, make_solver
 
     from taichinav.wake.generate import default_config
@@ -46,7 +48,7 @@ def build(dim, collision, resolution, steps, streaming, storage):
                         lateral_layer=int(cfg.lateral_layer * n),
                         streaming=streaming, storage=storage)
     t0 = time.perf_counter()
-    s = make_solver(scfg)
+    s = make_solver(scfg, lanes=lanes)
     s.set_params(tau=cfg.tau, u_inlet=cfg.u_lattice)
     u = np.zeros((*cfg.shape, dim), np.float32)
     u[..., 0] = cfg.u_lattice
@@ -56,7 +58,8 @@ def build(dim, collision, resolution, steps, streaming, storage):
 
 
 def bench_lattice(dim, collision, resolution, repeats, steps, threads, arch):
-    built = [build(dim, collision, resolution, steps, st, sg) for st, sg in SCHEMES]
+    schemes = SCHEMES if dim == 3 else [sc for sc in SCHEMES if sc[2] == 1 or sc[1] != "f32"]
+    built = [build(dim, collision, resolution, steps, *sc) for sc in schemes]
     times = [[] for _ in built]
     for _ in range(repeats):
         for k, (_, _, s, _) in enumerate(built):
@@ -72,6 +75,7 @@ def bench_lattice(dim, collision, resolution, repeats, steps, threads, arch):
         out.append({"what": "lbm step (cylinder, inlet, sponge, absorbing layers, slip walls)",
                     "dim": dim, "lattice": scfg.lattice, "collision": collision,
                     "streaming": scfg.streaming, "storage": scfg.storage,
+                    "lanes": getattr(s, "lanes", 1),
                     "baseline": scfg.streaming == "pull",
                     "resolution": resolution, "shape": list(cfg.shape), "cells": cfg.cells,
                     "arch": arch, "threads": threads, "median_seconds_per_step": sec,

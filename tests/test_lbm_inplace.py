@@ -20,7 +20,7 @@ EPS = float(np.finfo(np.float32).eps)
 CASES = {
     # the wake generator's case in 3D, small: cylinder (Bouzidi), inlet, outlet sponge,
     # absorbing layers, slip walls, a periodic span
-    "3d_cylinder": SolverConfig(shape=(24, 16, 4), lattice="D3Q19", cylinder=(7.0, 7.5, 3.0),
+    "3d_cylinder": SolverConfig(shape=(24, 16, 8), lattice="D3Q19", cylinder=(7.0, 7.5, 3.0),
                                 sponge_start=18, inlet_layer=2, lateral_layer=2, absorb=0.1,
                                 force_batch=16),
     "2d_cylinder": SolverConfig(shape=(24, 16), cylinder=(7.0, 7.5, 3.0), sponge_start=18,
@@ -118,17 +118,24 @@ def test_aa_steps_as_the_two_buffer_pull(case):
     np.testing.assert_allclose(aa.populations(), pull.populations(), rtol=0, atol=16 * EPS)
 
 
+@pytest.mark.vulkan
 def test_aa_conserves_mass_and_decays_a_shear_wave_d3q19():
-    """Periodic box: mass to float32 rounding; a shear wave u_x(y) decays as exp(-nu k^2 t)."""
-    shape = (4, 24, 6)
+    """Periodic box: mass to float32 rounding; a shear wave u_x(y) decays as exp(-nu k^2 t).
+    The lanes step (4 cells along z per thread, two blocks on the period) does every cell,
+    and gives the one-cell step's populations to float32 rounding, a wave along the span
+    included (a slip of the lanes' z shift would move it)."""
+    shape = (4, 24, 8)
     tau = 0.6
-    s = make_solver(SolverConfig(shape=shape, lattice="D3Q19", x_boundary="periodic",
-                                 y_boundary="periodic", force_batch=100, streaming="aa"))
-    s.set_params(tau=tau, u_inlet=0.0)
+    cfg = SolverConfig(shape=shape, lattice="D3Q19", x_boundary="periodic",
+                       y_boundary="periodic", force_batch=100, streaming="aa")
+    s, one = make_solver(cfg, lanes=4), make_solver(cfg, lanes=1)
+    assert (s.lanes, one.lanes) == (4, 1)
     y = np.arange(shape[1])
     u = np.zeros((*shape, 3), np.float32)
     u[..., 0] = 0.05 * np.sin(2 * np.pi * y / shape[1])[None, :, None]
-    s.initialize(u)
+    for solver in (s, one):
+        solver.set_params(tau=tau, u_inlet=0.0)
+        solver.initialize(u)
     m0 = s.health()[2]
     s.advance(99)  # odd: ends in phase 1
     assert s.phase == 1
@@ -136,6 +143,16 @@ def test_aa_conserves_mass_and_decays_a_shear_wave_d3q19():
     nu, k = (tau - 0.5) / 3, 2 * np.pi / shape[1]
     amp = np.abs(np.fft.rfft(s.velocity()[..., 0].mean((0, 2)))[1]) * 2 / shape[1]
     assert amp == pytest.approx(0.05 * np.exp(-nu * k * k * 99), rel=0.01)
+
+    z = np.arange(shape[2])
+    u[..., 1] = 0.02 * np.sin(2 * np.pi * z / shape[2] + 0.3)[None, None, :]
+    for solver in (s, one):
+        solver.initialize(u)
+    for steps in (1, 6):
+        s.advance(steps)
+        one.advance(steps)
+        np.testing.assert_allclose(s.populations(), one.populations(), rtol=0, atol=16 * EPS)
+    assert np.abs(s.velocity()[..., 1] - u[..., 1]).max() > 1e-4  # the wave moved on
 
 
 @pytest.mark.slow  # FP16S is an option, not the default: its check compiles a third stepper

@@ -8,6 +8,9 @@ geometry     the cell kinds (fluid, solid, boundary-adjacent, inlet) of a config
 layers       the outlet sponge and the absorbing layers (@ti.func)
 populations  one copy of the populations: one field, or split by direction into buffers
              under a device's limit (Vulkan)
+storage      the in-place copy: float32 or FP16S, whole, split, or in lanes of L cells along z
+inplace      InPlaceSolver: the AA pattern, one population copy updated in place
+lanes        the AA step of the interior fluid, L cells along z per thread (SIMD on a CPU)
 solver       SolverConfig + LBMSolver: fused pull-stream/collide step, velocity inlet,
              extrapolated outlet with sponge and absorbing layers, slip/no-slip/periodic
              lateral boundaries, momentum-exchange force

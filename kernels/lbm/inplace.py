@@ -40,6 +40,7 @@ from .collision import make_collision
 from .equilibrium import make_equilibrium, make_moments_pairs
 from .geometry import EDGE, FLUID, INLET, SOLID, cell_flags
 from .host import SolverHost
+from .lanes import LanesStep
 from .lattice import get_lattice
 from .layers import make_absorb_rate, make_omega
 from .populations import direction_groups
@@ -67,16 +68,31 @@ def inplace_lattice_bytes(shape, q: int, d: int, storage="f32") -> int:
     return math.prod(shape) * (q * Storage.parse(storage).bytes + d * 4 + 1)
 
 
+LANES = 4  # cells per thread of the 3D lanes step on a CPU (4 and 8 measure alike; 4 compiles
+#            in a quarter of the time)
+
+
+def auto_lanes(shape, split: bool) -> int:
+    """The lanes step's block on a CPU for a 3D lattice whose span divides by it; else 1.
+    GPUs keep one cell per thread: their threads are the SIMD lanes."""
+    arch = ti.lang.impl.current_cfg().arch
+    cpu = arch in (ti.x64, ti.arm64)
+    return LANES if cpu and len(shape) == 3 and not split and shape[2] % LANES == 0 else 1
+
+
 @ti.data_oriented
-class InPlaceSolver(SolverHost):
+class InPlaceSolver(SolverHost, LanesStep):
     """:class:`.solver.LBMSolver`'s interface and physics on one in-place population copy.
 
     cfg.streaming must be "aa"; cfg.storage "f32" or "f16s". ``cur`` and ``f`` exist for
     callers written for the two-buffer solver: both entries of ``f`` are the one copy, and
     ``_macro``/``health`` read it in whichever phase it is.
+    lanes : cells along z per thread in the interior fluid (:mod:`.lanes`); "auto" takes
+        :func:`auto_lanes`, 1 the one-cell step everywhere. The same populations to float32
+        rounding either way.
     """
 
-    def __init__(self, cfg, max_buffer: "int | None | str" = "device"):
+    def __init__(self, cfg, max_buffer: "int | None | str" = "device", lanes="auto"):
         if Streaming.parse(cfg.streaming) is not Streaming.AA:
             raise ValueError(f"InPlaceSolver streams in place ('aa'), not {cfg.streaming!r}")
         self.cfg = cfg
@@ -102,7 +118,9 @@ class InPlaceSolver(SolverHost):
         split = limit is not None and inplace_lattice_bytes(
             self.shape, self.q, self.d, self.storage) > limit
         groups = direction_groups(self.q, cells, limit) if split else None
-        self.pop = Store(self.shape, lat.w, self.storage, groups)
+        self.lanes = auto_lanes(self.shape, split) if lanes == "auto" else int(lanes)
+        self.pop = Store(self.shape, lat.w, self.storage, groups, lanes=self.lanes,
+                         cz=[v[-1] for v in lat.c])
         self.f = [self.pop, self.pop]
         self.cur = 0
         self.phase = 0
@@ -158,7 +176,11 @@ class InPlaceSolver(SolverHost):
             raise ValueError(f"advance({nsteps}) exceeds force_batch={self.force_hist.shape[0]}")
         self.force_hist.fill(0.0)
         for s in range(nsteps):
+            if self.lanes > 1:
+                self._step_lanes(self.phase)
             self._step(self.phase, s)
+            if self.lanes > 1:
+                self._write_side(self.phase)
             self.phase = 1 - self.phase
         self.steps_done += nsteps
         return self.force_hist.to_numpy()[:nsteps].astype(np.float64)
@@ -240,7 +262,7 @@ class InPlaceSolver(SolverHost):
         if ti.static(ph == 0):
             val = self.pop.get(self._shift(I, self._nc[q]), q)
         else:
-            val = self.pop.get(I, self._opp[q])
+            val = self.pop.get_sw(I, self._opp[q])
         return val
 
     @ti.func
@@ -251,7 +273,7 @@ class InPlaceSolver(SolverHost):
         if ph == 0:
             val = self.pop.get(I, k)
         else:
-            val = self.pop.get(self._shift(I, self._c[k]), self._opp[k])
+            val = self.pop.get_sw(self._shift(I, self._c[k]), self._opp[k])
         return val
 
     @ti.func
@@ -322,7 +344,10 @@ class InPlaceSolver(SolverHost):
         nw = ti.static(1 - ph)
         for I in ti.grouped(self.flag):
             fl = self.flag[I]
-            if fl != SOLID:
+            todo = fl != SOLID
+            if ti.static(self.lanes > 1):
+                todo = todo and fl != FLUID  # the lanes step did those
+            if todo:
                 g = ti.Vector.zero(ti.f32, self.q)
                 if fl == INLET:
                     u = ti.Vector.zero(ti.f32, self.d)
@@ -333,7 +358,7 @@ class InPlaceSolver(SolverHost):
                     if fl == FLUID:
                         if ti.static(ph == 1):
                             for q in ti.static(range(self.q)):
-                                f[q] = self.pop.get(I, opp[q])
+                                f[q] = self.pop.get_sw(I, opp[q])
                         else:
                             for q in ti.static(range(self.q)):
                                 f[q] = self._incoming(I, q, ph)
@@ -350,24 +375,40 @@ class InPlaceSolver(SolverHost):
                         gv = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
                         fpost += self._equilibrium(rho, u + gv / rho) - self._equilibrium(rho, u)
                     g = fpost
-                # write: phase 0 pushes to the neighbours, reversed; phase 1 writes in place
-                if ti.static(ph == 1):
-                    self.pop.store(I, g)
-                else:
-                    if fl == FLUID:
-                        for q in ti.static(range(self.q)):
-                            self.pop.put(self._shift(I, c[q]), opp[q], g[q])
-                    else:
-                        for q in ti.static(range(self.q)):
-                            z = self._shift(I, c[q])
-                            if self._inside(z):
-                                if self.flag[z] != SOLID:
-                                    self.pop.put(z, opp[q], g[q])
+                if ti.static(self.lanes == 1):
+                    self._write(I, fl, g, ph)
                 if fl != FLUID:
                     self.side[nw, self._sid(I)] = g
                 if ti.static(self._inflow):
                     if I[0] == 1:
                         self.rho_in[nw, I[1], self._zi(I)] = g.sum()
+
+    @ti.func
+    def _write(self, I, fl, g, ph: ti.template()):
+        """Phase 0 pushes g to the neighbours, reversed; phase 1 writes it in place."""
+        c, opp = ti.static(self._c, self._opp)
+        if ti.static(ph == 1):
+            self.pop.store(I, g)
+        else:
+            if fl == FLUID:
+                for q in ti.static(range(self.q)):
+                    self.pop.put_sw(self._shift(I, c[q]), opp[q], g[q])
+            else:
+                for q in ti.static(range(self.q)):
+                    z = self._shift(I, c[q])
+                    if self._inside(z):
+                        if self.flag[z] != SOLID:
+                            self.pop.put_sw(z, opp[q], g[q])
+
+    @ti.kernel
+    def _write_side(self, ph: ti.template()):
+        """With lanes: the boundary cells' new populations, which ``_step`` left in the side
+        copy, into the one copy, once every boundary cell has read it (the swapped phase's
+        skew lets a cell read a place that its neighbour along z writes)."""
+        for I in ti.grouped(self.flag):
+            fl = self.flag[I]
+            if fl == EDGE or fl == INLET:
+                self._write(I, fl, self.side[1 - ph, self._sid(I)], ph)
 
     @ti.kernel
     def _init_eq(self, rho: ti.template()):

@@ -97,14 +97,15 @@ class SolverConfig:
                              "(streaming='aa'); the two-buffer pull step stores float32")
 
 
-def make_solver(cfg: SolverConfig, max_buffer: "int | None | str" = "device"):
+def make_solver(cfg: SolverConfig, max_buffer: "int | None | str" = "device", lanes="auto"):
     """The solver of a config: :class:`LBMSolver` for streaming "pull", else
-    :class:`.inplace.InPlaceSolver` (the same interface)."""
+    :class:`.inplace.InPlaceSolver` (the same interface; lanes: its cells per thread along z,
+    see :mod:`.lanes`)."""
     if Streaming.parse(cfg.streaming) is Streaming.PULL:
         return LBMSolver(cfg, max_buffer=max_buffer)
     from .inplace import InPlaceSolver
 
-    return InPlaceSolver(cfg, max_buffer=max_buffer)
+    return InPlaceSolver(cfg, max_buffer=max_buffer, lanes=lanes)
 
 
 def lattice_bytes(shape, q: int, d: int) -> int:

@@ -9,9 +9,14 @@
           keeps them out of the subnormals; every operator computes in float32.
 
 Whole (one ``ti.Vector.field(q)``, cells in row-major order, a cell's populations together:
-array of structures, as :mod:`.populations`) or split by direction into buffers under a
-device's limit (Vulkan), each group its own SNode tree. ``get``/``put`` decode and encode one
-direction known at compile time.
+array of structures, as :mod:`.populations`), split by direction into buffers under a
+device's limit (Vulkan), each group its own SNode tree, or in **lanes** (3D): blocks of L cells
+along z, each block a (q, L) matrix, so that a direction's L values lie side by side (an array
+of structures of arrays). The lanes step (:mod:`.lanes`) collides a block's L cells in one
+thread, and the compiler packs the L identical computations into SIMD instructions; the
+block's q x L values are one contiguous run of memory, as a cell's are in the whole layout.
+``get``/``put`` decode and encode one direction known at compile time at one cell, in every
+layout; ``get_block``/``put_block`` a block's L values of one direction.
 """
 
 import enum
@@ -45,10 +50,12 @@ class Store:
     """q populations on a lattice of ``shape`` in the given :class:`Storage`.
 
     w : the lattice weights (the f16s shift). groups : from
-    :func:`.populations.direction_groups`; None stores them whole.
+    :func:`.populations.direction_groups`; None stores them whole. lanes : cells per block
+    along z (3D, unsplit, dividing nz); 1 for the whole layout. cz : the z components of the
+    lattice velocities (lanes only: the swapped phase's skew, see ``get_sw``).
     """
 
-    def __init__(self, shape, w, storage="f32", groups=None):
+    def __init__(self, shape, w, storage="f32", groups=None, lanes: int = 1, cz=None):
         self.shape = tuple(int(s) for s in shape)
         self.w = tuple(float(x) for x in w)
         self.q = len(self.w)
@@ -59,6 +66,21 @@ class Store:
         self.split = groups is not None
         self.groups = groups if groups is not None else (tuple(range(self.q)),)
         axes = ti.ijk if self.d == 3 else ti.ij
+        self.lanes = int(lanes)
+        self.cz = tuple(int(v) for v in cz) if cz is not None else (0,) * self.q
+        if self.lanes > 1:
+            if self.d != 3 or self.split or self.shape[2] % self.lanes:
+                raise ValueError(f"lanes of {self.lanes} need an unsplit 3D lattice whose nz "
+                                 f"divides by them, not {self.shape}")
+            # a block's q x L values contiguous; the lanes step reads and writes them at
+            # offsets known at compile time from one address, which the compiler vectorises.
+            # A cell's lane is indexed at run time on the CPU; elsewhere (Vulkan does not
+            # index a matrix element dynamically) by a static choice among the L
+            self._dynamic = ti.lang.impl.current_cfg().arch in (ti.x64, ti.arm64)
+            self.v = ti.Matrix.field(self.q, self.lanes, self.dtype)
+            ti.root.dense(axes, (*self.shape[:2], self.shape[2] // self.lanes)).place(self.v)
+            self.dirs = []
+            return
         if not self.split:
             self.v = ti.Vector.field(self.q, self.dtype)
             ti.root.dense(axes, self.shape).place(self.v)
@@ -79,40 +101,107 @@ class Store:
 
     @ti.func
     def _raw(self, I, k: ti.template()):
-        if ti.static(self.split):
+        if ti.static(self.lanes > 1):
+            return self._lane_of(I, k)
+        elif ti.static(self.split):
             return self.dirs[k][I]
         else:
             return self.v[I][k]
 
     @ti.func
+    def _lane_of(self, I, k: ti.template()):
+        """The stored value of population k at cell I in the lanes layout."""
+        B = ti.Vector([I[0], I[1], I[2] // self.lanes])
+        lane = I[2] % self.lanes
+        r = ti.cast(0, self.dtype)
+        if ti.static(self._dynamic):
+            r = self.v[B][k, lane]
+        else:
+            for m in ti.static(range(self.lanes)):
+                if lane == m:
+                    r = self.v[B][k, m]
+        return r
+
+    @ti.func
+    def _decode(self, r, k: ti.template()):
+        if ti.static(self.half):
+            return ti.cast(r, ti.f32) * ti.static(1.0 / F16_SCALE) + ti.static(self.w[k])
+        else:
+            return r
+
+    @ti.func
+    def _encode(self, val, k: ti.template()):
+        if ti.static(self.half):
+            return ti.cast((val - ti.static(self.w[k])) * ti.static(F16_SCALE), ti.f16)
+        else:
+            return val
+
+    @ti.func
     def get(self, I, k: ti.template()):
         """Population k at cell I, float32."""
-        r = self._raw(I, k)
-        val = 0.0
-        if ti.static(self.half):
-            val = ti.cast(r, ti.f32) * ti.static(1.0 / F16_SCALE) + ti.static(self.w[k])
-        else:
-            val = r
-        return val
+        return self._decode(self._raw(I, k), k)
 
     @ti.func
     def put(self, I, k: ti.template(), val):
-        if ti.static(self.half):
-            enc = ti.cast((val - ti.static(self.w[k])) * ti.static(F16_SCALE), ti.f16)
-            if ti.static(self.split):
-                self.dirs[k][I] = enc
+        enc = self._encode(val, k)
+        if ti.static(self.lanes > 1):
+            B = ti.Vector([I[0], I[1], I[2] // self.lanes])
+            lane = I[2] % self.lanes
+            if ti.static(self._dynamic):
+                self.v[B][k, lane] = enc
             else:
-                self.v[I][k] = enc
+                for m in ti.static(range(self.lanes)):
+                    if lane == m:
+                        self.v[B][k, m] = enc
+        elif ti.static(self.split):
+            self.dirs[k][I] = enc
         else:
-            if ti.static(self.split):
-                self.dirs[k][I] = val
+            self.v[I][k] = enc
+
+    @ti.func
+    def _skew(self, I, k: ti.template()):
+        """Where the swapped phase keeps population k of cell I in the lanes layout: c_z(k)
+        cells along the (periodic) span, so that the in-place step's writes fill whole rows
+        of lanes in both phases (:mod:`.lanes`). Identity in the other layouts."""
+        J = I
+        if ti.static(self.lanes > 1 and self.cz[k] != 0):
+            z = I[2] + ti.static(self.cz[k])
+            if ti.static(self.cz[k] > 0):
+                z = ti.select(z >= self.shape[2], z - self.shape[2], z)
             else:
-                self.v[I][k] = val
+                z = ti.select(z < 0, z + self.shape[2], z)
+            J = ti.Vector([I[0], I[1], z])
+        return J
+
+    @ti.func
+    def get_sw(self, I, k: ti.template()):
+        """Population k of cell I in the swapped phase of the in-place step, float32."""
+        return self.get(self._skew(I, k), k)
+
+    @ti.func
+    def put_sw(self, I, k: ti.template(), val):
+        self.put(self._skew(I, k), k, val)
+
+    @ti.func
+    def get_block(self, B, k: ti.template()):
+        """The L values of population k in block B = (x, y, z // L), float32 (lanes only)."""
+        out = ti.Vector.zero(ti.f32, self.lanes)
+        for m in ti.static(range(self.lanes)):
+            out[m] = self._decode(self.v[B][k, m], k)
+        return out
+
+    @ti.func
+    def get_lane(self, B, k: ti.template(), m: ti.template()):
+        return self._decode(self.v[B][k, m], k)
+
+    @ti.func
+    def put_lane(self, B, k: ti.template(), m: ti.template(), val):
+        self.v[B][k, m] = self._encode(val, k)
 
     @ti.func
     def load(self, I):
         f = ti.Vector.zero(ti.f32, self.q)
-        if ti.static(self.split or self.half):
+        if ti.static(self.split or self.half or self.lanes > 1):
             for k in ti.static(range(self.q)):
                 f[k] = self.get(I, k)
         else:
@@ -121,7 +210,7 @@ class Store:
 
     @ti.func
     def store(self, I, f):
-        if ti.static(self.split or self.half):
+        if ti.static(self.split or self.half or self.lanes > 1):
             for k in ti.static(range(self.q)):
                 self.put(I, k, f[k])
         else:
