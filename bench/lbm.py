@@ -4,9 +4,10 @@ step (the baseline case) beside the in-place schemes, measured in one run.
     python bench/lbm.py [--threads 2] [--arch cpu] [--quick] [--res3d 16] [--bgk]
 
 For each lattice every scheme is built, then timed in turns (baseline, aa f32 one cell per
-thread, aa f32 in lanes, aa f16s in lanes, baseline, ...; in 2D the lanes do not apply) so that a neighbour's load on a shared machine falls on all of them alike; each
-time is the median over the repeats, of an even number of steps (the in-place step alternates
-a neighbour step and a local step). Prints one JSON object per case, with its speed relative
+thread, aa f32 in lanes, aa f16s in lanes, baseline, ...; in 2D the lanes do not apply) so
+that a neighbour's load on a shared machine falls on all of them alike; each time is the
+median over the repeats, of an even number of steps (the in-place step alternates a
+neighbour step and a local step). Prints one JSON object per case, with its speed relative
 to the baseline of the same lattice, and writes them all to bench/results/lbm.json.
 """
 
@@ -102,9 +103,11 @@ def main(argv=None):
 
     arch = runtime.init(arch=a.arch, threads=a.threads)
     rep = 3 if a.quick else 7
-    cases = [(2, "rr", a.res2d, 40), (3, "rr", a.res3d, 4)]
+    # 3D: 8 steps a sample (even: both phases of the in-place step; fewer left the lanes'
+    # samples spread by a third)
+    cases = [(2, "rr", a.res2d, 40), (3, "rr", a.res3d, 8)]
     if a.bgk:
-        cases += [(2, "bgk", a.res2d, 40), (3, "bgk", a.res3d, 4)]
+        cases += [(2, "bgk", a.res2d, 40), (3, "bgk", a.res3d, 8)]
     if a.only:
         cases = [c for c in cases if c[0] == int(a.only)]
     results = []

@@ -68,8 +68,8 @@ def inplace_lattice_bytes(shape, q: int, d: int, storage="f32") -> int:
     return math.prod(shape) * (q * Storage.parse(storage).bytes + d * 4 + 1)
 
 
-LANES = 4  # cells per thread of the 3D lanes step on a CPU (4 and 8 measure alike; 4 compiles
-#            in a quarter of the time)
+LANES = 4  # cells per thread of the 3D lanes step on a CPU (8 compiled four times as long
+#            for no clear gain in a trial)
 
 
 def auto_lanes(shape, split: bool) -> int:

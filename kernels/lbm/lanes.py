@@ -13,8 +13,8 @@ the swapped phase keeps population j of cell z at z + c_z(j) (``Store.get_sw``):
 neighbour step's write of cell x's population k, which in the AA pattern goes to slot
 (x + c_k, opp k), then lies at z(x) + c_z(k) - c_z(k) = z(x), the lanes of x's own block in
 the neighbouring column; the local step reads the swapped phase one lane over and writes the
-standard phase in place. Only reads cross a block's edge, which costs little (measured,
-shifted writes cost three times as much). But a cell now reads a place that its neighbour
+standard phase in place. Only reads cross a block's edge, which costs little (a write
+split across two blocks is not vectorised). But a cell now reads a place that its neighbour
 along z writes, so one thread takes a whole column, its blocks in order, and keeps the two
 lanes that its own writes would overwrite before it reads them (``carry``, ``saved``); no
 other column touches the column's populations along these directions, as in the AA pattern.
