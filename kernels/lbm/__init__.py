@@ -10,6 +10,7 @@ populations  one copy of the populations: one field, or split by direction into 
              under a device's limit (Vulkan)
 storage      the in-place copy: float32 or FP16S, whole, split, or in lanes of L cells along z
 inplace      InPlaceSolver: the AA pattern, one population copy updated in place
+inplace_copies  its host copies (populations, velocity, health, checkpoints)
 lanes        the AA step of the interior fluid, L cells along z per thread (SIMD on a CPU)
 solver       SolverConfig + LBMSolver: fused pull-stream/collide step, velocity inlet,
              extrapolated outlet with sponge and absorbing layers, slip/no-slip/periodic

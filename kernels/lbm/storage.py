@@ -16,7 +16,7 @@ of structures of arrays). The lanes step (:mod:`.lanes`) collides a block's L ce
 thread, and the compiler packs the L identical computations into SIMD instructions; the
 block's q x L values are one contiguous run of memory, as a cell's are in the whole layout.
 ``get``/``put`` decode and encode one direction known at compile time at one cell, in every
-layout; ``get_block``/``put_block`` a block's L values of one direction.
+layout; ``get_block``, ``get_lane`` and ``put_lane`` a block's values of one direction (lanes).
 """
 
 import enum
