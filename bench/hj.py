@@ -187,9 +187,11 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
     """The 2D forward map by front tracking (limit.forward = "front") from the case start at
     phase 0 on the reach_start grid, to max_time + 2.5 D/U, at each refinement: wall time,
     the front's largest size, and against the finest front the same shares as
-    convergence_case; then the level set at refine 2 (the default) against the finest front:
-    how many targets the level set puts earlier by more than 0.25 D/U (the front lost a path
-    there, or the level set leaked) and later (a filament the grid lost)."""
+    convergence_case; the refine 2 front refined after every step instead of every round of
+    SUBSTEPS steps (what rounds buy and cost); then the level set at refine 2 (the default)
+    against the finest front: how many targets the level set puts earlier by more than
+    0.25 D/U (the front lost a path there, or the level set leaked) and later (a filament the
+    grid lost)."""
     from taichinav.limit.certificates import certify
     from taichinav.limit.front import front_solver
     from taichinav.limit.hj import Limit, LimitSettings
@@ -219,6 +221,21 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
                      for c in _against_finest(t, refines, max_time)]}
     out["reference_wall_seconds"] = walls[refines[-1]]
     out["reference_max_points"] = points[refines[-1]]
+    out["substeps"] = fs.substeps
+    # the default front map (refine 4) with its error check (refine 2)
+    out["default_map_with_error_check_wall_seconds"] = walls[4] + walls[2]
+    # the same refine 2 front refined after every step (one step a round, as before rounds)
+    fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=2), 1 / 3)
+    fs.substeps, m = 1, fs.substeps
+    fa = fs.from_start(start, t0, max_time + 2.5, targets, (1 / 3,))
+    fs.substeps = m
+    one = np.where(fa.t_star[0] <= max_time, fa.t_star[0], np.inf)
+    both = np.isfinite(one) & np.isfinite(ref)
+    out["refine_2_one_step_a_round"] = {
+        "wall_seconds": fa.wall_seconds, "max_points": fa.max_points,
+        "within_0.25": float((np.abs(one - ref)[both] <= 0.25).mean()),
+        "reachable_agree": float((np.isfinite(one) == np.isfinite(ref)).mean()),
+        **_signed(one, ref)}
     lim = Limit(field, (0.9, 0.2), LimitSettings(refine=2))
     am = lim.from_start(start, t0, max_time, 1 / 3, history_interval=0.05)
     ls = np.where((v := am.at(targets)) <= max_time, v, np.inf)

@@ -17,6 +17,8 @@ past the targets.
 
 import taichi as ti
 
+from .front_births import FrontBirths
+
 
 @ti.func
 def control(p, eta, delta: ti.f32):
@@ -62,9 +64,10 @@ def wall_held(eta, n, v) -> ti.i32:
 
 
 @ti.data_oriented
-class FrontKernels:
-    """The front's kernels on a 2D GridField: its points advanced, slid along the wall,
-    emitted from it and bisected at the field's edge (the targets: front_targets)."""
+class FrontKernels(FrontBirths):
+    """The front's kernels on a 2D GridField: its points advanced and slid along the wall;
+    the points born between them (emitted from the wall, bisected at the field's edge) in
+    front_births; the targets in front_targets."""
 
     def __init__(self, field):
         assert field.dim == 2, "the front solver is 2D"
@@ -189,19 +192,17 @@ class FrontKernels:
         return x1, p1, ti.max(flag, fs)
 
     @ti.func
-    def _step(self, x: ti.template(), p: ti.template(), alive: ti.template(),
-              slide: ti.template(), i: ti.i32, t: ti.f32, dt: ti.f32, eta, delta: ti.f32,
+    def _step(self, x0, p0, side: ti.f32, t: ti.f32, dt: ti.f32, eta, delta: ti.f32,
               h: ti.f32):
-        """Advance point i. A free point (slide 0) follows its extremal; one whose step would
-        end in the body attaches to the wall instead (slide +-1, the way along the wall it
-        was heading) and from then on slides along it at the best speed the bounds allow
-        (slide_control): the front's corner on a wall, from which the refinement emits the
-        free extremals that leave it (departure). A point that leaves the field, or ends in
-        the body all the same, dies."""
-        x0 = ti.Vector([x[i, 0], x[i, 1]], ti.f32)
-        p0 = ti.Vector([p[i, 0], p[i, 1]], ti.f32)
+        """One step of a point at (x0, p0) sliding on `side` (0 free): (x1, p1, side, dies).
+        A free point follows its extremal; one whose step would end in the body attaches to
+        the wall instead (side +-1, the way along the wall it was heading) and from then on
+        slides along it at the best speed the bounds allow (slide_control): the front's
+        corner on a wall, from which the refinement emits the free extremals that leave it
+        (departure). A point that leaves the field, or ends in the body all the same, dies
+        (dies = 1) and keeps its state."""
         zero = ti.Vector([0.0, 0.0], ti.f32)
-        side = ti.cast(slide[i], ti.f32)
+        was = side
         v0, flag0 = self.field.sample(x0, t)
         x1, p1, flag = x0, p0, flag0 * 0
         # at most two tries, one RK4 in the code (compiled once): a free step that would end
@@ -225,7 +226,7 @@ class FrontKernels:
                                              1.0, -1.0)
                             again = 1
                 else:
-                    if slide[i] != 0 and wall_held(eta, wall, v0) != 0:
+                    if was != 0.0 and wall_held(eta, wall, v0) != 0:
                         # sliding since the step's start, and the bounds hold it on the
                         # wall: a step along the wall's tangent leaves a curved wall (or
                         # cuts into it) by its sagitta, so put it back on the wall, where
@@ -235,14 +236,28 @@ class FrontKernels:
                     for _push in range(8):  # the wall curves away under a chord: back out
                         if self.in_body(x1) != 0:
                             x1 = x1 + 0.125 * self.field.spacing[0] * wall
-        slide[i] = ti.cast(side, ti.i32)
+        dies = 0
         if flag != 0 or self.in_body(x1) != 0:
-            alive[i] = 0
-        else:
-            x[i, 0] = x1[0]
-            x[i, 1] = x1[1]
-            p[i, 0] = p1[0]
-            p[i, 1] = p1[1]
+            dies = 1
+            x1, p1 = x0, p0
+        return x1, p1, side, dies
+
+    @ti.func
+    def _departure(self, x, side: ti.f32, t: ti.f32, eta, delta: ti.f32):
+        """The costate of the free extremal that leaves the wall at x, sliding on `side`:
+        the one whose control is the sliding control (the costate is continuous where a
+        path leaves a wall: its component along the box's unsaturated axis is 0, to within
+        the smoothing). 0 where no wall is near."""
+        c = ti.Vector([0.0, 0.0], ti.f32)
+        wall = self.wall_normal(x)
+        if wall.dot(wall) > 0.0:
+            v, _ = self.field.sample(x, t)
+            u = slide_control(eta, wall, side, v)
+            for d in ti.static(range(2)):
+                c[d] = ti.select(ti.abs(u[d]) >= eta[d] * 0.9999,
+                                 ti.select(u[d] > 0.0, 1.0, -1.0), delta * u[d] / eta[d])
+            c = c / (ti.sqrt(c.dot(c)) + 1e-20)
+        return c
 
     @ti.kernel
     def in_body_at(self, q: ti.types.ndarray(), out: ti.types.ndarray(), n: ti.i32):
@@ -251,80 +266,40 @@ class FrontKernels:
             out[i] = self.in_body(ti.Vector([q[i, 0], q[i, 1]], ti.f32))
 
     @ti.kernel
-    def departure(self, x: ti.types.ndarray(), slide: ti.types.ndarray(),
-                  q: ti.types.ndarray(), n: ti.i32, t: ti.f32, eta0: ti.f32, eta1: ti.f32,
-                  delta: ti.f32):
-        """q[i], for each point i sliding on a wall: the costate of the free extremal that
-        leaves the wall there, the one whose control is the sliding control (the costate is
-        continuous where a path leaves a wall: its component along the box's unsaturated
-        axis is 0, to within the smoothing). 0 for free points."""
-        eta = ti.Vector([eta0, eta1], ti.f32)
-        for i in range(n):
-            q[i, 0] = 0.0
-            q[i, 1] = 0.0
-            if slide[i] != 0:
-                xi = ti.Vector([x[i, 0], x[i, 1]], ti.f32)
-                wall = self.wall_normal(xi)
-                if wall.dot(wall) > 0.0:
-                    v, _ = self.field.sample(xi, t)
-                    u = slide_control(eta, wall, ti.cast(slide[i], ti.f32), v)
-                    c = ti.Vector([0.0, 0.0], ti.f32)
-                    for d in ti.static(range(2)):
-                        c[d] = ti.select(ti.abs(u[d]) >= eta[d] * 0.9999,
-                                         ti.select(u[d] > 0.0, 1.0, -1.0),
-                                         delta * u[d] / eta[d])
-                    c = c / (ti.sqrt(c.dot(c)) + 1e-20)
-                    q[i, 0] = c[0]
-                    q[i, 1] = c[1]
-
-    @ti.kernel
     def advance(self, x: ti.types.ndarray(), p: ti.types.ndarray(),
-                alive: ti.types.ndarray(), slide: ti.types.ndarray(), n: ti.i32, t: ti.f32,
-                dt: ti.f32,
-                eta0: ti.f32, eta1: ti.f32, delta: ti.f32, h: ti.f32):
-        """One RK4 step (dt < 0: backward) of points 0..n-1 that are alive, from wake time
-        t; a point whose step leaves the field or ends in the body dies (alive = 0) and
-        keeps its last state."""
+                alive: ti.types.ndarray(), slide: ti.types.ndarray(),
+                sides: ti.types.ndarray(), q: ti.types.ndarray(), n: ti.i32, m: ti.i32,
+                t: ti.f32, dt: ti.f32, eta0: ti.f32, eta1: ti.f32, delta: ti.f32, h: ti.f32):
+        """m RK4 steps (dt < 0: backward) of points 0..n-1 from wake time t, kept along the
+        way: x, p (n, m + 1, 2) hold each point's state at the steps' starts and the end,
+        [:, 0] given; sides (n, m + 1) the wall each slides on then (slide: at the end). A
+        point whose step leaves the field or ends in the body dies (alive = 0) and keeps
+        its last state to the end. q (n, 2): at the end, the costate of the extremal
+        leaving the wall at each point sliding on it (departure), 0 elsewhere."""
         eta = ti.Vector([eta0, eta1], ti.f32)
         for i in range(n):
-            if alive[i] != 0:
-                self._step(x, p, alive, slide, i, t, dt, eta, delta, h)
-
-    @ti.kernel
-    def bisect_edge(self, x0: ti.types.ndarray(), p0: ti.types.ndarray(),
-                    live: ti.types.ndarray(), dead: ti.types.ndarray(),
-                    xm0: ti.types.ndarray(), pm0: ti.types.ndarray(),
-                    xm1: ti.types.ndarray(), pm1: ti.types.ndarray(),
-                    found: ti.types.ndarray(), m: ti.i32, t: ti.f32, dt: ti.f32,
-                    eta0: ti.f32, eta1: ti.f32, delta: ti.f32, h: ti.f32, rounds: ti.i32):
-        """For each of the m pairs (live[s], dead[s]) whose second point dies this step
-        (x0, p0: the step's start): bisect their chord `rounds` times for the point nearest
-        the dying one whose free step from t survives; its start (xm0, pm0) and end (xm1,
-        pm1), found[s] = 1 (0 where none survives)."""
-        eta = ti.Vector([eta0, eta1], ti.f32)
-        zero = ti.Vector([0.0, 0.0], ti.f32)
-        for s in range(m):
-            a, b = live[s], dead[s]
-            xa = ti.Vector([x0[a, 0], x0[a, 1]], ti.f32)
-            xb = ti.Vector([x0[b, 0], x0[b, 1]], ti.f32)
-            pa = ti.Vector([p0[a, 0], p0[a, 1]], ti.f32)
-            pb = ti.Vector([p0[b, 0], p0[b, 1]], ti.f32)
-            lo, hi = 0.0, 1.0  # the chord's share at which the step survives, dies
-            found[s] = 0
-            for _ in range(rounds):
-                mid = 0.5 * (lo + hi)
-                xs = xa + mid * (xb - xa)
-                ps = pa + mid * (pb - pa)
-                norm = ti.sqrt(ps.dot(ps))
-                ps = ti.select(norm > 1e-6, ps / ti.max(norm, 1e-12), pa)
-                x1, p1, flag = self._rk4(xs, ps, t, dt, eta, delta, h, zero, 0.0)
-                if flag == 0 and self.in_body(x1) == 0:
-                    lo = mid
-                    found[s] = 1
-                    for d in ti.static(range(2)):
-                        xm0[s, d] = xs[d]
-                        pm0[s, d] = ps[d]
-                        xm1[s, d] = x1[d]
-                        pm1[s, d] = p1[d]
-                else:
-                    hi = mid
+            xi = ti.Vector([x[i, 0, 0], x[i, 0, 1]], ti.f32)
+            pi = ti.Vector([p[i, 0, 0], p[i, 0, 1]], ti.f32)
+            side = ti.cast(slide[i], ti.f32)
+            sides[i, 0] = slide[i]
+            live = 1
+            for k in range(m):
+                if live != 0:
+                    x1, p1, side1, dies = self._step(xi, pi, side, t + k * dt, dt, eta,
+                                                     delta, h)
+                    side = side1
+                    if dies != 0:
+                        live = 0
+                    else:
+                        xi, pi = x1, p1
+                for d in ti.static(range(2)):
+                    x[i, k + 1, d] = xi[d]
+                    p[i, k + 1, d] = pi[d]
+                sides[i, k + 1] = ti.select(live != 0, ti.cast(side, ti.i32), 0)
+            alive[i] = live
+            slide[i] = ti.cast(side, ti.i32)
+            c = ti.Vector([0.0, 0.0], ti.f32)
+            if live != 0 and side != 0.0:
+                c = self._departure(xi, side, t + m * dt, eta, delta)
+            q[i, 0] = c[0]
+            q[i, 1] = c[1]

@@ -75,19 +75,23 @@ class FrontTargets:
         self.bin_open.fill(1)
 
     @ti.func
-    def _visit(self, x0: ti.template(), x1: ti.template(), p0: ti.template(),
-               p1: ti.template(), seg: ti.i32, a: ti.i32, b: ti.i32, t0: ti.f32,
-               dt: ti.f32, record: ti.template()):
-        """Targets near segment (a, b) over the step from t0, for every radius: the first
-        arrival (record=False: an atomic min) or, record=True, where the segment that set
-        it touched the disk and the front's normal there."""
-        a0 = ti.Vector([x0[a, 0], x0[a, 1]], ti.f32)
-        b0 = ti.Vector([x0[b, 0], x0[b, 1]], ti.f32)
-        a1 = ti.Vector([x1[a, 0], x1[a, 1]], ti.f32)
-        b1 = ti.Vector([x1[b, 0], x1[b, 1]], ti.f32)
+    def _visit(self, x: ti.template(), p: ti.template(), m: ti.i32, seg: ti.i32, a: ti.i32,
+               b: ti.i32, t0: ti.f32, dt: ti.f32, hit: ti.template(), record: ti.template()):
+        """Targets near segment (a, b) over its m steps (from x[:, k] at t0 + k dt to
+        x[:, k + 1]), for every radius: the first arrival (record=False: an atomic min;
+        hit[seg] = 1 where it lowered one) or, record=True, where the segment that set it
+        touched the disk and the front's normal there. The bins are walked once for the m
+        steps, and a target whose every disk was reached before t0 is passed over before
+        any distance is taken."""
         reach = self.radii[0]
-        lo = ti.min(a1, b1) - reach
-        hi = ti.max(a1, b1) + reach
+        lo = ti.Vector([INF, INF], ti.f32)
+        hi = ti.Vector([-INF, -INF], ti.f32)
+        for k in range(1, m + 1):  # a step reaches a target only if its end is near
+            for d in ti.static(range(2)):
+                lo[d] = ti.min(lo[d], ti.min(x[a, k, d], x[b, k, d]))
+                hi[d] = ti.max(hi[d], ti.max(x[a, k, d], x[b, k, d]))
+        lo -= reach
+        hi += reach
         inv = 1.0 / self.bin_size[None]
         o = self.bin_origin[None]
         nb = self.bins[None]
@@ -100,59 +104,86 @@ class FrontTargets:
                 bn = bi * nb[1] + bj
                 if self.bin_open[bn] != 0:
                     for s in range(self.bin_start[bn], self.bin_start[bn + 1]):
-                        k = self.bin_items[s]
-                        q = self.target[k]
-                        d1, _ = seg_distance(q, a1, b1)
-                        if d1 <= reach:
-                            d0, _ = seg_distance(q, a0, b0)
-                            for layer in ti.static(range(self.n_layers)):
-                                r = self.radii[layer]
-                                if self.arrival[layer, k] >= t0 and d1 <= r:
-                                    frac = 0.0
-                                    if d0 > r:
-                                        frac = (d0 - r) / ti.max(d0 - d1, 1e-12)
-                                    frac = ti.min(ti.max(frac, 0.0), 1.0)
-                                    tc = t0 + frac * dt
-                                    if ti.static(not record):
-                                        old = ti.atomic_min(self.arrival[layer, k], tc)
-                                        if tc < old and old >= INF:
-                                            self.n_new[None] += 1
-                                    elif tc == self.arrival[layer, k]:
-                                        self._touch(p0, p1, a, b, a0, b0, a1, b1, q, frac,
-                                                    layer, k)
-                                        self.hit_seg[layer, k] = seg
+                        item = self.bin_items[s]
+                        done = 1
+                        for layer in ti.static(range(self.n_layers)):
+                            if self.arrival[layer, item] >= t0:
+                                done = 0
+                        if done == 0:
+                            self._steps(x, p, m, seg, a, b, item, t0, dt, hit, record)
 
     @ti.func
-    def _touch(self, p0: ti.template(), p1: ti.template(), a: ti.i32, b: ti.i32, a0, b0,
-               a1, b1, q, frac: ti.f32, layer: ti.i32, k: ti.i32):
-        """Record where segment (a, b), `frac` into the step, is nearest target k."""
+    def _steps(self, x: ti.template(), p: ti.template(), m: ti.i32, seg: ti.i32, a: ti.i32,
+               b: ti.i32, item: ti.i32, t0: ti.f32, dt: ti.f32, hit: ti.template(),
+               record: ti.template()):
+        """Target `item` against segment (a, b) over each of its m steps (_visit)."""
+        q = self.target[item]
+        reach = self.radii[0]
+        for k in range(m):
+            a1 = ti.Vector([x[a, k + 1, 0], x[a, k + 1, 1]], ti.f32)
+            b1 = ti.Vector([x[b, k + 1, 0], x[b, k + 1, 1]], ti.f32)
+            d1, _ = seg_distance(q, a1, b1)
+            if d1 <= reach:
+                a0 = ti.Vector([x[a, k, 0], x[a, k, 1]], ti.f32)
+                b0 = ti.Vector([x[b, k, 0], x[b, k, 1]], ti.f32)
+                d0, _ = seg_distance(q, a0, b0)
+                tk = t0 + k * dt
+                for layer in ti.static(range(self.n_layers)):
+                    r = self.radii[layer]
+                    if self.arrival[layer, item] >= tk and d1 <= r:
+                        frac = 0.0
+                        if d0 > r:
+                            frac = (d0 - r) / ti.max(d0 - d1, 1e-12)
+                        frac = ti.min(ti.max(frac, 0.0), 1.0)
+                        tc = tk + frac * dt
+                        if ti.static(not record):
+                            old = ti.atomic_min(self.arrival[layer, item], tc)
+                            if tc < old:
+                                hit[seg] = 1
+                                if old >= INF:
+                                    self.n_new[None] += 1
+                        elif tc == self.arrival[layer, item]:
+                            self._touch(p, k, a, b, a0, b0, a1, b1, q, frac, layer, item)
+                            self.hit_seg[layer, item] = seg
+
+    @ti.func
+    def _touch(self, p: ti.template(), k: ti.i32, a: ti.i32, b: ti.i32, a0, b0, a1, b1, q,
+               frac: ti.f32, layer: ti.i32, item: ti.i32):
+        """Record where segment (a, b), `frac` into its step k, is nearest target item."""
         xa = a0 + frac * (a1 - a0)
         xb = b0 + frac * (b1 - b0)
         _, w = seg_distance(q, xa, xb)
-        pa0 = ti.Vector([p0[a, 0], p0[a, 1]], ti.f32)
-        pb0 = ti.Vector([p0[b, 0], p0[b, 1]], ti.f32)
-        pa1 = ti.Vector([p1[a, 0], p1[a, 1]], ti.f32)
-        pb1 = ti.Vector([p1[b, 0], p1[b, 1]], ti.f32)
+        pa0 = ti.Vector([p[a, k, 0], p[a, k, 1]], ti.f32)
+        pb0 = ti.Vector([p[b, k, 0], p[b, k, 1]], ti.f32)
+        pa1 = ti.Vector([p[a, k + 1, 0], p[a, k + 1, 1]], ti.f32)
+        pb1 = ti.Vector([p[b, k + 1, 0], p[b, k + 1, 1]], ti.f32)
         pn = (pa0 + frac * (pa1 - pa0)) * (1.0 - w) + (pb0 + frac * (pb1 - pb0)) * w
-        self.hit_x[layer, k] = xa + w * (xb - xa)
-        self.hit_p[layer, k] = pn / (ti.sqrt(pn.dot(pn)) + 1e-20)
+        self.hit_x[layer, item] = xa + w * (xb - xa)
+        self.hit_p[layer, item] = pn / (ti.sqrt(pn.dot(pn)) + 1e-20)
 
     @ti.kernel
-    def sweep(self, x0: ti.types.ndarray(), x1: ti.types.ndarray(), p0: ti.types.ndarray(),
-              p1: ti.types.ndarray(), sa: ti.types.ndarray(), sb: ti.types.ndarray(),
-              m: ti.i32, t0: ti.f32, dt: ti.f32):
-        """First arrivals over one step at the targets near the m segments (sa[s], sb[s])."""
-        for s in range(m):
-            self._visit(x0, x1, p0, p1, s, sa[s], sb[s], t0, dt, False)
+    def sweep(self, x: ti.types.ndarray(), sa: ti.types.ndarray(), sb: ti.types.ndarray(),
+              hit: ti.types.ndarray(), n_seg: ti.i32, m: ti.i32, t0: ti.f32,
+              dt: ti.f32) -> ti.i32:
+        """First arrivals over m steps at the targets near the n_seg segments (sa[s],
+        sb[s]) of the front x (n, m + 1, 2), from t0: the number of (radius, target) pairs
+        reached for the first time (one launch, no read back of a counter); hit[s] = 1 for
+        the segments that lowered an arrival (the host zeroes it), the only ones record
+        visits."""
+        self.n_new[None] = 0
+        for s in range(n_seg):
+            self._visit(x, x, m, s, sa[s], sb[s], t0, dt, hit, False)
+        return self.n_new[None]
 
     @ti.kernel
-    def record(self, x0: ti.types.ndarray(), x1: ti.types.ndarray(), p0: ti.types.ndarray(),
-               p1: ti.types.ndarray(), sa: ti.types.ndarray(), sb: ti.types.ndarray(),
-               m: ti.i32, t0: ti.f32, dt: ti.f32):
-        """Where and with what normal the front first touched each target reached this
-        step (run after sweep, with the same arguments)."""
-        for s in range(m):
-            self._visit(x0, x1, p0, p1, s, sa[s], sb[s], t0, dt, True)
+    def record(self, x: ti.types.ndarray(), p: ti.types.ndarray(), sa: ti.types.ndarray(),
+               sb: ti.types.ndarray(), hit: ti.types.ndarray(), n_seg: ti.i32, m: ti.i32,
+               t0: ti.f32, dt: ti.f32):
+        """Where and with what normal the front first touched each target reached in
+        these steps (run after sweep, with the same front, its normals p and hit)."""
+        for s in range(n_seg):
+            if hit[s] != 0:
+                self._visit(x, p, m, s, sa[s], sb[s], t0, dt, hit, True)
 
     @ti.kernel
     def close_bins(self):

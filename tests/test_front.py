@@ -130,16 +130,24 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
         return ((m[0, 0] * (1 - fx) + m[1, 0] * fx) * (1 - fy)
                 + (m[0, 1] * (1 - fx) + m[1, 1] * fx) * fy)
 
-    x = np.array([[0.0, -radius - 0.02]], np.float32)  # off the bottom, sliding +x
-    p = np.array([[0.0, -1.0]], np.float32)
+    # off the bottom, sliding +x; all the steps in one launch, kept along the way
+    xs = np.zeros((1, n_steps + 1, 2), np.float32)
+    ps = np.zeros((1, n_steps + 1, 2), np.float32)
+    xs[0, 0], ps[0, 0] = (0.0, -radius - 0.02), (0.0, -1.0)
     alive, slide = np.ones(1, np.int32), np.ones(1, np.int32)
-    phi, gaps = [], []
-    for k in range(n_steps):
-        kern.advance(x, p, alive, slide, 1, k * dt, dt, eta, eta, DELTA, 0.5 * h)
-        phi.append(np.arctan2(x[0, 1], x[0, 0]))
-        gaps.append(abs(mask(x[0].astype(float)) - 0.5))
+    q = np.zeros((1, 2), np.float32)
+    sides = np.zeros((1, n_steps + 1), np.int32)
+    kern.advance(xs, ps, alive, slide, sides, q, 1, n_steps, 0.0, dt, eta, eta, DELTA,
+                 0.5 * h)
+    assert np.all(sides[0] == 1)
     assert alive[0] == 1 and slide[0] == 1
+    phi = [np.arctan2(v[1], v[0]) for v in xs[0, 1:]]
+    gaps = [abs(mask(v.astype(float)) - 0.5) for v in xs[0, 1:]]
     assert max(gaps[1:]) < 0.1  # the mask climbs 1 a grid step: a tenth of a step
+    # the extremal that leaves the wall there swims along it, away from the body
+    tang = np.array([-xs[0, -1, 1], xs[0, -1, 0]]) / np.hypot(*xs[0, -1])
+    assert np.hypot(*q[0]) > 0.99 and q[0] @ tang > 0
+    x = xs[:, -1]
     wall = np.hypot(*x[0])
     f = phi[0]  # the quadrature, from the first step's end
     for _ in range(int(round((n_steps - 1) * dt / 1e-4))):

@@ -130,8 +130,9 @@ def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
 # the edges in the backward solve (WENO overshot on the cap there and made spurious zeros).
 # 3: T* over the whole success disk (not less the start disk's radius), 0 from a start inside
 # it; the forward level set reinitialised. 4: the front's wall points held on the wall, its
-# insertions in one pass.
-SOLVER_REVISION = 4
+# insertions in one pass. 5: the front stepped SUBSTEPS steps between refinements, its wall's
+# departures emitted inside them, the ends of a pruned run joined.
+SOLVER_REVISION = 5
 
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:
