@@ -243,6 +243,41 @@ class GridField:
         return v, flag
 
     @ti.func
+    def sample_gradient(self, p, t: ti.f32):
+        """2D: (v, dv/dx, dv/dy, flag) at position p and time t: the velocity as sample()
+        gives it and the exact derivatives of the same bilinear interpolant (each constant
+        across its cell along its own axis), from its four nodes at the two snapshots in
+        one loop, so that each call site holds one load per chunk."""
+        base, frac, fs = self.cell(p)
+        i0, i1, w, ft = self.time_weights(t)
+        v = ti.Vector([0.0, 0.0], ti.f32)
+        gx = ti.Vector([0.0, 0.0], ti.f32)
+        gy = ti.Vector([0.0, 0.0], ti.f32)
+        n_time = 2 if ti.static(self.nt > 1) else 1
+        for c in range(n_time * 4):
+            it = i0
+            wt = 1.0 - w
+            if c >= 4:
+                it = i1
+                wt = w
+            bx, by = c & 1, (c >> 1) & 1
+            idx = base
+            idx[0] = base[0] + bx
+            idx[1] = base[1] + by
+            ux = ti.select(bx == 1, frac[0], 1.0 - frac[0])
+            uy = ti.select(by == 1, frac[1], 1.0 - frac[1])
+            sx = ti.select(bx == 1, 1.0, -1.0) * self.inv_spacing[0]
+            sy = ti.select(by == 1, 1.0, -1.0) * self.inv_spacing[1]
+            vn = self.store.get(it, idx)
+            v += (wt * ux * uy) * vn
+            gx += (wt * sx * uy) * vn
+            gy += (wt * ux * sy) * vn
+        flag = fs
+        if flag == OUT_NONE:
+            flag = ft
+        return v, gx, gy, flag
+
+    @ti.func
     def in_body(self, p) -> ti.i32:
         """1 if the node nearest p is solid (p assumed inside the grid)."""
         hit = 0

@@ -74,29 +74,12 @@ class FrontKernels(FrontBirths):
         self.field = field
 
     @ti.func
-    def _rhs(self, x, p, t: ti.f32, eta, delta: ti.f32, h: ti.f32, wall, side: ti.f32):
-        """(x', p', flag) of the extremal ODE; dv/dx by central differences over h. With a
-        wall normal (wall != 0, out of the body), the control is the best one that does not
-        swim into the wall (wall_control): the swimmer slides along it. The five samples
-        are one loop, not five copies: the field's sampling is compiled once (inlined
-        copies made a kernel take minutes to compile)."""
-        v = ti.Vector([0.0, 0.0], ti.f32)
-        dvx = ti.Vector([0.0, 0.0], ti.f32)  # d v / d x (both components)
-        dvy = ti.Vector([0.0, 0.0], ti.f32)
-        flag = 0
-        for k in range(5):
-            off = ti.Vector([0.0, 0.0], ti.f32)
-            if k == 1 or k == 2:
-                off[0] = ti.select(k == 1, h, -h)
-            elif k >= 3:
-                off[1] = ti.select(k == 3, h, -h)
-            vk, fk = self.field.sample(x + off, t)
-            if k == 0:
-                v, flag = vk, fk
-            elif k <= 2:
-                dvx += ti.select(k == 1, 1.0, -1.0) * vk / (2.0 * h)
-            else:
-                dvy += ti.select(k == 3, 1.0, -1.0) * vk / (2.0 * h)
+    def _rhs(self, x, p, t: ti.f32, eta, delta: ti.f32, wall, side: ti.f32):
+        """(x', p', flag) of the extremal ODE; dv/dx that of the field's own bilinear
+        interpolant (one cell's nodes: sample_gradient). With a wall normal (wall != 0, out
+        of the body), the control is the best one that does not swim into the wall
+        (wall_control): the swimmer slides along it."""
+        v, dvx, dvy, flag = self.field.sample_gradient(x, t)
         dp = -ti.Vector([dvx.dot(p), dvy.dot(p)], ti.f32)
         u = control(p, eta, delta)
         if side != 0.0:
@@ -168,8 +151,7 @@ class FrontKernels(FrontBirths):
         return n
 
     @ti.func
-    def _rk4(self, x0, p0, t: ti.f32, dt: ti.f32, eta, delta: ti.f32, h: ti.f32, wall,
-             side: ti.f32):
+    def _rk4(self, x0, p0, t: ti.f32, dt: ti.f32, eta, delta: ti.f32, wall, side: ti.f32):
         """One classical RK4 step of the extremal ODE; the stages are one loop (compiled
         once)."""
         kx = ti.Vector([0.0, 0.0], ti.f32)
@@ -180,7 +162,7 @@ class FrontKernels(FrontBirths):
         for stage in range(4):
             c = ti.select(stage == 0, 0.0, ti.select(stage == 3, 1.0, 0.5))
             kx, kp, f = self._rhs(x0 + c * dt * kx, p0 + c * dt * kp, t + c * dt, eta, delta,
-                                  h, wall, side)
+                                  wall, side)
             w = ti.select(stage == 0 or stage == 3, 1.0, 2.0)
             sx += w * kx
             sp += w * kp
@@ -192,8 +174,7 @@ class FrontKernels(FrontBirths):
         return x1, p1, ti.max(flag, fs)
 
     @ti.func
-    def _step(self, x0, p0, side: ti.f32, t: ti.f32, dt: ti.f32, eta, delta: ti.f32,
-              h: ti.f32):
+    def _step(self, x0, p0, side: ti.f32, t: ti.f32, dt: ti.f32, eta, delta: ti.f32):
         """One step of a point at (x0, p0) sliding on `side` (0 free): (x1, p1, side, dies).
         A free point follows its extremal; one whose step would end in the body attaches to
         the wall instead (side +-1, the way along the wall it was heading) and from then on
@@ -216,7 +197,7 @@ class FrontKernels(FrontBirths):
                     wall = self.wall_normal(x0)
                     if wall.dot(wall) == 0.0:  # carried off the wall: free again
                         side = 0.0
-                x1, p1, flag = self._rk4(x0, p0, t, dt, eta, delta, h, wall, side)
+                x1, p1, flag = self._rk4(x0, p0, t, dt, eta, delta, wall, side)
                 if side == 0.0:
                     if attempt == 0 and flag == 0 and self.in_body(x1) != 0:
                         wall = self.wall_normal(x0)
@@ -269,7 +250,7 @@ class FrontKernels(FrontBirths):
     def advance(self, x: ti.types.ndarray(), p: ti.types.ndarray(),
                 alive: ti.types.ndarray(), slide: ti.types.ndarray(),
                 sides: ti.types.ndarray(), q: ti.types.ndarray(), n: ti.i32, m: ti.i32,
-                t: ti.f32, dt: ti.f32, eta0: ti.f32, eta1: ti.f32, delta: ti.f32, h: ti.f32):
+                t: ti.f32, dt: ti.f32, eta0: ti.f32, eta1: ti.f32, delta: ti.f32):
         """m RK4 steps (dt < 0: backward) of points 0..n-1 from wake time t, kept along the
         way: x, p (n, m + 1, 2) hold each point's state at the steps' starts and the end,
         [:, 0] given; sides (n, m + 1) the wall each slides on then (slide: at the end). A
@@ -286,7 +267,7 @@ class FrontKernels(FrontBirths):
             for k in range(m):
                 if live != 0:
                     x1, p1, side1, dies = self._step(xi, pi, side, t + k * dt, dt, eta,
-                                                     delta, h)
+                                                     delta)
                     side = side1
                     if dies != 0:
                         live = 0

@@ -14,7 +14,7 @@ class FrontBirths:
              sides: ti.types.ndarray(), src: ti.types.ndarray(), nbr: ti.types.ndarray(),
              ex: ti.types.ndarray(), ep: ti.types.ndarray(), eside: ti.types.ndarray(),
              eq: ti.types.ndarray(), ealive: ti.types.ndarray(), n_src: ti.i32, m: ti.i32,
-             t: ti.f32, dt: ti.f32, eta0: ti.f32, eta1: ti.f32, delta: ti.f32, h: ti.f32,
+             t: ti.f32, dt: ti.f32, eta0: ti.f32, eta1: ti.f32, delta: ti.f32,
              spacing: ti.f32):
         """The extremals leaving the wall inside a round, as the refinement emits them at
         the rounds' ends: for each wall point src[s] of an advanced front (x, p (n, m + 1,
@@ -55,8 +55,7 @@ class FrontBirths:
                     pe = ti.Vector([ep[s, e, k, 0], ep[s, e, k, 1]], ti.f32)
                     if ealive[s, e] != 0:
                         x1, p1, side1, dies = self._step(
-                            xe, pe, ti.cast(eside[s, e], ti.f32), t + k * dt, dt, eta, delta,
-                            h)
+                            xe, pe, ti.cast(eside[s, e], ti.f32), t + k * dt, dt, eta, delta)
                         eside[s, e] = ti.cast(side1, ti.i32)
                         if dies != 0:
                             ealive[s, e] = 0
@@ -76,8 +75,7 @@ class FrontBirths:
 
     @ti.func
     def _free_flight(self, x, p, t: ti.f32, dt: ti.f32, m: ti.i32, eta, delta: ti.f32,
-                     h: ti.f32, out_x: ti.template(), out_p: ti.template(), row: ti.i32,
-                     write: ti.i32):
+                     out_x: ti.template(), out_p: ti.template(), row: ti.i32, write: ti.i32):
         """m free RK4 steps from (x, p) at t: 1 if every step stays in the field and out of
         the body. write != 0 keeps the states in out_x, out_p[row] (m + 1, 2)."""
         zero = ti.Vector([0.0, 0.0], ti.f32)
@@ -88,7 +86,7 @@ class FrontBirths:
                     out_x[row, k, d] = x[d]
                     out_p[row, k, d] = p[d]
             if k < m and ok != 0:
-                x1, p1, flag = self._rk4(x, p, t + k * dt, dt, eta, delta, h, zero, 0.0)
+                x1, p1, flag = self._rk4(x, p, t + k * dt, dt, eta, delta, zero, 0.0)
                 if flag != 0 or self.in_body(x1) != 0:
                     ok = 0
                 else:
@@ -100,8 +98,7 @@ class FrontBirths:
                     live: ti.types.ndarray(), dead: ti.types.ndarray(),
                     xm: ti.types.ndarray(), pm: ti.types.ndarray(),
                     found: ti.types.ndarray(), n_pairs: ti.i32, m: ti.i32, t: ti.f32,
-                    dt: ti.f32, eta0: ti.f32, eta1: ti.f32, delta: ti.f32, h: ti.f32,
-                    rounds: ti.i32):
+                    dt: ti.f32, eta0: ti.f32, eta1: ti.f32, delta: ti.f32, rounds: ti.i32):
         """For each of the pairs (live[s], dead[s]) whose second point dies within these m
         steps (x, p (n, m + 1, 2): their states, [:, 0] at the start, time t): bisect
         their chord at the start `rounds` times for the point nearest the dying one whose m
@@ -122,7 +119,7 @@ class FrontBirths:
                 if r < rounds or hit != 0:
                     f = ti.select(r == rounds, lo, 0.5 * (lo + hi))
                     xs, ps = self._chord(xa, xb, pa, pb, f)
-                    ok = self._free_flight(xs, ps, t, dt, m, eta, delta, h, xm, pm, s, keep)
+                    ok = self._free_flight(xs, ps, t, dt, m, eta, delta, xm, pm, s, keep)
                     if r < rounds:
                         if ok != 0:
                             lo = f

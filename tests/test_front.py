@@ -137,8 +137,7 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     alive, slide = np.ones(1, np.int32), np.ones(1, np.int32)
     q = np.zeros((1, 2), np.float32)
     sides = np.zeros((1, n_steps + 1), np.int32)
-    kern.advance(xs, ps, alive, slide, sides, q, 1, n_steps, 0.0, dt, eta, eta, DELTA,
-                 0.5 * h)
+    kern.advance(xs, ps, alive, slide, sides, q, 1, n_steps, 0.0, dt, eta, eta, DELTA)
     assert np.all(sides[0] == 1)
     assert alive[0] == 1 and slide[0] == 1
     phi = [np.arctan2(v[1], v[0]) for v in xs[0, 1:]]

@@ -59,7 +59,6 @@ class FrontSolver(FrontUpkeep):
             raise ValueError("the time-optimal limit needs positive bounds on every axis")
         self.spacing = float(spacing)
         self.dt = float(dt)
-        self.h = 0.5 * min(field.spacing)  # the costate's velocity gradient: central, h
         self.substeps = SUBSTEPS
         self._kernels = None
         self._targets: dict = {}
@@ -136,7 +135,7 @@ class FrontSolver(FrontUpkeep):
             q = np.empty((n, 2), np.float32)
             sides = np.empty((n, m + 1), np.int32)
             kern.advance(xs, ps, alive, slide, sides, q, n, m, float(release + t), float(dt),
-                         self.eta[0], self.eta[1], DELTA, self.h)
+                         self.eta[0], self.eta[1], DELTA)
             if m > 1 and (sides[:, 1:m] != 0).any():
                 xs, ps, alive, link, slide, ids, q = self._emit(
                     kern, xs, ps, sides, alive, link, slide, ids, q, release + t, dt)
@@ -215,12 +214,11 @@ def _warm_up_front(kern, m):
     inside a solve's time."""
     f, i = np.float32, np.int32
     x, n1, n2 = np.zeros((0, m + 1, 2), f), np.zeros(0, i), np.zeros((0, 2), f)
-    kern.advance(x, x, n1, n1, np.zeros((0, m + 1), i), n2, 0, m, 0.0, 0.1, 1.0, 1.0, DELTA,
-                 0.1)
+    kern.advance(x, x, n1, n1, np.zeros((0, m + 1), i), n2, 0, m, 0.0, 0.1, 1.0, 1.0, DELTA)
     kern.emit(x, x, np.zeros((0, m + 1), i), n1, n1, np.zeros((0, 1, m + 1, 2), f),
               np.zeros((0, 1, m + 1, 2), f), np.zeros((0, 1), i), np.zeros((0, 1, 2), f),
-              np.zeros((0, 1), i), 0, m, 0.0, 0.1, 1.0, 1.0, DELTA, 0.1, 0.1)
-    kern.bisect_edge(x, x, n1, n1, x, x, n1, 0, m, 0.0, 0.1, 1.0, 1.0, DELTA, 0.1, 1)
+              np.zeros((0, 1), i), 0, m, 0.0, 0.1, 1.0, 1.0, DELTA, 0.1)
+    kern.bisect_edge(x, x, n1, n1, x, x, n1, 0, m, 0.0, 0.1, 1.0, 1.0, DELTA, 1)
     kern.in_body_at(n2, n1, 0)
 
 

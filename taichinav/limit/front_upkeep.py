@@ -1,6 +1,6 @@
 """The front's upkeep between rounds (taichinav.limit.front): its curve refined, the wall's
 departures inside a round inserted, the dead bisected at the field's edge and the folded
-parts pruned. A mixin of FrontSolver (spacing, eta, h, field, _name)."""
+parts pruned. A mixin of FrontSolver (spacing, eta, field, _name)."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ class FrontUpkeep:
         eq = np.zeros((k, m - 1, 2), np.float32)
         ealive = np.zeros((k, m - 1), np.int32)
         kern.emit(xs, ps, sides, src, nbr, ex, ep, eside, eq, ealive, k, m, float(t),
-                  float(dt), self.eta[0], self.eta[1], DELTA, self.h, self.spacing)
+                  float(dt), self.eta[0], self.eta[1], DELTA, self.spacing)
         # emitted in order away from the neighbour: after the wall point, the latest first;
         # after the free point before it, the earliest first
         order = np.r_[np.tile(np.arange(m - 2, -1, -1), len(ahead)),
@@ -208,7 +208,7 @@ class FrontUpkeep:
         pm = np.zeros((n_pairs, m + 1, 2), np.float32)
         found = np.zeros(n_pairs, np.int32)
         kern.bisect_edge(xs, ps, live, dead, xm, pm, found, n_pairs, m, float(t), float(dt),
-                         self.eta[0], self.eta[1], DELTA, self.h, DEATH_BISECTIONS)
+                         self.eta[0], self.eta[1], DELTA, DEATH_BISECTIONS)
         ok = found != 0
         if not ok.any():
             return xs, ps, alive, link, slide, ids, q
