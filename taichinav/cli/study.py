@@ -150,7 +150,10 @@ def add_study_parsers(sub) -> None:
         "D/U: a T* with a larger error is reported as not converged), certify (true: the "
         "optimal path to every reached target of a from_start map is flown through the "
         "swimmers' plant; about as long as the solves in 2D), reinit_every (0: never "
-        "reinitialise the level set). docs/reachability.md gives the measurements.")
+        "reinitialise the level set), forward (level_set, the default, or front: a 2D map "
+        "from a start by tracking the reached set's boundary, converged at its default refine "
+        "4 in about 17 s here, 27 s with its error check). docs/reachability.md gives the "
+        "measurements.")
     rc.add_argument("config", help="reachability config, a TOML file whose scenarios are "
                     "a reach_grid (experiments/reach_start.toml, reach_target.toml)")
     rc.add_argument("--phases", type=int, default=None, metavar="N",
