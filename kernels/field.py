@@ -328,3 +328,18 @@ class GridField:
             for d in ti.static(range(self.dim)):
                 out[n, d] = v[d]
             flags[n] = f
+
+    @ti.kernel
+    def probe_gradient(self, pts: ti.types.ndarray(), times: ti.types.ndarray(),
+                       out: ti.types.ndarray(), grad: ti.types.ndarray(),
+                       flags: ti.types.ndarray()):
+        """2D: sample_gradient at (n, 2) points and (n,) times: (n, 2) velocity, (n, 2, 2)
+        grad[n, i, j] = d v_i / d x_j, (n,) flags."""
+        for n in range(pts.shape[0]):
+            p = ti.Vector([pts[n, 0], pts[n, 1]], ti.f32)
+            v, gx, gy, f = self.sample_gradient(p, times[n])
+            for d in ti.static(range(2)):
+                out[n, d] = v[d]
+                grad[n, d, 0] = gx[d]
+                grad[n, d, 1] = gy[d]
+            flags[n] = f

@@ -67,6 +67,27 @@ def test_interpolation_exact_on_linear_fields(dim):
     np.testing.assert_allclose(out, exact(dim, pts, t), atol=2e-5)
 
 
+def test_gradient_is_the_interpolants_own_on_a_bilinear_field():
+    """sample_gradient (the front's costate, kernels.front) gives the velocity sample()
+    gives and the exact derivatives of the same interpolant: on a field bilinear in space and
+    linear in time, d(1 + 2x - 3y + t/2)/dx = 2, /dy = -3; d(xy - ty)/dx = y, /dy = x - t."""
+    f = to_device(linear_wake(2))
+    rng = np.random.default_rng(2)
+    n = 400
+    pts = np.ascontiguousarray(np.c_[rng.uniform(-1, 2, n), rng.uniform(0, 1.5, n)],
+                               np.float32)
+    t = np.ascontiguousarray(rng.uniform(0, 1.5, n), np.float32)
+    out, grad = np.zeros((n, 2), np.float32), np.zeros((n, 2, 2), np.float32)
+    flags = np.zeros(n, np.int32)
+    f.probe_gradient(pts, t, out, grad, flags)
+    assert np.all(flags == 0)
+    np.testing.assert_allclose(out, probe(f, pts, t)[0], atol=1e-5)
+    want = np.zeros((n, 2, 2))
+    want[:, 0, 0], want[:, 0, 1] = 2.0, -3.0
+    want[:, 1, 0], want[:, 1, 1] = pts[:, 1], pts[:, 0] - t
+    np.testing.assert_allclose(grad, want, atol=1e-4)
+
+
 def test_outside_is_flagged_not_clamped():
     f = to_device(linear_wake(2))
     pts = np.array([[2.01, 0.5], [-1.2, 0.5], [0.5, 1.6], [0.5, -0.01], [0.5, 0.5], [0.5, 0.5]])
