@@ -162,32 +162,22 @@ class FrontTargets:
         self.hit_p[layer, item] = pn / (ti.sqrt(pn.dot(pn)) + 1e-20)
 
     @ti.kernel
-    def sweep(self, x: ti.types.ndarray(), sa: ti.types.ndarray(), sb: ti.types.ndarray(),
-              hit: ti.types.ndarray(), n_seg: ti.i32, m: ti.i32, t0: ti.f32,
-              dt: ti.f32) -> ti.i32:
+    def sweep(self, x: ti.types.ndarray(), p: ti.types.ndarray(), sa: ti.types.ndarray(),
+              sb: ti.types.ndarray(), hit: ti.types.ndarray(), n_seg: ti.i32, m: ti.i32,
+              t0: ti.f32, dt: ti.f32) -> ti.i32:
         """First arrivals over m steps at the targets near the n_seg segments (sa[s],
-        sb[s]) of the front x (n, m + 1, 2), from t0: the number of (radius, target) pairs
-        reached for the first time (one launch, no read back of a counter); hit[s] = 1 for
-        the segments that lowered an arrival (the host zeroes it), the only ones record
-        visits."""
+        sb[s]) of the front x (n, m + 1, 2), from t0, then where and with what normal (p)
+        the front first touched each target reached, then the bins closed whose targets are
+        all reached (skipped from then on): three passes in one launch (each waits for the
+        one before). Returns the number of (radius, target) pairs reached for the first time;
+        hit[s] = 1 for the segments that lowered an arrival (the host zeroes it), the only
+        ones the second pass visits."""
         self.n_new[None] = 0
         for s in range(n_seg):
             self._visit(x, x, m, s, sa[s], sb[s], t0, dt, hit, False)
-        return self.n_new[None]
-
-    @ti.kernel
-    def record(self, x: ti.types.ndarray(), p: ti.types.ndarray(), sa: ti.types.ndarray(),
-               sb: ti.types.ndarray(), hit: ti.types.ndarray(), n_seg: ti.i32, m: ti.i32,
-               t0: ti.f32, dt: ti.f32):
-        """Where and with what normal the front first touched each target reached in
-        these steps (run after sweep, with the same front, its normals p and hit)."""
         for s in range(n_seg):
             if hit[s] != 0:
                 self._visit(x, p, m, s, sa[s], sb[s], t0, dt, hit, True)
-
-    @ti.kernel
-    def close_bins(self):
-        """A bin whose targets are all reached is skipped from then on."""
         for bn in range(self.bins[None][0] * self.bins[None][1]):
             if self.bin_open[bn] != 0:
                 still = 0
@@ -196,3 +186,4 @@ class FrontTargets:
                         if self.arrival[layer, self.bin_items[s]] >= INF:
                             still = 1
                 self.bin_open[bn] = still
+        return self.n_new[None]

@@ -150,11 +150,9 @@ class FrontSolver(FrontUpkeep):
             sb = nxt[sa].astype(np.int32)
             if len(sa):
                 hit = np.zeros(len(sa), np.int32)
-                new = tgt.sweep(xs, sa, sb, hit, len(sa), m, float(t), float(dt))
+                new = tgt.sweep(xs, ps, sa, sb, hit, len(sa), m, float(t), float(dt))
                 if new:
-                    tgt.record(xs, ps, sa, sb, hit, len(sa), m, float(t), float(dt))
                     hist.touched(tgt, xs[:, -1], sa, sb, ids)
-                    tgt.close_bins()
                     open_targets -= new
             x, p = xs[:, -1], ps[:, -1]
             if not alive.all():  # drop the dead; a point before one loses its segment
@@ -225,9 +223,7 @@ def _warm_up_front(kern, m):
 def _warm_up_targets(tgt):
     """Compile the target kernels now (as _warm_up_front)."""
     x, n1 = np.zeros((0, 2, 2), np.float32), np.zeros(0, np.int32)
-    tgt.sweep(x, n1, n1, n1, 0, 1, 0.0, 0.1)
-    tgt.record(x, x, n1, n1, n1, 0, 1, 0.0, 0.1)
-    tgt.close_bins()
+    tgt.sweep(x, x, n1, n1, n1, 0, 1, 0.0, 0.1)
 
 
 def _bin_targets(tgt, targets, radii):

@@ -28,7 +28,7 @@ class History:
             self.p.append(p.copy())
 
     def touched(self, tgt, x, sa, sb, ids):
-        """After tgt.record (kernels.front_targets): name each newly touched target's
+        """After tgt.sweep (kernels.front_targets): name each newly touched target's
         extremal (the nearer end of the segment that touched it)."""
         if not self.every:
             return

@@ -167,20 +167,19 @@ class FrontUpkeep:
         order = np.argsort(key, kind="stable")
         key = key[order]
         acc = np.concatenate([[0.0], np.cumsum(sign[ok][order])])
-        out = np.zeros(n, bool)
-        for s in (SIDE_CELLS, -SIDE_CELLS):
-            q = (x + s * c * p - np.asarray(o)) / c
-            i = np.floor(q[:, 0]).astype(np.int64)
-            jj = np.floor(q[:, 1]).astype(np.int64)
-            off = (i < 0) | (i >= shape[0]) | (jj < 0) | (jj >= shape[1])
-            row = jj * (shape[0] + 1)
-            wind = (acc[np.searchsorted(key, row + i, side="right")]
-                    - acc[np.searchsorted(key, row, side="left")])
-            val = ~off & (np.abs(wind) > 0.5)
-            # the body is never reached: a point with it on one side is on the boundary,
-            # even where a chord between two wall points closes the front across the body
-            out |= ~val | self._in_body(kern, x + s * c * p)
-        return out
+        # both sides at once: (2n, 2), out along the normal then back
+        side = np.concatenate([x + SIDE_CELLS * c * p, x - SIDE_CELLS * c * p])
+        q = (side - np.asarray(o)) / c
+        i = np.floor(q[:, 0]).astype(np.int64)
+        jj = np.floor(q[:, 1]).astype(np.int64)
+        off = (i < 0) | (i >= shape[0]) | (jj < 0) | (jj >= shape[1])
+        row = jj * (shape[0] + 1)
+        wind = (acc[np.searchsorted(key, row + i, side="right")]
+                - acc[np.searchsorted(key, row, side="left")])
+        # the body is never reached: a point with it on one side is on the boundary, even
+        # where a chord between two wall points closes the front across the body
+        out = off | (np.abs(wind) <= 0.5) | self._in_body(kern, side)
+        return out[:n] | out[n:]
 
     def _in_body(self, kern, q) -> np.ndarray:
         """(n,) bool: q inside the body by the kernels' own test (the wall they slide on)."""
