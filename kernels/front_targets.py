@@ -81,15 +81,20 @@ class FrontTargets:
         x[:, k + 1]), for every radius: the first arrival (record=False: an atomic min;
         hit[seg] = 1 where it lowered one) or, record=True, where the segment that set it
         touched the disk and the front's normal there. The bins are walked once for the m
-        steps, and a target whose every disk was reached before t0 is passed over before
-        any distance is taken."""
+        steps; a target whose every disk was reached before t0 is passed over before any
+        distance is taken, and one too far from the round's end segment after one."""
         reach = self.radii[0]
         lo = ti.Vector([INF, INF], ti.f32)
         hi = ti.Vector([-INF, -INF], ti.f32)
+        am = ti.Vector([x[a, m, 0], x[a, m, 1]], ti.f32)
+        bm = ti.Vector([x[b, m, 0], x[b, m, 1]], ti.f32)
+        move = 0.0  # how far a step's end strays from the round's end (either point)
         for k in range(1, m + 1):  # a step reaches a target only if its end is near
-            for d in ti.static(range(2)):
-                lo[d] = ti.min(lo[d], ti.min(x[a, k, d], x[b, k, d]))
-                hi[d] = ti.max(hi[d], ti.max(x[a, k, d], x[b, k, d]))
+            ak = ti.Vector([x[a, k, 0], x[a, k, 1]], ti.f32)
+            bk = ti.Vector([x[b, k, 0], x[b, k, 1]], ti.f32)
+            move = ti.max(move, ti.max((ak - am).norm(), (bk - bm).norm()))
+            lo = ti.min(lo, ti.min(ak, bk))
+            hi = ti.max(hi, ti.max(ak, bk))
         lo -= reach
         hi += reach
         inv = 1.0 / self.bin_size[None]
@@ -110,7 +115,11 @@ class FrontTargets:
                             if self.arrival[layer, item] >= t0:
                                 done = 0
                         if done == 0:
-                            self._steps(x, p, m, seg, a, b, item, t0, dt, hit, record)
+                            # every step's end segment lies within `move` of the round's
+                            # end segment: farther than reach + move from it, none reaches
+                            d_end, _ = seg_distance(self.target[item], am, bm)
+                            if d_end <= reach + move:
+                                self._steps(x, p, m, seg, a, b, item, t0, dt, hit, record)
 
     @ti.func
     def _steps(self, x: ti.template(), p: ti.template(), m: ti.i32, seg: ti.i32, a: ti.i32,
