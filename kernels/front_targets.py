@@ -42,6 +42,9 @@ class FrontTargets:
         self.hit_seg = ti.field(ti.i32, shape)  # the segment (its index in sa) that did
         self.n_real = 0
         self.n_new = ti.field(ti.i32, ())
+        # 1 once an arrival is counted as new (sweep): atomic_min's returned value is not
+        # used, which Taichi's Vulkan backend gets wrong for floats (it loses updates)
+        self.counted = ti.field(ti.i32, shape)
         self.bin_origin = ti.Vector.field(2, ti.f32, ())
         self.bin_size = ti.field(ti.f32, ())
         self.bins = ti.Vector.field(2, ti.i32, ())
@@ -71,6 +74,7 @@ class FrontTargets:
         self.bin_start.from_numpy(st)
         self.arrival.fill(INF)
         self.hit_seg.fill(-1)
+        self.counted.fill(0)
         self.n_real = len(targets)
         self.bin_open.fill(1)
 
@@ -79,8 +83,8 @@ class FrontTargets:
                b: ti.i32, t0: ti.f32, dt: ti.f32, hit: ti.template(), record: ti.template()):
         """Targets near segment (a, b) over its m steps (from x[:, k] at t0 + k dt to
         x[:, k + 1]), for every radius: the first arrival (record=False: an atomic min;
-        hit[seg] = 1 where it lowered one) or, record=True, where the segment that set it
-        touched the disk and the front's normal there. The bins are walked once for the m
+        hit[seg] = 1 where it may have lowered one) or, record=True, where the segment that
+        set it touched the disk and the front's normal there. The bins are walked once for the m
         steps; a target whose every disk was reached before t0 is passed over before any
         distance is taken, and one too far from the round's end segment after one."""
         reach = self.radii[0]
@@ -146,11 +150,9 @@ class FrontTargets:
                         frac = ti.min(ti.max(frac, 0.0), 1.0)
                         tc = tk + frac * dt
                         if ti.static(not record):
-                            old = ti.atomic_min(self.arrival[layer, item], tc)
-                            if tc < old:
+                            if tc < self.arrival[layer, item]:
+                                ti.atomic_min(self.arrival[layer, item], tc)
                                 hit[seg] = 1
-                                if old >= INF:
-                                    self.n_new[None] += 1
                         elif tc == self.arrival[layer, item]:
                             self._touch(p, k, a, b, a0, b0, a1, b1, q, frac, layer, item)
                             self.hit_seg[layer, item] = seg
@@ -177,13 +179,17 @@ class FrontTargets:
         """First arrivals over m steps at the targets near the n_seg segments (sa[s],
         sb[s]) of the front x (n, m + 1, 2), from t0, then where and with what normal (p)
         the front first touched each target reached, then the bins closed whose targets are
-        all reached (skipped from then on): three passes in one launch (each waits for the
-        one before). Returns the number of (radius, target) pairs reached for the first time;
-        hit[s] = 1 for the segments that lowered an arrival (the host zeroes it), the only
-        ones the second pass visits."""
+        all reached (skipped from then on): four passes in one launch (each waits for the
+        one before; the second counts the arrivals new this launch). Returns the number of
+        (radius, target) pairs reached for the first time; hit[s] = 1 for the segments that
+        may have lowered an arrival (the host zeroes it), the only ones the record visits."""
         self.n_new[None] = 0
         for s in range(n_seg):
             self._visit(x, x, m, s, sa[s], sb[s], t0, dt, hit, False)
+        for layer, item in self.counted:
+            if self.counted[layer, item] == 0 and self.arrival[layer, item] < INF:
+                self.counted[layer, item] = 1
+                self.n_new[None] += 1
         for s in range(n_seg):
             if hit[s] != 0:
                 self._visit(x, p, m, s, sa[s], sb[s], t0, dt, hit, True)

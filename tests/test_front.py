@@ -16,6 +16,7 @@ from .test_hj import POINTS, RADIUS, box_time
 DT = 0.05
 
 
+@pytest.mark.vulkan  # the targets' sweep lost arrivals there (atomic_min's returned value)
 @pytest.mark.parametrize("current", [pytest.param((0.0, 0.0), marks=pytest.mark.slow),
                                      (0.3, 0.1)])
 def test_front_matches_the_closed_form_in_a_uniform_current(current):
