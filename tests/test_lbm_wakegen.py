@@ -1,6 +1,7 @@
 """Wake generation end to end on a tiny lattice: file, resume, instability, CLI flags."""
 
 import argparse
+import dataclasses
 
 import numpy as np
 import pytest
@@ -141,7 +142,10 @@ def test_cost_of_the_default_3d_run_follows_from_its_configuration():
     # simulated time / lattice time step, and every cell updated every step
     assert c["steps"] == pytest.approx((cfg.spinup + cfg.record) / cfg.dt, rel=1e-3)
     assert c["updates"] == c["steps"] * c["cells"]
-    assert c["population_bytes"] == 2 * 19 * 4 * c["cells"]
+    # one float32 buffer of the 19 populations (the in-place step), two with the pull step
+    assert c["population_bytes"] == 19 * 4 * c["cells"]
+    pull = wakegen.cost(dataclasses.replace(cfg, streaming="pull"))
+    assert pull["population_bytes"] == 2 * 19 * 4 * c["cells"]
     # float16 record over the 141 x 81 x 40 navigation grid, 3 components
     assert c["output_bytes"] == cfg.n_record * 141 * 81 * 40 * 3 * 2
 
@@ -164,7 +168,6 @@ def test_estimate_times_the_solver_and_writes_nothing(tmp_path, capsys):
 
 
 def test_a_stale_cached_default_wake_is_used_with_a_warning(monkeypatch, tmp_path, capsys):
-    import dataclasses
 
     import h5py
 

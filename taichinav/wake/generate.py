@@ -139,11 +139,13 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
                    help="collision model: rr, recursive regularized (default; stable with "
                    "tau close to 0.5, so at coarse resolution), or bgk, single relaxation time")
     p.add_argument("--streaming", default=None, choices=("pull", "aa"),
-                   help="LBM streaming: pull, two population buffers (default), or aa, one "
-                   "buffer streamed in place (half the memory; docs/wake.md)")
+                   help="LBM streaming: pull, two population buffers (the 2D default), or aa, "
+                   "one buffer streamed in place (the 3D default: half the memory, twice the "
+                   "rate on a CPU; docs/wake.md)")
     p.add_argument("--storage", default=None, choices=("f32", "f16s"),
                    help="population storage with --streaming aa: f32 (default) or f16s, "
-                   "float16 of f - w (half again; not yet validated on a full wake)")
+                   "float16 of f - w (half the memory again, but it moves St by 0.9%% and "
+                   "Cl rms by 2.1%% on the 3D wake: docs/wake.md)")
     p.add_argument("--dtype", default=None, choices=("float32", "float16"),
                    help="stored velocity precision (default float32 in 2D, float16 in 3D, "
                    "which halves the file)")

@@ -43,7 +43,8 @@ class GenerateConfig:
     out_spacing : output grid spacing, D
     region : (x0, x1, y0, y1) output region, D; the whole span in 3D
     collision : "rr" (recursive regularized) or "bgk"
-    streaming : "pull" (two population buffers, the default) or "aa" (one, streamed in place)
+    streaming : "pull" (two population buffers, the 2D default) or "aa" (one, streamed in
+        place: the 3D default)
     storage : "f32" or "f16s" (float16 populations, with streaming "aa"): kernels.lbm.storage
     perturbation : amplitude of the initial perturbation, U
     seed : seed of the 3D spanwise perturbation
@@ -184,7 +185,9 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
     2D: 20 cells per D, lattice x in [-10, 20], y in [-12, 12] (blockage 4.2%), 40 D/U of
     spin-up, 60 D/U recorded, output 0.05 D every 0.05 D/U, float32.
     3D: 12 cells per D, x in [-10, 17], y in [-10, 10] (blockage 5%), span 4 D, 50 D/U of
-    spin-up, 60 D/U recorded, output 0.1 D every 0.05 D/U, float16 (about 3 GB).
+    spin-up, 60 D/U recorded, output 0.1 D every 0.05 D/U, float16 (about 3 GB); the
+    in-place (AA) step in float32, which gives the two-buffer step's wake to the digits
+    `wake info` prints at twice its rate on a CPU (docs/wake.md).
     """
     if dim == 2:
         base = {"dim": 2, "reynolds": float(re)}
@@ -195,7 +198,7 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
         # record's two halves then give the same mean Cd (1.370, 1.364: `wake info`).
         base = {"dim": 3, "reynolds": float(re), "resolution": 12, "x_min": -10.0,
                 "x_max": 17.0, "y_half": 10.0, "sponge": 3.0, "spinup": 50.0,
-                "out_spacing": 0.1, "dtype": "float16"}
+                "out_spacing": 0.1, "dtype": "float16", "streaming": "aa"}
     else:
         raise ValueError(f"--dim must be 2 or 3, got {dim}")
     base.update({k: v for k, v in overrides.items() if v is not None})
