@@ -205,8 +205,8 @@ class StudyConfig:
     # crossing study: also run these controller seeds (run.seed's own run is reused) and
     # report each headline number's spread over them beside the 2D-against-3D difference
     seeds: tuple = ()
-    # robustness study: wake files finer than the defaults (one per dimension; a missing
-    # file leaves its column "not run")
+    # robustness study: wake files finer than the defaults (a column each; two or more of one
+    # dimension add the trend across resolutions; a missing file leaves its column "not run")
     fine_wakes: tuple = ()
     case_max_time: float = 55.0  # robustness study: the case study's time limit (D/U)
     # robustness study: also each wake's own conclusions (the horizon threshold, eta_1 over

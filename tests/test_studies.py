@@ -355,17 +355,29 @@ def test_robustness_table(tmp_path, small_wakes):
     Each wake's own conclusions: the horizon contrast is the success at H minus at H / 2 on
     the same scenarios (with its interval), and a finer wake of the other dimension is no
     check of a claim about one wake. (One test: the runs are shared, and compiling dominates.)"""
+    # two finer 3D wakes (the resolution is the file's attribute, as wake generate writes it)
+    # and a 2D one not made yet
     fine3 = small_wakes / "k3d_fine.h5"
-    write_wake(fine3, analytic.karman3d(extent=((-2, 8), (-3, 3)), spacing=0.15))
+    for path, res, circ in ((fine3, 20, 2.2), (small_wakes / "k3d_mid.h5", 16, 2.0)):
+        w = analytic.karman3d(extent=((-2, 8), (-3, 3)), spacing=1 / 6, circulation=circ)
+        w.attrs["resolution"] = res
+        write_wake(path, w)
     cfg = study_cfg(small_wakes, "robustness", seeds=[0, 1],
-                    fine_wakes=[str(fine3), str(small_wakes / "absent.h5")],
+                    fine_wakes=[str(fine3), str(small_wakes / "k3d_mid.h5"),
+                                str(small_wakes / "cylinder2d_re300_n28.h5")],
                     case_start=[2.0, -1.0, 1.0], case_target=[3.0, 0.5, 1.0],
                     case_max_time=6.0, reach_grid=[6, 5],
                     reach_region=[0.0, 6.0, -2.0, 2.0]).replace(
         scenarios={"count": 3, "phases": 1})
     s = run_study(cfg, tmp_path, progress=False)
     rob = s["robustness"]
-    assert rob["seeds"] == [0, 1] and set(rob["fine_wakes"]) == {"3D"}
+    from taichinav.analysis.robustness_cells import TREND
+
+    fine20, fine16, trend = "3D wake at 20 cells/D", "3D wake at 16 cells/D", TREND.format(dim=3)
+    assert rob["seeds"] == [0, 1]
+    # the finer wakes in order of resolution, the one not made yet named from its file name
+    assert rob["checks"] == ["interval", "seeds", fine16, fine20, "2D wake at 28 cells/D",
+                             trend]
     rows = {r["key"]: r for r in rob["rows"]}
     from taichinav.analysis.robustness import verdict
     from taichinav.navigation.results import read_results
@@ -376,25 +388,37 @@ def test_robustness_table(tmp_path, small_wakes):
     cell = rows["reach_3d"]["cells"]["interval"]
     assert cell["value"] == pytest.approx(100 * c["success_3d_minus_2d"])
     assert cell["verdict"] == verdict(+1, c["success_3d_minus_2d"], c["success_3d_minus_2d_ci"])
-    f3 = read_results(out / "crossing_3d_fine.h5")
+    f3 = read_results(out / "crossing_3d_n20.h5")
     assert f3.attrs["wake_path"] == str(fine3)
     cf = analysis.compare_2d_3d(r2, f3)
-    assert rows["faster_2d"]["cells"]["finer 3D wake"]["value"] == pytest.approx(
+    assert rows["faster_2d"]["cells"][fine20]["value"] == pytest.approx(
         None if cf["faster_2d_fraction"] is None else 100 * (cf["faster_2d_fraction"] - 0.5))
-    assert all(r["cells"]["finer 2D wake"]["verdict"] in ("not run", "not this wake")
+    assert all(r["cells"]["2D wake at 28 cells/D"]["verdict"] in ("not run", "not this wake")
                for r in rob["rows"])
+    # the trend over 12 (the base), 16 and 20: converging where the last step moves less
+    for r in rob["rows"]:
+        t = r["cells"][trend]
+        if t["verdict"] in ("not this wake", "no controller"):
+            continue
+        want = [r["cells"][c].get("value") for c in ("interval", fine16, fine20)]
+        assert t["values"] == pytest.approx(want), r["key"]
+        if all(v is not None and np.isfinite(v) for v in want):
+            a, b, c = want
+            assert t["verdict"] == ("converging" if abs(c - b) < abs(b - a)
+                                    else "not converging")
     assert len(rows["median_nt_3d"]["cells"]["seeds"]["values"]) == 2
     from taichinav.limit.tstar import read_limit
 
     # the reachability rows, recomputed from the maps' files (30 nodes, the first phase)
     for mode in ("to_target", "from_start"):
-        for tag in ("2d", "3d", "3d_fine"):
+        for tag in ("2d", "3d", "3d_n20"):
             lim = read_limit(out / f"limit_{mode}_{tag}.h5")
             res = read_results(out / f"map_{mode}_{tag}.h5")
             assert res.n == 30 and res.attrs["wake_path"] == str(
-                fine3 if tag == "3d_fine" else small_wakes / f"k{tag}.h5")
-            # pruned exactly where the limit rules a node out; MPC never beats the limit
-            assert np.array_equal(res.status == 5, ~np.isfinite(lim.t_star))
+                fine3 if tag == "3d_n20" else small_wakes / f"k{tag}.h5")
+            # pruned exactly where the limit rules a node out beyond its error; MPC never
+            # beats the limit
+            assert np.array_equal(res.status == 5, lim.certified_unreachable())
             hit = res.status == 1
             assert np.all(res.nav_time[hit] >= lim.t_star[hit] - lim.margin_at(
                 lim.t_star[hit]))
@@ -403,9 +427,9 @@ def test_robustness_table(tmp_path, small_wakes):
     assert cell["value"] == pytest.approx(100 * (np.mean(lims["3d"].t_star <= 6.0)
                                                  - np.mean(lims["2d"].t_star <= 6.0)))
     assert cell["ci"][0] <= cell["value"] <= cell["ci"][1]
-    maps = {t: read_results(out / f"map_from_start_{t}.h5") for t in ("2d", "3d_fine")}
-    cell = rows["planner_from_start"]["cells"]["finer 3D wake"]
-    assert cell["value"] == pytest.approx(100 * (np.mean(maps["3d_fine"].status == 1)
+    maps = {t: read_results(out / f"map_from_start_{t}.h5") for t in ("2d", "3d_n20")}
+    cell = rows["planner_from_start"]["cells"][fine20]
+    assert cell["value"] == pytest.approx(100 * (np.mean(maps["3d_n20"].status == 1)
                                                  - np.mean(maps["2d"].status == 1)))
     assert rows["limit_from_start"]["cells"]["seeds"]["verdict"] == "no controller"
     # the planner's maps at each seed, the limit's once
@@ -424,9 +448,10 @@ def test_robustness_table(tmp_path, small_wakes):
                                                      - (low.status == 1).mean()))
         assert cell["ci"] is None or cell["ci"][0] <= cell["value"] <= cell["ci"][1]
         assert len(rows[f"horizon_{d}d"]["cells"]["seeds"]["values"]) == 2
-    assert rows["eta1_2d"]["cells"]["finer 3D wake"]["verdict"] == "not this wake"
-    assert rows["eta1_3d"]["cells"]["finer 3D wake"]["verdict"] in ("holds", "weakens",
-                                                                    "flips", "undecided")
+    assert rows["eta1_2d"]["cells"][fine20]["verdict"] == "not this wake"
+    assert rows["eta1_2d"]["cells"][trend]["verdict"] == "not this wake"
+    assert rows["eta1_3d"]["cells"][fine16]["verdict"] in ("holds", "weakens", "flips",
+                                                           "undecided")
     assert rows["eta1_2d"]["cells"]["interval"]["verdict"] in ("holds", "weakens", "flips",
                                                                "undecided")
     text = (out / "robustness.md").read_text()

@@ -14,21 +14,31 @@ and two of each wake's own (the same scenarios at another horizon or other bound
   change over study.eta_y (at the base eta_1, its size) > 0.
 
 Checks: the 95% interval of the base run (a bootstrap over start/target pairs) excludes zero;
-the sign at every controller seed; the sign on a finer 3D wake (against the base 2D wake) and
-on a finer 2D wake (against the base 3D wake), each with its own interval. A cell says
-"holds" (the sign, and where there is one the interval, agree), "weakens" (the sign agrees
-but the interval takes in zero, or some seeds disagree), or "flips" (the sign turns).
+the sign at every controller seed; the sign on each finer wake of study.fine_wakes (a finer
+3D wake against the base 2D wake, a finer 2D wake against the base 3D wake), each with its
+own interval. A cell says "holds" (the sign, and where there is one the interval, agree),
+"weakens" (the sign agrees but the interval takes in zero, or some seeds disagree), or
+"flips" (the sign turns). With two or more finer wakes of one dimension (3D at 16 and 20
+cells/D) a last column says whether the conclusion converges with resolution: the last
+refinement moves it less than the one before did.
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 
 from . import metrics as analysis
 from . import stats
-from .robustness_cells import CHECKS, NOT_RUN, cell, seeds_cell, seeds_verdict, verdict
+from .robustness_cells import (
+    NOT_RUN,
+    cell,
+    checks,
+    fine_wakes,
+    seeds_cell,
+    seeds_verdict,
+    trend_cell,
+    verdict,
+)
 from .robustness_reach import REACH_ROWS, reach_rows
 
 __all__ = ["markdown", "robustness_study", "seeds_verdict", "verdict"]
@@ -81,25 +91,19 @@ def robustness_study(study) -> None:
                                              swimmer={"max_time": s.case_max_time})
         return c
 
-    def tag(dim, seed, fine):
-        return f"{dim}d" + (f"_seed{seed}" if seed != base_seed else "") + ("_fine" if fine
-                                                                            else "")
+    def tag(dim, seed, w=None):
+        return f"{dim}d" + (f"_seed{seed}" if seed != base_seed else "") + (w.tag if w else "")
 
-    fine = {}
-    for p in s.fine_wakes:
-        from ..navigation.run_loop import load_wake_cached
+    fine = fine_wakes(s.fine_wakes)
+    made = [w for w in fine if w.exists]
 
-        if not Path(p).exists():
-            continue
-        fine[load_wake_cached(Path(p))[0].dim] = Path(p)
+    def crossing(dim, seed=base_seed, w=None):
+        return study.run(f"crossing_{tag(dim, seed, w)}",
+                         wake_cfg(dim, w and w.path, seed))
 
-    def crossing(dim, seed=base_seed, fine_dim=False):
-        path = fine[dim] if fine_dim else None
-        return study.run(f"crossing_{tag(dim, seed, fine_dim)}", wake_cfg(dim, path, seed))
-
-    def case(dim, seed=base_seed, fine_dim=False):
-        path = fine[dim] if fine_dim else None
-        r = study.run(f"case_{tag(dim, seed, fine_dim)}", wake_cfg(dim, path, seed, case=True))
+    def case(dim, seed=base_seed, w=None):
+        r = study.run(f"case_{tag(dim, seed, w)}",
+                      wake_cfg(dim, w and w.path, seed, case=True))
         return float(r.nav_time[0])
 
     def compare(r2, r3):
@@ -109,31 +113,30 @@ def robustness_study(study) -> None:
     h_low = max(1, int(cc.horizon) // 2)
     b1, b2, b3 = (float(b) for b in cc.bounds)
 
-    def variant(dim, seed, fine_dim, name, **controller):
-        path = fine[dim] if fine_dim else None
-        return study.run(f"{name}_{tag(dim, seed, fine_dim)}",
-                         wake_cfg(dim, path, seed).replace(controller=controller))
+    def variant(dim, seed, w, name, **controller):
+        return study.run(f"{name}_{tag(dim, seed, w)}",
+                         wake_cfg(dim, w and w.path, seed).replace(controller=controller))
 
-    def per_wake(dim, seed=base_seed, fine_dim=False):
+    def per_wake(dim, seed=base_seed, w=None):
         """The horizon and bounds contrasts of one wake (with their intervals)."""
-        base_run = crossing(dim, seed, fine_dim)
-        low = variant(dim, seed, fine_dim, f"horizon_H{h_low}", horizon=h_low)
+        base_run = crossing(dim, seed, w)
+        low = variant(dim, seed, w, f"horizon_H{h_low}", horizon=h_low)
         out = {"horizon": stats.success_contrast([low.status, base_run.status],
                                                  base_run.pair, lambda s: s[1] - s[0])}
         ex, ey = sorted(s.eta_x), sorted(s.eta_y)
-        runs = [variant(dim, seed, fine_dim, f"bounds_{a:g}_{b:g}", bounds=(a, b, b3))
+        runs = [variant(dim, seed, w, f"bounds_{a:g}_{b:g}", bounds=(a, b, b3))
                 for a, b in ((ex[0], b2), (ex[-1], b2), (b1, ey[0]), (b1, ey[-1]))]
         out["eta1"] = stats.success_contrast(
             [r.status for r in runs], base_run.pair,
             lambda s: (s[1] - s[0]) - np.abs(s[3] - s[2]))
         return out
 
-    checks: dict = {}
+    checks_: dict = {}
     base = {d: crossing(d) for d in (2, 3)}
     cmp_base = compare(base[2], base[3])
     case_base = {d: case(d) for d in (2, 3)}
     cmp_base["case_delta"] = _case_delta(case_base[2], case_base[3])
-    checks["interval"] = cmp_base
+    checks_["interval"] = cmp_base
     per_seed = {}
     for seed in seeds:
         if seed == base_seed:
@@ -142,49 +145,64 @@ def robustness_study(study) -> None:
             c = compare(crossing(2, seed), crossing(3, seed))
             c["case_delta"] = _case_delta(case(2, seed), case(3, seed))
         per_seed[seed] = c
-    checks["seeds"] = per_seed
-    for dim, name in ((3, "finer 3D wake"), (2, "finer 2D wake")):
-        if dim not in fine:
-            continue
-        r = {d: (crossing(d, fine_dim=True) if d == dim else base[d]) for d in (2, 3)}
+    checks_["seeds"] = per_seed
+    for w in made:
+        r = {d: (crossing(d, w=w) if d == w.dim else base[d]) for d in (2, 3)}
         c = compare(r[2], r[3])
-        nt = {d: (case(d, fine_dim=True) if d == dim else case_base[d]) for d in (2, 3)}
+        nt = {d: (case(d, w=w) if d == w.dim else case_base[d]) for d in (2, 3)}
         c["case_delta"] = _case_delta(nt[2], nt[3])
-        checks[name] = c
+        checks_[w.check] = c
 
     own = {} if not s.own_conclusions else {d: {"interval": per_wake(d),
                "seeds": {sd: per_wake(d, sd) for sd in seeds if sd != base_seed}}
            for d in (2, 3)}
     for d in own:
         own[d]["seeds"][base_seed] = own[d]["interval"]
-        if d in fine:
-            own[d][f"finer {d}D wake"] = per_wake(d, fine_dim=True)
+        for w in made:
+            if w.dim == d:
+                own[d][w.check] = per_wake(d, w=w)
+
+    columns = checks(fine)
+    def trend(dim, value_at, sign, scale=100):
+        """The trend column of `dim`: the value on the base wake, then on each finer wake."""
+        ws = [w for w in fine if w.dim == dim]
+        if not all(w.exists for w in ws):
+            return dict(NOT_RUN)
+        return trend_cell(sign, [value_at("interval")] + [value_at(w.check) for w in ws],
+                          scale)
 
     rows = []
     for key, claim, sign, mkey, offset, scale, unit in CONCLUSIONS:
         row = {"key": key, "claim": claim, "unit": unit, "cells": {}}
-        for check in CHECKS:
-            if check not in checks:
-                row["cells"][check] = dict(NOT_RUN)
-                continue
+        for check in columns:
             if check == "seeds":
-                vals = [_metric(checks["seeds"][sd], mkey, offset)[0] for sd in seeds]
+                vals = [_metric(checks_["seeds"][sd], mkey, offset)[0] for sd in seeds]
                 row["cells"][check] = seeds_cell(sign, vals, scale)
-                continue
-            v, ci = _metric(checks[check], mkey, offset)
-            if key == "case_sign":
-                ci = None  # one scenario: no interval
-            one = key == "case_sign" and check == "interval"  # no interval to exclude anything
-            row["cells"][check] = cell(sign, v, ci, scale, "one scenario" if one else None)
+            elif check.endswith("converging?"):
+                row["cells"][check] = trend(int(check[0]), lambda c, k=mkey, o=offset: _metric(
+                    checks_[c], k, o)[0], sign, scale)
+            elif check not in checks_:
+                row["cells"][check] = dict(NOT_RUN)
+            else:
+                v, ci = _metric(checks_[check], mkey, offset)
+                if key == "case_sign":
+                    ci = None  # one scenario: no interval
+                one = key == "case_sign" and check == "interval"  # no interval to exclude
+                row["cells"][check] = cell(sign, v, ci, scale, "one scenario" if one else None)
         rows.append(row)
+    other_dim = {w.check: w.dim for w in fine}
     for key, claim, sign, unit in PER_WAKE if own else ():
         for d in (2, 3):
             row = {"key": f"{key}_{d}d", "claim": f"{claim}, {d}D", "unit": unit, "cells": {}}
-            for check in CHECKS:
+            for check in columns:
                 if check == "seeds":
                     vals = [own[d]["seeds"][sd][key][0] for sd in seeds]
                     row["cells"][check] = seeds_cell(sign, vals)
-                elif check == f"finer {5 - d}D wake":
+                elif check.endswith("converging?"):
+                    row["cells"][check] = (
+                        trend(d, lambda c, d=d, k=key: own[d][c][k][0], sign) if int(check[0]) == d
+                        else {"verdict": "not this wake"})
+                elif other_dim.get(check, d) != d:
                     row["cells"][check] = {"verdict": "not this wake"}
                 elif check not in own[d]:
                     row["cells"][check] = dict(NOT_RUN)
@@ -192,11 +210,12 @@ def robustness_study(study) -> None:
                     row["cells"][check] = cell(sign, *own[d][check][key])
             rows.append(row)
     if s.reachability:
-        rows += reach_rows(study, fine, seeds, base_seed)
-    out = {"seeds": seeds, "fine_wakes": {f"{d}D": str(p) for d, p in fine.items()},
+        rows += reach_rows(study, fine, columns, seeds, base_seed)
+    out = {"seeds": seeds, "checks": list(columns),
+           "fine_wakes": {w.check: str(w.path) for w in fine},
            "rows": rows,
            # the full 2D-against-3D comparison behind each column (intervals, paired tests)
-           "compare": {k: v for k, v in checks.items() if k != "seeds"}}
+           "compare": {k: v for k, v in checks_.items() if k != "seeds"}}
     study.summary["robustness"] = out
     study.out.mkdir(parents=True, exist_ok=True)
     (study.out / "robustness.md").write_text(markdown(out) + "\n")
@@ -214,6 +233,8 @@ def _cell(c: dict) -> str:
     if c["verdict"] in ("not run", "not this wake", "no controller"):
         return {"not run": "not run", "not this wake": "-",
                 "no controller": "- (no controller)"}[c["verdict"]]
+    if c.get("trend"):
+        return f"{c['verdict']} ({', '.join(_num(v) for v in c['values'])})"
     if "values" in c:
         v = [x for x in c["values"] if x is not None and np.isfinite(x)]
         rng = f"{_num(min(v))} to {_num(max(v))}" if v else "-"
@@ -225,6 +246,7 @@ def _cell(c: dict) -> str:
 
 def markdown(out: dict) -> str:
     """The table as markdown: one row per conclusion, one column per check."""
+    CHECKS = out["checks"]
     head = "| conclusion (its number) | " + " | ".join(
         "95% interval excludes 0" if c == "interval" else
         (f"{len(out['seeds'])} controller seeds" if c == "seeds" else c) for c in CHECKS) + " |"

@@ -4,9 +4,89 @@ navigation rows (robustness) and its reachability rows (robustness_reach)."""
 
 from __future__ import annotations
 
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 
-CHECKS = ("interval", "seeds", "finer 3D wake", "finer 2D wake")
+# the checks every table has; each finer wake adds its own column (FineWake.check), and two
+# or more finer wakes of one dimension a column for the trend across resolutions (TREND)
+BASE_CHECKS = ("interval", "seeds")
+TREND = "{dim}D resolution: converging?"
+
+
+@dataclass(frozen=True)
+class FineWake:
+    """A finer wake of study.fine_wakes: its dimension, resolution (cells/D, None when it
+    does not say), the table's column for it and the suffix of its runs' names."""
+
+    dim: int | None
+    resolution: int | None
+    path: Path
+    check: str
+    tag: str
+
+    @property
+    def exists(self) -> bool:
+        return self.path.exists()
+
+
+_NAME = re.compile(r"(\d)d_re[\d.]+(?:_n(\d+))?")
+
+
+def fine_wakes(paths) -> list[FineWake]:
+    """The study's finer wakes, in order of resolution within each dimension (3D first). A
+    file not made yet keeps its column, "not run", named from its file name where that
+    follows `wake generate`'s (cylinder3d_re300_n16.h5: 3D at 16 cells/D)."""
+    import h5py
+
+    found = []
+    for p in paths:
+        p = Path(p)
+        dim = res = None
+        if p.exists():
+            with h5py.File(p, "r") as f:
+                dim = int(f.attrs["dim"]) if "dim" in f.attrs else None
+                res = int(f.attrs["resolution"]) if "resolution" in f.attrs else None
+        else:
+            m = _NAME.search(p.stem)
+            if m:
+                dim, res = int(m.group(1)), (int(m.group(2)) if m.group(2) else None)
+        found.append((dim, res, p))
+    found.sort(key=lambda w: (-(w[0] or 0), w[1] or 0))
+    out, used = [], set()
+    for dim, res, p in found:
+        check = (f"{dim}D wake at {res} cells/D" if res is not None else
+                 f"finer {dim}D wake" if dim is not None else f"finer wake {p.stem}")
+        tag = f"_n{res}" if res is not None else "_fine"
+        while tag in used or check in {w.check for w in out}:
+            tag, check = tag + "b", check + " (b)"
+        used.add(tag)
+        out.append(FineWake(dim, res, p, check, tag))
+    return out
+
+
+def checks(fine: list[FineWake]) -> tuple:
+    """The table's columns: the base checks, each finer wake, and the resolution trend of
+    each dimension with two or more finer wakes."""
+    trend = tuple(TREND.format(dim=d) for d in (3, 2)
+                  if sum(w.dim == d for w in fine) >= 2)
+    return BASE_CHECKS + tuple(w.check for w in fine) + trend
+
+
+def trend_cell(sign: int, values, scale: float = 100) -> dict:
+    """Converging: the last refinement moves the value less than the one before did (values
+    from the coarsest wake to the finest, in the claim's units); the verdict of the finest
+    wake's sign rides along."""
+    v = [None if x is None or not np.isfinite(x) else float(x) for x in values]
+    shown = [None if x is None else scale * x for x in v]
+    if len(v) < 3 or any(x is None for x in v[-3:]):
+        return {"verdict": "undecided", "values": shown, "trend": True}
+    a, b, c = v[-3:]
+    moves = abs(c - b) < abs(b - a)
+    return {"verdict": "converging" if moves else "not converging", "values": shown,
+            "trend": True, "sign_at_finest": verdict(sign, c)}
 
 
 def verdict(sign: int, value, ci=None) -> str:
@@ -45,4 +125,4 @@ def seeds_cell(sign: int, values, scale: float = 100) -> dict:
 
 
 # a check without its finer wake
-NOT_RUN = {"verdict": "not run", "why": "no finer wake of this dimension in study.fine_wakes yet"}
+NOT_RUN = {"verdict": "not run", "why": "its wake file is not made yet (study.fine_wakes)"}

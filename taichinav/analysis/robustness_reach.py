@@ -28,7 +28,7 @@ import numpy as np
 
 from . import stats
 from .reach import time_optimal_limit
-from .robustness_cells import CHECKS, NOT_RUN, cell, seeds_cell
+from .robustness_cells import NOT_RUN, FineWake, cell, seeds_cell, trend_cell
 
 BLOCK = 4
 # (key, claim, the sign that makes it true, unit, map mode, on the limit)
@@ -77,12 +77,12 @@ def map_config(study, dim: int, mode: str, path=None, seed=None):
     return c
 
 
-def quick_map(study, dim: int, mode: str, path=None, seed=None) -> QuickMap:
-    """The limit (limit_<mode>_<dim>d[_fine].h5) and MPC's map (map_...[_seed<n>].h5, the
-    rows the limit rules out pruned; seed: another controller seed than run.seed) of one
-    wake, reused when already there."""
-    cfg = map_config(study, dim, mode, path, seed)
-    tag = f"{mode}_{dim}d" + ("_fine" if path is not None else "")
+def quick_map(study, dim: int, mode: str, w: FineWake | None = None, seed=None) -> QuickMap:
+    """The limit (limit_<mode>_<dim>d[<finer wake's tag>].h5) and MPC's map
+    (map_...[_seed<n>].h5, the rows the limit rules out pruned; seed: another controller seed
+    than run.seed) of the base wake or of the finer wake w, reused when already there."""
+    cfg = map_config(study, dim, mode, w and w.path, seed)
+    tag = f"{mode}_{dim}d" + (w.tag if w is not None else "")
     lim = time_optimal_limit(study, dim, cfg, name=f"limit_{tag}")
     res = study.run(f"map_{tag}" + (f"_seed{seed}" if seed is not None else ""), cfg,
                     prune=lim.certified_unreachable())
@@ -132,23 +132,30 @@ def planner_reach(m2: QuickMap, m3: QuickMap, shape):
                                   lambda s: s[1] - s[0])
 
 
-def reach_rows(study, fine: dict, seeds=(), base_seed: int = 0) -> list[dict]:
-    """The four rows (robustness.py's row format), computing or reusing the quick maps of the
-    base wakes (at each controller seed for the planner's) and of each finer wake in `fine`
-    ({dim: path})."""
+def reach_rows(study, fine: list[FineWake], columns, seeds=(), base_seed: int = 0) -> list[dict]:
+    """The four rows (robustness.py's row format, one cell per column), computing or reusing
+    the quick maps of the base wakes (at each controller seed for the planner's) and of each
+    finer wake made."""
 
     shape = tuple(int(n) for n in study.cfg.study.reach_grid)
     modes = ("to_target", "from_start")
     base = {(d, m): quick_map(study, d, m) for d in (2, 3) for m in modes}
     wakes = {"interval": base}
-    for dim, name in ((3, "finer 3D wake"), (2, "finer 2D wake")):
-        if dim in fine:
-            wakes[name] = {**base, **{(dim, m): quick_map(study, dim, m, fine[dim])
-                                      for m in modes}}
+    for w in fine:
+        if w.exists:
+            wakes[w.check] = {**base, **{(w.dim, m): quick_map(study, w.dim, m, w)
+                                         for m in modes}}
+
+    def value(check, mode, on_limit):
+        m2, m3 = wakes[check][(2, mode)], wakes[check][(3, mode)]
+        if not on_limit:
+            return planner_reach(m2, m3, shape)
+        return limit_reach(m2, m3) if mode == "to_target" else limit_faster(m2, m3)
+
     rows = []
     for key, claim, sign, unit, mode, on_limit in REACH_ROWS:
         row = {"key": key, "claim": claim, "unit": unit, "cells": {}}
-        for check in CHECKS:
+        for check in columns:
             if check == "seeds":
                 if on_limit:
                     row["cells"][check] = {"verdict": "no controller"}
@@ -157,17 +164,15 @@ def reach_rows(study, fine: dict, seeds=(), base_seed: int = 0) -> list[dict]:
                                       quick_map(study, d, mode, seed=sd) for d in (2, 3)])
                         for sd in seeds]
                 row["cells"][check] = seeds_cell(sign, vals)
-                continue
-            if check not in wakes:
+            elif check.endswith("converging?"):
+                ws = [w for w in fine if w.dim == int(check[0])]
+                row["cells"][check] = (
+                    dict(NOT_RUN) if not all(w.exists for w in ws) else
+                    trend_cell(sign, [value(c, mode, on_limit)[0]
+                                      for c in ["interval"] + [w.check for w in ws]]))
+            elif check not in wakes:
                 row["cells"][check] = dict(NOT_RUN)
-                continue
-            m2, m3 = wakes[check][(2, mode)], wakes[check][(3, mode)]
-            if not on_limit:
-                v, ci = planner_reach(m2, m3, shape)
-            elif mode == "to_target":
-                v, ci = limit_reach(m2, m3)
             else:
-                v, ci = limit_faster(m2, m3)
-            row["cells"][check] = cell(sign, v, ci)
+                row["cells"][check] = cell(sign, *value(check, mode, on_limit))
         rows.append(row)
     return rows
