@@ -14,7 +14,7 @@ Lengths in D, velocities in U, times in D/U.
 __version__ = "0.1.0"
 
 __all__ = ["Experiment", "LimitMap", "LimitSettings", "Results", "Wake", "init", "reach",
-           "record", "reproduce", "run", "solve_limit", "study"]
+           "record", "reproduce", "run", "solve_limit", "study", "wake_convergence"]
 
 
 def __getattr__(name: str):

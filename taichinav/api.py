@@ -134,6 +134,15 @@ class Results(_results.Results):
         return _results.to_xarray(self)
 
 
+def wake_convergence(wakes) -> dict:
+    """How generated wakes of one flow at several resolutions converge: St, mean Cd, Cl rms,
+    the spanwise wavelength and mode shares at each, the observed order and a Richardson
+    estimate (taichinav.wake.convergence; its markdown() prints the table)."""
+    from .wake.convergence import resolution_table
+
+    return resolution_table(wakes)
+
+
 def _wake_digest(wake: Wake) -> str:
     h = hashlib.sha256()
     for a in (*wake.axes, wake.t, wake.velocity, wake.solid):

@@ -3,6 +3,8 @@ solver imports)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 
 def _cmd_wake_info(args) -> int:
     from ..api import Wake
@@ -31,6 +33,22 @@ def _cmd_wake_info(args) -> int:
     diag = w.fidelity()
     for k, v in diag.items():
         print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
+    return 0
+
+
+def _cmd_wake_convergence(args) -> int:
+    import json
+
+    from ..wake.convergence import markdown, resolution_table
+
+    table = resolution_table(args.files)
+    print(markdown(table))
+    if args.json:
+        from ..paths import atomic_output
+
+        with atomic_output(args.json) as tmp:
+            Path(tmp).write_text(json.dumps(table, indent=1) + "\n")
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -85,6 +103,15 @@ def add_wake_parser(sub) -> None:
     wi = wsub.add_parser("info", help="describe and validate a wake file")
     wi.add_argument("file", help="a wake file (HDF5, the format of docs/file-formats.md)")
     wi.set_defaults(func=_cmd_wake_info)
+    wc = wsub.add_parser("convergence", help="how a generated wake's statistics converge "
+                         "with resolution: the values at each, the observed order and a "
+                         "Richardson estimate (docs/wake.md)")
+    wc.add_argument("files", nargs="+", metavar="FILE",
+                    help="wakes of one flow made by `wake generate` at two or more "
+                    "resolutions (three for an order)")
+    wc.add_argument("--json", type=Path, default=None, metavar="FILE",
+                    help="also write the table as JSON")
+    wc.set_defaults(func=_cmd_wake_convergence)
     wa = wsub.add_parser("analytic", help="write an analytic wake file")
     wa.add_argument("name", choices=["uniform", "rotation", "double_gyre", "abc", "karman",
                                      "karman3d"],
