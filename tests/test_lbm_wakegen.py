@@ -202,3 +202,27 @@ def test_a_kill_stops_generation_as_ctrl_c_does():
             os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(5)  # the handler interrupts this at once
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_a_run_from_another_runs_last_state_records_that_wake_anew(tmp_path):
+    """--initial-state: the developed flow of one run (its kept last checkpoint) recorded
+    again on a coarser grid starts exactly where the first run ended; a state of another
+    flow is refused."""
+    first = tmp_path / "a.h5"
+    wakegen.generate(_tiny(), first, progress=False, keep_work=True)
+    state = wakegen.checkpoint_path(first)
+    assert state.exists()
+    cfg = _tiny(spinup=0.0, record=0.5, out_spacing=0.5)
+    again = tmp_path / "b.h5"
+    wakegen.generate(cfg, again, progress=False, initial_state=state)
+    a, b = read_wake(first), read_wake(again)
+    assert b.t[0] == 0.0 and len(b.t) == cfg.n_record
+    # b's nodes are every other one of a's: its first snapshot is a's last
+    assert np.allclose(b.x, a.x[::2]) and np.allclose(b.y, a.y[::2])
+    np.testing.assert_allclose(b.velocity[0], a.velocity[-1, ::2, ::2], atol=1e-6)
+    assert b.attrs["initial_state"] == str(state)
+    assert b.attrs["initial_state_time"] == pytest.approx(a.t[-1])
+    with pytest.raises(ValueError, match=r"another flow \(reynolds differ\)"):
+        wakegen.generate(_tiny(reynolds=80.0), tmp_path / "c.h5", progress=False,
+                         initial_state=state)
+    assert not (tmp_path / "c.h5").exists() and not wakegen.work_dir(tmp_path / "c.h5").exists()

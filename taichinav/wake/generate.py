@@ -150,6 +150,13 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
                    help="stored velocity precision (default float32 in 2D, float16 in 3D, "
                    "which halves the file)")
     p.add_argument("--seed", type=int, default=None, help="seed of the 3D perturbation")
+    p.add_argument("--initial-state", type=Path, default=None, metavar="CHECKPOINT",
+                   help="start from the state in another run's checkpoint of the same flow "
+                   "(`--keep-work` keeps a run's last one) instead of a uniform stream: its "
+                   "developed wake recorded again, on another --region, --out-spacing or "
+                   "--record, after a short --spinup")
+    p.add_argument("--keep-work", action="store_true",
+                   help="keep <out>.work/ (the last checkpoint and the record) after success")
     p.add_argument("--checkpoint-every", type=float, default=180.0,
                    help="seconds between checkpoints (180)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -195,6 +202,12 @@ def run_generate(args) -> int:
     from ..backend import runtime
 
     cfg = config_from_args(args)
+    state = getattr(args, "initial_state", None)
+    if state is not None and not Path(state).is_file():
+        raise ValueError(f"--initial-state {state}: no such checkpoint")
+    if state is not None and args.out is None:
+        raise ValueError("a run from --initial-state needs --out FILE (it is not the default "
+                         "wake)")
     out = Path(args.out) if args.out is not None else output_path(cfg)
     if args.resume and out.exists() and not work_dir(out).exists():
         print(f"{out} is already complete; nothing to resume")
@@ -214,7 +227,9 @@ def run_generate(args) -> int:
           f"snapshot, {cfg.n_record} snapshots, arch {arch}", file=sys.stderr)
     try:
         stats = generate(cfg, out, resume=args.resume, progress=not args.no_progress,
-                         checkpoint_every=args.checkpoint_every)
+                         checkpoint_every=args.checkpoint_every,
+                         keep_work=getattr(args, "keep_work", False),
+                         initial_state=getattr(args, "initial_state", None))
     except InstabilityError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

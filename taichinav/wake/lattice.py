@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from .lbm_config import GenerateConfig, cost
+from .lbm_config import GenerateConfig, cost, flow_differences
 
 _KERNEL_CACHE: dict = {}  # solver and sampler objects (fields + compiled kernels) by config
 
@@ -102,3 +102,26 @@ def format_estimate(cfg: GenerateConfig, est: dict) -> str:
             f"{est['output_bytes'] / 2**30:.2f} GiB ({cfg.dtype})\n"
             f"measured {est['mlups']:.1f} MLUPS on {est['arch']} over {est['measured_steps']} "
             f"steps: about {when} here")
+
+
+def check_state(cfg, path) -> None:
+    """Refuse a checkpoint that is not a state of cfg's flow (only RECORDING_FIELDS may
+    differ), with one sentence, before anything is written."""
+    with np.load(path, allow_pickle=False) as z:
+        stored = GenerateConfig.from_json(str(z["config"]))
+    diff = flow_differences(stored, cfg)
+    if diff:
+        raise ValueError(f"{path} is a state of another flow ({', '.join(diff)} differ); "
+                         "only the recording may change")
+
+
+def load_state(solver, cfg, path) -> dict:
+    """Load the populations of another run's checkpoint of the same flow as cfg into the
+    solver. Returns the provenance a wake file records: the checkpoint and the state's time
+    in its own run (D/U)."""
+    check_state(cfg, path)
+    with np.load(path, allow_pickle=False) as z:
+        stored = GenerateConfig.from_json(str(z["config"]))
+        solver.load_populations(z["f"], int(z["steps"]))
+        return {"initial_state": str(path),
+                "initial_state_time": int(z["k"]) * stored.out_interval}

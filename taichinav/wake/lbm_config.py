@@ -179,6 +179,18 @@ class GenerateConfig:
         return cls(**d)
 
 
+# settings that say what is recorded or how the populations are stored, not which flow: a
+# developed state (the checkpoint of one run) can start another that differs only in these
+RECORDING_FIELDS = frozenset({"spinup", "record", "out_spacing", "region", "dtype", "seed",
+                              "perturbation", "streaming", "storage"})
+
+
+def flow_differences(a: GenerateConfig, b: GenerateConfig) -> list[str]:
+    """The settings outside RECORDING_FIELDS in which a and b differ."""
+    return [f.name for f in dataclasses.fields(a) if f.name not in RECORDING_FIELDS
+            and getattr(a, f.name) != getattr(b, f.name)]
+
+
 def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
     """Default configuration for a dimension (docs/wake.md gives the measured accuracy).
 

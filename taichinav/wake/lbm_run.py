@@ -8,6 +8,7 @@ The run loop alone owns time, output cadence, checkpoints and health checks; the
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
 import signal
@@ -21,7 +22,7 @@ import numpy as np
 from ..provenance import code_version
 from .diagnostics import force_diagnostics, near_wake_spanwise
 from .file import Wake, WakeWriter
-from .lattice import _KERNEL_CACHE, _initial_velocity, _solver
+from .lattice import _KERNEL_CACHE, _initial_velocity, _solver, check_state, load_state
 from .lbm_config import CS, GenerateConfig
 
 CHECKPOINT_VERSION = 1
@@ -136,6 +137,7 @@ class _Run:
         self.n_rec = 0
         self._h5 = h5py
         self.rec = None
+        self.initial_state: dict = {}  # where a run that starts from a state began
 
     # ------------------------------------------------------------ persistence
     def _open_record(self, fresh: bool) -> None:
@@ -161,8 +163,13 @@ class _Run:
             self.solver._macro(self.solver.f[buf])
         self.sampler.sample()
 
-    def start_fresh(self) -> None:
-        self.solver.initialize(_initial_velocity(self.cfg))
+    def start_fresh(self, initial_state=None) -> None:
+        """A uniform stream (perturbed in 3D), or the populations of another run's
+        checkpoint of the same flow (initial_state): its developed wake, recorded anew."""
+        if initial_state is None:
+            self.solver.initialize(_initial_velocity(self.cfg))
+        else:
+            self.initial_state = load_state(self.solver, self.cfg, initial_state)
         self._open_record(fresh=True)
 
     def load_checkpoint(self) -> bool:
@@ -181,6 +188,8 @@ class _Run:
             self.n_rec = int(z["n_rec"])
             self.diag_t = list(z["diag_t"])
             self.diag_f = list(z["diag_f"])
+            if "initial_state" in z:
+                self.initial_state = json.loads(str(z["initial_state"]))
         self._open_record(fresh=False)
         return True
 
@@ -191,7 +200,8 @@ class _Run:
                       config=np.array(self.cfg.to_json()), f=self.solver.populations(),
                       steps=np.int64(self.solver.steps_done), k=np.int64(self.k),
                       n_rec=np.int64(self.n_rec), diag_t=np.asarray(self.diag_t, np.float64),
-                      diag_f=np.asarray(self.diag_f, np.float64).reshape(-1, self.cfg.dim))
+                      diag_f=np.asarray(self.diag_f, np.float64).reshape(-1, self.cfg.dim),
+                      initial_state=np.array(json.dumps(self.initial_state)))
 
     def check_health(self) -> None:
         bad, umax, _ = self.solver.health()
@@ -307,7 +317,7 @@ class _Run:
             stats.update(self._spanwise_diagnostics())
         attrs = {f"measured_{k}": float(v) for k, v in stats.items()}
         attrs.update(resolution=cfg.resolution, tau=cfg.tau, u_lattice=cfg.u_lattice,
-                     generate_config=cfg.to_json())
+                     generate_config=cfg.to_json(), **self.initial_state)
         header = Wake(x=self.axes[0], y=self.axes[1], z=self.axes[2] if cfg.dim == 3 else None,
                       t=t, velocity=np.zeros((0,), np.float32), reynolds=cfg.reynolds,
                       time_periodic=False, span_periodic=cfg.dim == 3,
@@ -335,14 +345,18 @@ class _Run:
 
 def generate(cfg: GenerateConfig, out: str | os.PathLike, resume: bool = False,
              progress: bool = True, checkpoint_every: float = 180.0,
-             keep_work: bool = False, stop_at: int | None = None) -> dict:
+             keep_work: bool = False, stop_at: int | None = None,
+             initial_state: str | os.PathLike | None = None) -> dict:
     """Run the solver for ``cfg`` and write the wake file ``out`` atomically.
 
     Parameters
     ----------
     resume : continue from ``<out>.work/checkpoint.npz`` when it exists (same config).
     checkpoint_every : wall-clock seconds between checkpoints.
-    keep_work : keep the checkpoint and partial record after success.
+    keep_work : keep the checkpoint (the last state) and the record after success.
+    initial_state : start a fresh run from this checkpoint of a run of the same flow (what
+        RECORDING_FIELDS leave out must match) instead of a uniform stream; t = 0 of the
+        new run is that state (its time in the old run is stored as initial_state_time).
     stop_at : stop (with a checkpoint, no output) after this many output intervals.
 
     Returns
@@ -354,12 +368,14 @@ def generate(cfg: GenerateConfig, out: str | os.PathLike, resume: bool = False,
     from ..backend import device
 
     device.check_lbm(cfg)  # before the lock file and the checkpoint folder
+    if initial_state is not None:
+        check_state(cfg, initial_state)
     out = Path(out)
     t0 = time.monotonic()
     lock = _lock_output(out)
     try:
         return _generate_locked(cfg, out, resume, progress, checkpoint_every, keep_work,
-                                stop_at, t0)
+                                stop_at, t0, initial_state)
     finally:
         lock.close()
 
@@ -379,12 +395,13 @@ def _lock_output(out: Path):
     return f
 
 
-def _generate_locked(cfg, out, resume, progress, checkpoint_every, keep_work, stop_at, t0):
+def _generate_locked(cfg, out, resume, progress, checkpoint_every, keep_work, stop_at, t0,
+                     initial_state=None):
     run = _Run(cfg, out, checkpoint_every, progress)
     try:
         resumed = resume and run.load_checkpoint()
         if not resumed:
-            run.start_fresh()
+            run.start_fresh(initial_state)
         elif progress:
             print(f"resuming from {run.ckpt} at t = {run.k * cfg.out_interval:.2f} D/U",
                   file=sys.stderr)
