@@ -455,7 +455,7 @@ def test_robustness_table(tmp_path, small_wakes):
     assert rows["eta1_2d"]["cells"]["interval"]["verdict"] in ("holds", "weakens", "flips",
                                                                "undecided")
     text = (out / "robustness.md").read_text()
-    assert "not in this study" not in text and text.count("- (no controller)") == 2
+    assert "Not in this study" not in text and text.count("- (no controller)") == 2
 
 
 def test_reachability_intervals_on_constructed_maps():

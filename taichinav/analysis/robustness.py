@@ -245,19 +245,20 @@ def _cell(c: dict) -> str:
 
 
 def markdown(out: dict) -> str:
-    """The table as markdown: one row per conclusion, one column per check."""
-    CHECKS = out["checks"]
+    """The table as markdown: one row per conclusion, one column per check (the seeds'
+    column only with two seeds or more), then the conclusions the study left out."""
+    cols = [c for c in out["checks"] if c != "seeds" or len(out["seeds"]) > 1]
     head = "| conclusion (its number) | " + " | ".join(
         "95% interval excludes 0" if c == "interval" else
-        (f"{len(out['seeds'])} controller seeds" if c == "seeds" else c) for c in CHECKS) + " |"
-    lines = [head, "|---" * (len(CHECKS) + 1) + "|"]
+        (f"{len(out['seeds'])} controller seeds" if c == "seeds" else c) for c in cols) + " |"
+    lines = [head, "|---" * (len(cols) + 1) + "|"]
     for r in out["rows"]:
         lines.append(f"| {r['claim']} ({r['unit']}) | "
-                     + " | ".join(_cell(r["cells"][c]) for c in CHECKS) + " |")
+                     + " | ".join(_cell(r["cells"][c]) for c in cols) + " |")
 
     keys = {r["key"] for r in out["rows"]}
     missing = [c for k, c, *_ in PER_WAKE if f"{k}_2d" not in keys] + [
         c for k, c, *_ in REACH_ROWS if k not in keys]
-    for claim in missing:
-        lines.append(f"| {claim} | " + " | ".join("not in this study" for _ in CHECKS) + " |")
+    if missing:
+        lines += ["", "Not in this study: " + "; ".join(missing) + "."]
     return "\n".join(lines)
