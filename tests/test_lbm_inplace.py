@@ -28,7 +28,13 @@ CASES = {
     # no-slip walls, a periodic x and a body force
     "2d_channel": SolverConfig(shape=(10, 9), x_boundary="periodic", y_boundary="noslip",
                                body_force=(1e-4, 0.0), force_batch=16),
+    # the lanes with a body force inside absorbing layers: the force comes after the layer
+    # in every stepper
+    "3d_forced_layers": SolverConfig(shape=(16, 14, 8), lattice="D3Q19", sponge_start=12,
+                                     inlet_layer=3, lateral_layer=3, absorb=0.1,
+                                     body_force=(1e-3, 0.0, 0.0), force_batch=16),
 }
+SLOW = ("3d_cylinder", "3d_forced_layers")
 
 
 def _start(solver, u0, seed=3):
@@ -80,7 +86,7 @@ def test_paired_collision_is_the_same_operator(lat, model):
 
 # the 3D cylinder compiles both 3D steppers (90 s cold): a slow check; the 2D cylinder runs the
 # same boundary rules in the fast suite and the D3Q19 shear wave the 3D in-place step
-@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c == "3d_cylinder"
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c in SLOW
                                   else c for c in CASES])
 def test_aa_steps_as_the_two_buffer_pull(case):
     cfg = CASES[case]

@@ -1,8 +1,22 @@
-"""Cell kinds of the lattice (host side): fluid, solid, boundary-adjacent, inlet."""
+"""Cell kinds of the lattice (host side): fluid, solid, boundary-adjacent, inlet; and the
+wrap of an index one step past the end of a periodic axis (every stepper's)."""
 
 import numpy as np
+import taichi as ti
 
 FLUID, SOLID, EDGE, INLET = 0, 1, 2, 3
+
+
+@ti.func
+def wrapped(s, n, step: ti.template()):
+    """Index s, reached by a static step of -1, 0 or +1 along a periodic axis of n cells,
+    brought back onto [0, n)."""
+    r = s
+    if ti.static(step > 0):
+        r = ti.select(s >= n, s - n, s)
+    elif ti.static(step < 0):
+        r = ti.select(s < 0, s + n, s)
+    return r
 
 
 def cell_flags(cfg, lat, shape) -> tuple[np.ndarray, np.ndarray]:

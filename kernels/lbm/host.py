@@ -1,11 +1,25 @@
-"""Host methods both LBM steppers share (the two-buffer pull step and the in-place one)."""
+"""Methods both LBM steppers share (the two-buffer pull step and the in-place one): their
+relaxation parameters, the body mask and a cell's velocity."""
 
 import numpy as np
+import taichi as ti
 
 
+@ti.data_oriented
 class SolverHost:
-    """Relaxation parameters and the body mask of a stepper with fields `params` (1 / tau,
-    1 / tau_sponge, inlet speed), `solid2d` (the body's cross-section), `d` and `shape`."""
+    """Relaxation parameters, the body mask and a cell's velocity of a stepper with fields
+    `params` (1 / tau, 1 / tau_sponge, inlet speed), `solid2d` (the body's cross-section),
+    `d`, `shape`, `cfg`, `_has_force` and its `_moments`."""
+
+    @ti.func
+    def _velocity(self, f):
+        """The velocity of a cell with populations f: the first moment, and with a body
+        force half of it (Guo's forcing: the velocity the force acts on)."""
+        rho, u, _ = self._moments(f)
+        if ti.static(self._has_force):
+            g = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
+            u += 0.5 * g / rho
+        return u
 
     def set_params(self, tau: float, u_inlet: float, tau_sponge: float | None = None) -> None:
         if not tau > 0.5:

@@ -38,7 +38,7 @@ from ..chunked import max_bytes as device_max_bytes
 from .boundary import bouzidi, circle_link_fraction
 from .collision import make_collision
 from .equilibrium import make_equilibrium, make_moments_pairs
-from .geometry import EDGE, FLUID, INLET, SOLID, cell_flags
+from .geometry import EDGE, FLUID, INLET, SOLID, cell_flags, wrapped
 from .host import SolverHost
 from .inplace_copies import InPlaceCopies
 from .lanes import LanesStep
@@ -192,10 +192,8 @@ class InPlaceSolver(SolverHost, LanesStep, InPlaceCopies):
         """I + dx (dx a static offset), wrapped on the periodic axes only."""
         s = I + ti.Vector(ti.static(list(dx)), dt=ti.i32)
         for a in ti.static(range(self.d)):
-            if ti.static(self._per[a] and dx[a] > 0):
-                s[a] = ti.select(s[a] >= self.shape[a], s[a] - self.shape[a], s[a])
-            if ti.static(self._per[a] and dx[a] < 0):
-                s[a] = ti.select(s[a] < 0, s[a] + self.shape[a], s[a])
+            if ti.static(self._per[a]):
+                s[a] = wrapped(s[a], self.shape[a], dx[a])
         return s
 
     @ti.func

@@ -113,11 +113,7 @@ class InPlaceCopies:
         for I in ti.grouped(self.flag):
             u = ti.Vector.zero(ti.f32, self.d)
             if self.flag[I] != SOLID:
-                rho, uu, _ = self._moments(self._load_post(I, ph))
-                u = uu
-                if ti.static(self._has_force):
-                    g = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
-                    u += 0.5 * g / rho
+                u = self._velocity(self._load_post(I, ph))
             self.vel[I] = u
 
     @ti.kernel

@@ -20,14 +20,15 @@ lanes that its own writes would overwrite before it reads them (``carry``, ``sav
 other column touches the column's populations along these directions, as in the AA pattern.
 
 Only FLUID columns take this path; the boundary cells (EDGE, INLET) keep the one-cell step
-of :mod:`.inplace` (with the same skew), run as a second kernel. Splitting one AA step into
-two kernels is exact: in either phase every slot a cell writes is one that only that cell
-reads in the same step, so the order in which cells are updated does not matter.
+of :mod:`.inplace` (with the same skew), run as a second kernel, and a third writes their
+deferred results (``_write_side``: every boundary cell reads before any writes). Splitting
+one AA step into kernels is exact: in either phase every slot a cell writes is one that only
+that cell reads in the same step, so the order in which cells are updated does not matter.
 """
 
 import taichi as ti
 
-from .geometry import FLUID
+from .geometry import FLUID, wrapped
 
 
 @ti.data_oriented
@@ -40,11 +41,8 @@ class LanesStep:
         """(x + dx, y + dy), wrapped on the periodic lateral axes."""
         s = ti.Vector([x + dx, y + dy], dt=ti.i32)
         for a in ti.static(range(2)):
-            d = ti.static((dx, dy)[a])
-            if ti.static(self._per[a] and d > 0):
-                s[a] = ti.select(s[a] >= self.shape[a], s[a] - self.shape[a], s[a])
-            if ti.static(self._per[a] and d < 0):
-                s[a] = ti.select(s[a] < 0, s[a] + self.shape[a], s[a])
+            if ti.static(self._per[a]):
+                s[a] = wrapped(s[a], self.shape[a], ti.static((dx, dy)[a]))
         return s
 
     @ti.func
@@ -57,14 +55,17 @@ class LanesStep:
         # the L collisions in one branch-free block, so that they pack into SIMD; the
         # layers' rates are the same along the block (z-invariant)
         G = ti.Matrix.zero(ti.f32, q, L)
+        dG = ti.Matrix.zero(ti.f32, q, L)  # the body force's part, added after the layers
         for m in ti.static(range(L)):
             f = ti.Vector([F[k, m] for k in ti.static(range(q))])
             fpost, rho, u = self._collide(f, om)
+            dF = ti.Vector.zero(ti.f32, q)
             if ti.static(self._has_force):
                 gv = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
-                fpost += self._equilibrium(rho, u + gv / rho) - self._equilibrium(rho, u)
+                dF = self._equilibrium(rho, u + gv / rho) - self._equilibrium(rho, u)
             for k in ti.static(range(q)):
                 G[k, m] = fpost[k]
+                dG[k, m] = dF[k]
         if ti.static(self._absorb):
             sig = self._absorb_rate(I0)
             if sig > 0.0:
@@ -74,6 +75,8 @@ class LanesStep:
                 for k in ti.static(range(q)):
                     for m in ti.static(range(L)):
                         G[k, m] += sig * (f_ff[k] - G[k, m])
+        if ti.static(self._has_force):
+            G += dG
         if ti.static(self._inflow):
             if x == 1:
                 for m in ti.static(range(L)):

@@ -333,11 +333,7 @@ class LBMSolver(SolverHost):
         for I in ti.grouped(self.flag):
             u = ti.Vector.zero(ti.f32, self.d)
             if self.flag[I] != SOLID:
-                rho, uu, _ = self._moments(src.load(I))
-                u = uu
-                if ti.static(self._has_force):
-                    g = ti.Vector(ti.static(list(self.cfg.body_force)), dt=ti.f32)
-                    u += 0.5 * g / rho
+                u = self._velocity(src.load(I))
             self.vel[I] = u
 
     @ti.kernel

@@ -23,6 +23,8 @@ import enum
 
 import taichi as ti
 
+from .geometry import wrapped
+
 F16_SCALE = 32768.0  # 2^15: (f - w) * 2^15 stays far inside the half's range (65504)
 
 
@@ -165,11 +167,7 @@ class Store:
         of lanes in both phases (:mod:`.lanes`). Identity in the other layouts."""
         J = I
         if ti.static(self.lanes > 1 and self.cz[k] != 0):
-            z = I[2] + ti.static(self.cz[k])
-            if ti.static(self.cz[k] > 0):
-                z = ti.select(z >= self.shape[2], z - self.shape[2], z)
-            else:
-                z = ti.select(z < 0, z + self.shape[2], z)
+            z = wrapped(I[2] + ti.static(self.cz[k]), self.shape[2], ti.static(self.cz[k]))
             J = ti.Vector([I[0], I[1], z])
         return J
 
