@@ -404,8 +404,9 @@ def test_robustness_table(tmp_path, small_wakes):
         assert t["values"] == pytest.approx(want), r["key"]
         if all(v is not None and np.isfinite(v) for v in want):
             a, b, c = want
-            assert t["verdict"] == ("converging" if abs(c - b) < abs(b - a)
-                                    else "not converging")
+            assert t["verdict"] == ("not converging" if abs(c - b) >= abs(b - a) else
+                                    "converging, oscillating" if (c - b) * (b - a) < 0
+                                    else "converging")
     assert len(rows["median_nt_3d"]["cells"]["seeds"]["values"]) == 2
     from taichinav.limit.tstar import read_limit
 

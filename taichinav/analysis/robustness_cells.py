@@ -77,15 +77,18 @@ def checks(fine: list[FineWake]) -> tuple:
 
 def trend_cell(sign: int, values, scale: float = 100) -> dict:
     """Converging: the last refinement moves the value less than the one before did (values
-    from the coarsest wake to the finest, in the claim's units); the verdict of the finest
-    wake's sign rides along."""
+    from the coarsest wake to the finest, in the claim's units), "converging, oscillating"
+    where the two moves have opposite signs; the verdict of the finest wake's sign rides
+    along."""
     v = [None if x is None or not np.isfinite(x) else float(x) for x in values]
     shown = [None if x is None else scale * x for x in v]
     if len(v) < 3 or any(x is None for x in v[-3:]):
         return {"verdict": "undecided", "values": shown, "trend": True}
     a, b, c = v[-3:]
     moves = abs(c - b) < abs(b - a)
-    return {"verdict": "converging" if moves else "not converging", "values": shown,
+    word = ("not converging" if not moves else
+            "converging, oscillating" if (c - b) * (b - a) < 0 else "converging")
+    return {"verdict": word, "values": shown,
             "trend": True, "sign_at_finest": verdict(sign, c)}
 
 
