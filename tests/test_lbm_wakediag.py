@@ -8,6 +8,7 @@ from taichinav.wake.diagnostics import (
     force_diagnostics,
     spanwise_wavelength,
     strouhal,
+    unsettled,
     wake_diagnostics,
 )
 from taichinav.wake.file import Wake
@@ -37,9 +38,13 @@ def test_force_diagnostics_uses_the_window():
     assert d["cl_amplitude"] == pytest.approx(0.33, rel=0.01)
     assert d["cl_rms"] == pytest.approx(0.33 / np.sqrt(2), rel=0.01)
     assert d["cd_mean_first_half"] == pytest.approx(d["cd_mean_second_half"], abs=1e-3)
-    # a drag that still falls through the window shows in its halves
+    assert unsettled(d) is None
+    # a drag that still falls through the window shows in its halves, and is flagged
     d = force_diagnostics(t, cd - 0.002 * (t - 40), cl, t_start=40.0)
     assert d["cd_mean_first_half"] - d["cd_mean_second_half"] == pytest.approx(0.06, abs=2e-3)
+    warn = unsettled(d)
+    assert warn is not None and "differ in mean Cd by 4.8% (1.270 and 1.210)" in warn
+    assert unsettled(d, tolerance=0.05) is None and unsettled({}) is None
 
 
 def _synthetic_3d(wavelength, nt=4):

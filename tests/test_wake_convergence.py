@@ -86,3 +86,16 @@ def test_the_command_reads_the_wakes_and_refuses_one_without_a_resolution(tmp_pa
     write_wake(bare, analytic.karman(extent=((-2.0, 4.0), (-2.0, 2.0)), spacing=0.25))
     assert main(["wake", "convergence", str(files[0]), str(bare)]) != 0
     assert "does not say its resolution" in capsys.readouterr().err
+
+
+def test_wake_info_warns_of_a_record_that_was_still_changing(tmp_path, capsys):
+    settled = _wake_at(tmp_path / "settled.h5", 12, 1.36)
+    assert main(["wake", "info", str(settled)]) == 0
+    assert "warning" not in capsys.readouterr().out
+    w = analytic.karman(extent=((-2.0, 4.0), (-2.0, 2.0)), spacing=0.25)
+    t = np.arange(0.0, 20.0, 0.05)
+    w.diagnostics = {"time": t, "cd": 1.42 - 0.004 * t, "cl": 0.6 * np.sin(2 * np.pi * 0.2 * t)}
+    write_wake(tmp_path / "drifting.h5", w)
+    assert main(["wake", "info", str(tmp_path / "drifting.h5")]) == 0
+    out = capsys.readouterr().out
+    assert "warning: the record's halves differ in mean Cd by 2.9% (1.400 and 1.360)" in out

@@ -33,6 +33,11 @@ def _cmd_wake_info(args) -> int:
     diag = w.fidelity()
     for k, v in diag.items():
         print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
+    from ..wake.diagnostics import unsettled
+
+    warn = unsettled(diag)
+    if warn:
+        print(f"  warning: {warn}")
     return 0
 
 

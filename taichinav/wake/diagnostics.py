@@ -90,6 +90,24 @@ def force_diagnostics(time, cd, cl, t_start: float | None = None) -> dict:
     return out
 
 
+UNSETTLED = 0.01  # the halves' mean drag may differ by this fraction in a settled record
+
+
+def unsettled(stats: dict, tolerance: float = UNSETTLED) -> str | None:
+    """One sentence when a record's two halves disagree in mean drag by more than tolerance
+    (force_diagnostics' cd_mean_first_half / _second_half): the wake was still changing
+    while it was recorded, so its statistics mix two states. None when settled or unknown."""
+    a, b = stats.get("cd_mean_first_half"), stats.get("cd_mean_second_half")
+    if a is None or b is None or not (np.isfinite(a) and np.isfinite(b)) or a + b == 0:
+        return None
+    rel = abs(a - b) / (0.5 * abs(a + b))
+    if rel <= tolerance:
+        return None
+    return (f"the record's halves differ in mean Cd by {100 * rel:.1f}% ({a:.3f} and "
+            f"{b:.3f}): the wake was still changing while it was recorded; record it again "
+            "from its last state (wake generate --keep-work, then --initial-state)")
+
+
 def streamwise_vorticity(velocity: np.ndarray, dy: float, dz: float) -> np.ndarray:
     """omega_x = dw/dy - dv/dz of (..., ny, nz, 3) velocity; z periodic, y one-sided at ends."""
     v, w = velocity[..., 1].astype(np.float64), velocity[..., 2].astype(np.float64)

@@ -235,6 +235,11 @@ def run_generate(args) -> int:
         return 1
     print(json.dumps({k: (round(v, 5) if isinstance(v, float) else v)
                       for k, v in stats.items()}))
+    from .diagnostics import unsettled
+
+    warn = unsettled(stats)
+    if warn:
+        print(f"taichinav: warning: {out}: {warn}", file=sys.stderr)
     return 0
 
 
