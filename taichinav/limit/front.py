@@ -34,7 +34,7 @@ import time
 import numpy as np
 
 from .front_result import DELTA, FrontArrivals, History
-from .front_upkeep import FrontUpkeep
+from .front_upkeep import FrontUpkeep, _next
 
 INITIAL_POINTS = 64
 MAX_POINTS = 4_000_000
@@ -144,7 +144,7 @@ class FrontSolver(FrontUpkeep):
                     kern, xs, ps, alive, link, slide, ids, q, release + t, dt)
             for k in range(m):
                 hist.keep(t + k * dt, ids, xs[:, k], ps[:, k])
-            nxt = np.roll(np.arange(len(xs)), -1)
+            nxt = _next(len(xs))
             seg = link & (alive != 0) & (alive[nxt] != 0)
             sa = np.flatnonzero(seg).astype(np.int32)
             sb = nxt[sa].astype(np.int32)

@@ -9,6 +9,7 @@ import numpy as np
 from .front_result import DELTA
 
 ANGLE = 0.35  # rad: neighbours whose normals turn more than this are split (a corner)
+COS_ANGLE = float(np.cos(ANGLE)) + 1e-6  # a dot product below this may turn by more
 DEATH_BISECTIONS = 8  # the front ends within 1/256 of a gap of the field's edge
 RELINK = 2.0  # gaps: the ends of a pruned run nearer than this are joined (_prune)
 SIDE_CELLS = 3.0  # how far off the front (raster cells) each side is sampled
@@ -79,25 +80,34 @@ class FrontUpkeep:
                     link[prev[i]] = link[i]
                 x, p, link, slide, ids = x[keep], p[keep], link[keep], slide[keep], ids[keep]
                 q = None if q is None else q[keep]
+        fresh = None  # after a pass, the rows it inserted: only their pairs can need more
         for _ in range(8):
             n = len(x)
-            nxt = np.roll(np.arange(n), -1)
-            gap = np.sqrt(((x[nxt] - x) ** 2).sum(1))
-            turn = np.arccos(np.clip((p * p[nxt]).sum(1), -1.0, 1.0))
-            walled = (slide != 0) & (slide[nxt] != 0)  # both on the wall: its chord
+            nxt = _next(n)
+            rows = np.arange(n) if fresh is None else np.flatnonzero(fresh | fresh[nxt])
+            gap = np.sqrt(((x[nxt[rows]] - x[rows]) ** 2).sum(1))
+            # the normals' turn, taken only where it can exceed ANGLE (arccos is costly)
+            dot = (p[rows] * p[nxt[rows]]).sum(1)
+            turn = np.zeros(len(rows))
+            bent = dot < COS_ANGLE
+            turn[bent] = np.arccos(np.clip(dot[bent], -1.0, 1.0))
+            walled = (slide[rows] != 0) & (slide[nxt[rows]] != 0)  # on the wall: its chord
             # the points each joined pair needs, evenly along it, all in one pass: enough to
             # bring its gaps under spacing and (more than spacing / 8 apart) its normals'
             # turns under ANGLE
-            need = np.maximum(np.ceil(gap / self.spacing) - 1,
-                              np.where(gap > self.spacing / 8, np.ceil(turn / ANGLE) - 1, 0))
-            need = np.where(link & ~walled, np.minimum(need, 1024), 0).astype(np.int64)
+            need_r = np.maximum(np.ceil(gap / self.spacing) - 1,
+                                np.where(gap > self.spacing / 8, np.ceil(turn / ANGLE) - 1, 0))
+            need_r = np.where(link[rows] & ~walled, np.minimum(need_r, 1024), 0)
             if q is not None:
                 # beside a wall point, the new point is an extremal leaving the wall from
                 # it (emitted, not interpolated: paths that hug the body leave it all
                 # along); the next pass fills the gap it leaves
-                need[(need > 0) & ((slide != 0) != (slide[nxt] != 0))] = 1
-            if not need.any():
+                emit_r = (slide[rows] != 0) != (slide[nxt[rows]] != 0)
+                need_r[(need_r > 0) & emit_r] = 1
+            if not need_r.any():
                 break
+            need = np.zeros(n, np.int64)
+            need[rows] = need_r
             i = np.repeat(np.arange(n), need)
             k = np.arange(len(i)) - np.repeat(np.cumsum(need) - need, need) + 1
             f = (k / (need[i] + 1.0))[:, None]
@@ -111,8 +121,9 @@ class FrontUpkeep:
                 xm[emit], pm[emit], parent[emit] = x[w[emit]], q[w[emit]], ids[w[emit]]
                 (q,) = _insert_after(i, (q, 0.0))
             # a new point leaves the wall: free
-            x, p, link, slide, ids = _insert_after(
-                i, (x, xm), (p, pm), (link, True), (slide, 0), (ids, self._name(parent)))
+            x, p, link, slide, ids, fresh = _insert_after(
+                i, (x, xm), (p, pm), (link, True), (slide, 0), (ids, self._name(parent)),
+                (np.zeros(n, bool), True))
         return x, p, link, slide, ids, q
 
     def _prune(self, keep, x, p, link, slide, ids, q):
@@ -121,14 +132,14 @@ class FrontUpkeep:
         run folded behind the front at a crossing, and the two ends are the front's corner
         there; left open, an expanding corner would tear the front (no refinement fills an
         open gap, and no target is swept through it)."""
-        nxt = np.roll(np.arange(len(x)), -1)
+        nxt = _next(len(x))
         cut = link & ~keep[nxt]
         link = link & keep[nxt]
         x, p, link, slide, ids, q = (x[keep], p[keep], link[keep], slide[keep], ids[keep],
                                      q[keep])
         cut = cut[keep]
         if cut.any() and len(x) > 1:
-            j = np.roll(np.arange(len(x)), -1)
+            j = _next(len(x))
             near = np.sqrt(((x[j] - x) ** 2).sum(1)) <= RELINK * self.spacing
             link = link | (cut & near)
         return x, p, link, slide, ids, q
@@ -147,7 +158,7 @@ class FrontUpkeep:
         o = x.min(0).astype(np.float64) - pad
         shape = tuple(int(v) for v in np.ceil((x.max(0) + pad - o) / c) + 1)
         n = len(x)
-        nxt = np.roll(np.arange(n), -1)
+        nxt = _next(n)
         a, b = x.astype(np.float64), x[nxt].astype(np.float64)
         ya, yb = (a[:, 1] - o[1]) / c - 0.5, (b[:, 1] - o[1]) / c - 0.5
         lo, hi = np.minimum(ya, yb), np.maximum(ya, yb)
@@ -185,16 +196,24 @@ class FrontUpkeep:
         """(n,) bool: q inside the body by the kernels' own test (the wall they slide on)."""
         if not self.field.has_body:
             return np.zeros(len(q), bool)
-        out = np.zeros(len(q), np.int32)
-        kern.in_body_at(np.ascontiguousarray(q, np.float32), out, len(q))
-        return out != 0
+        # only the points near the body are asked (a launch costs more than the test)
+        box = np.asarray(self.field.body_box, float)
+        pad = 2.0 * float(np.max(self.field.spacing))
+        near = np.flatnonzero((q[:, 0] >= box[0, 0] - pad) & (q[:, 0] <= box[0, 1] + pad)
+                              & (q[:, 1] >= box[1, 0] - pad) & (q[:, 1] <= box[1, 1] + pad))
+        hit = np.zeros(len(q), bool)
+        if len(near):
+            out = np.zeros(len(near), np.int32)
+            kern.in_body_at(np.ascontiguousarray(q[near], np.float32), out, len(near))
+            hit[near] = out != 0
+        return hit
 
     def _bisect_deaths(self, kern, xs, ps, alive, link, slide, ids, q, t, dt):
         """Where a joined pair has one point dying in this round, insert the point between
         them (on their chord at the round's start, then advanced) nearest the dying one that
         survives: DEATH_BISECTIONS bisections in one kernel, so that the front ends within
         a 2**-DEATH_BISECTIONS share of the gap from the field's edge."""
-        nxt = np.roll(np.arange(len(xs)), -1)
+        nxt = _next(len(xs))
         split = link & ((alive != 0) != (alive[nxt] != 0))
         if not split.any():
             return xs, ps, alive, link, slide, ids, q
@@ -230,6 +249,14 @@ def _insert_after(i, *columns):
         b[new] = v
         out.append(b)
     return out
+
+
+def _next(n: int) -> np.ndarray:
+    """The row after each of n rows on the closed curve (np.roll(arange(n), -1), cheaper)."""
+    nxt = np.arange(1, n + 1)
+    if n:
+        nxt[-1] = 0
+    return nxt
 
 
 def _unit(v, fallback):
