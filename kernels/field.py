@@ -278,6 +278,23 @@ class GridField:
         return v, gx, gy, flag
 
     @ti.func
+    def mask(self, p) -> ti.f32:
+        """The solid mask at p, interpolated as the velocity is (0 in the fluid, 1 inside):
+        how far inside a wall a point is, for the certificates' wall guard (in_body, the
+        plant's test, takes the nearest node)."""
+        base, frac, _ = self.cell(p)
+        value = 0.0
+        for c in ti.static(ti.grouped(ti.ndrange(*([2] * self.dim)))):
+            w = 1.0
+            idx = base + c
+            for d in ti.static(range(self.dim)):
+                w *= frac[d] * c[d] + (1.0 - frac[d]) * (1 - c[d])
+                if ti.static(d == 2 and self.span_periodic):
+                    idx[d] = idx[d] % self.grid_shape[d]
+            value += w * ti.cast(self.solid[idx], ti.f32)
+        return value
+
+    @ti.func
     def in_body(self, p) -> ti.i32:
         """1 if the node nearest p is solid (p assumed inside the grid)."""
         hit = 0
@@ -343,3 +360,10 @@ class GridField:
                 grad[n, d, 0] = gx[d]
                 grad[n, d, 1] = gy[d]
             flags[n] = f
+
+    @ti.kernel
+    def probe_mask(self, pts: ti.types.ndarray(), out: ti.types.ndarray()):
+        """The interpolated solid mask (GridField.mask) at (n, dim) points."""
+        for n in range(pts.shape[0]):
+            p = ti.Vector([pts[n, d] for d in ti.static(range(self.dim))], ti.f32)
+            out[n] = self.mask(p)

@@ -153,3 +153,39 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     for _ in range(int(round((n_steps - 1) * dt / 1e-4))):
         f += 1e-4 * eta / max(abs(np.cos(f)), abs(np.sin(f))) / wall
     assert abs(np.unwrap(phi)[-1] - f) < 0.01 * abs(f - phi[0])
+
+
+@pytest.mark.parametrize("guarded", [True, False])
+def test_a_certificate_along_the_wall_is_flown_without_touching_it(guarded, monkeypatch):
+    """A path that slides along a cylinder's wall in still water (on the radius where the
+    body begins, as a front's wall points do) is flown around it to a target beyond: the
+    flight aims at the path's next point each step and its wall guard keeps it off the body,
+    so it arrives; the same flight without the guard touches the body and is lost."""
+    from taichinav.kernels import swarm as ksw
+
+    from taichinav.wake.file import Wake
+
+    h, radius, eta = 0.02, 0.5, (0.5, 0.5)
+    ax = np.arange(-1.5, 1.5 + h / 2, h)
+    X, Y = np.meshgrid(ax, ax, indexing="ij")
+    solid = (X**2 + Y**2 < radius**2).astype(np.uint8)
+    wake = Wake(x=ax, y=ax, t=np.array([0.0, 20.0]),
+                velocity=np.zeros((2, len(ax), len(ax), 2), np.float32), solid=solid)
+    field = to_device(wake, "float32")
+    if not guarded:
+        monkeypatch.setattr(cert, "GUARD", 2.0)  # no mask value reaches it: no guard
+    # a quarter turn on the wall (a quarter node beyond the solid disk) from below the
+    # body to its right, at 0.4 D/U, from a start a node off it
+    wall = radius + 0.25 * h
+    n = int(np.ceil(0.5 * np.pi * wall / (0.4 * DT)))
+    phi = np.linspace(-0.5 * np.pi, 0.0, n + 1)
+    path = (wall * np.c_[np.cos(phi), np.sin(phi)])[None]
+    start, target = np.array([0.0, -wall - h]), np.array([[0.95, 0.3]])
+    controls = np.zeros((1, n, 2), np.float32)
+    nav = cert.fly(field, start, target, 0.0, controls, np.array([n]), eta, 0.2, DT,
+                   path=path)
+    status = cert._swarm(field, 1, DT, "rk4").status.to_numpy()[0]
+    if guarded:
+        assert status == ksw.REACHED and nav[0] < n * DT + 2.0, (status, nav)
+    else:
+        assert status == ksw.HIT_BODY, status

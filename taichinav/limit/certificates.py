@@ -166,18 +166,28 @@ def backtrack(am, field, targets, bounds, dt: float, t_star=None, end=None):
     return controls, n_steps, gap, path
 
 
+GUARD = 0.2  # the body's mask a flight's next step may not reach: below 1/4, the least the
+# mask takes inside the plant's nearest-node body (at a convex corner of its staircase)
+_RIM = 24  # controls on the rim of the box of bounds the wall guard chooses from
+
+
 def fly(field, start, targets, release: float, controls, n_steps, bounds, radius: float,
         dt: float, integrator: str = "rk4", extra_steps: int = 40, path=None,
-        track_time: float = 0.1, record: bool = False):
+        record: bool = False):
     """Fly each control sequence from `start` released at wake time `release` through the
     swimmers' plant (each control clipped to the bounds, as every controller's is); after
     its last step the last control is held for up to extra_steps more. Returns (n,) arrival
     times (D/U, inf where the swimmer did not come within `radius`).
 
-    path : (n, n_steps + 1, dim) D, the backtracked positions: the flight then tracks them,
-        u = clip(u_path + (x_path - x) / track_time), so that the deviations the wake's strain
-        grows are pulled back where the bounds leave room. record=True also returns the
-        controls actually applied (n, total steps, dim), which replay open loop."""
+    path : (n, n_steps + 1, dim) D, the backtracked positions: the flight then follows them,
+        each step aiming at the path's next point (the control that carries the swimmer
+        there in one step in the flow at the middle, clipped: deviations the wake's strain
+        grows are taken back at once where the bounds allow), and after the path's end at
+        the target itself; a step that would bring the swimmer against the body (its mask
+        above GUARD) takes the admissible control nearest the wanted one that keeps it off
+        (a path that slides along the wall cannot be followed exactly, and touching the
+        body ends a swimmer). record=True also returns the controls actually applied (n,
+        total steps, dim), which replay open loop."""
     from ..kernels import swarm as ksw
 
     targets = np.asarray(targets, float)
@@ -190,17 +200,27 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
     sw.reset(starts, targets.astype(np.float32), np.full(n, release, np.float32),
              np.arange(n, dtype=np.int32), n)
     sw.check_start()
-    last = np.maximum(np.asarray(n_steps) - 1, 0)
+    n_steps = np.asarray(n_steps)
+    last = np.maximum(n_steps - 1, 0)
     eta = np.asarray(bounds, float)[:dim]
     buf = np.zeros((n, 1, dim), np.float32)
     applied = np.zeros((n, total, dim), np.float32) if record else None
     rows = np.arange(n)
+    if path is not None and dim == 2 and field.has_body:
+        # how far a step can carry a swimmer: who is near enough to need the guard
+        reach = dt * (float(np.sqrt((np.asarray(field.max_speed(), float) ** 2).sum()))
+                      + float(np.sqrt((eta ** 2).sum())))
     for k in range(total):
         kk = np.minimum(k, last)
         u = controls[rows, kk].astype(float)
         if path is not None:
-            ref = path[rows, np.minimum(k, last + 1)]
-            u = np.clip(u + (ref - sw.position.to_numpy()) / track_time, -eta, eta)
+            x = sw.position.to_numpy().astype(float)
+            aim = np.where((k < n_steps)[:, None], path[rows, np.minimum(k + 1, last + 1)],
+                           targets)
+            t = release + (k + 0.5) * dt
+            u = np.clip((aim - x) / dt - _velocity(field, 0.5 * (x + aim), t), -eta, eta)
+            if dim == 2 and field.has_body:
+                _guard(field, x, u, t - 0.5 * dt, dt, eta, reach)
         buf[:, 0] = u
         if record:
             applied[:, k] = buf[:, 0]
@@ -212,6 +232,39 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
     nav = sw.nav_time.to_numpy().astype(float)
     nav = np.where(status == ksw.REACHED, nav, np.inf)
     return (nav, applied) if record else nav
+
+
+def _velocity(field, x, t) -> np.ndarray:
+    """The flow at (n, dim) points at wake time t (the plant's own sampling)."""
+    vel = np.zeros(x.shape, np.float32)
+    flags = np.zeros(len(x), np.int32)
+    field.probe(np.ascontiguousarray(x, np.float32), np.full(len(x), t, np.float32), vel,
+                flags)
+    return vel.astype(float)
+
+
+def _guard(field, x, u, t: float, dt: float, eta, reach: float):
+    """Keep 2D swimmers at x off the body (in place on their controls u): where one step
+    of v(x) + u would reach the body's mask above GUARD, the control among u and the box's
+    rim nearest u whose step stays below it (u kept where none does). reach: D, the
+    farthest a step goes (only swimmers that near the body's box are tested)."""
+    box = np.asarray(field.body_box, float)
+    near = np.flatnonzero((x[:, 0] > box[0, 0] - reach) & (x[:, 0] < box[0, 1] + reach)
+                          & (x[:, 1] > box[1, 0] - reach) & (x[:, 1] < box[1, 1] + reach))
+    if not len(near):
+        return
+    v = _velocity(field, x[near], t)
+    bad = _mask(field, x[near] + dt * (v + u[near])) > GUARD
+    if not bad.any():
+        return
+    b, v = near[bad], v[bad]
+    ang = np.linspace(0.0, 2 * np.pi, _RIM, endpoint=False)
+    rim = np.clip(1.5 * np.stack([np.cos(ang), np.sin(ang)], 1), -1.0, 1.0) * eta
+    cand = np.concatenate([u[b][:, None], np.broadcast_to(rim, (len(b),) + rim.shape)], 1)
+    lands = _mask(field, (x[b][:, None] + dt * (v[:, None] + cand)).reshape(-1, 2))
+    cost = (((cand - u[b][:, None]) ** 2).sum(2)
+            + 1e3 * (lands.reshape(cand.shape[:2]) > GUARD))
+    u[b] = cand[np.arange(len(b)), cost.argmin(1)]
 
 
 _SWARMS: dict = {}
@@ -304,3 +357,10 @@ def certify_front(solver, fa, field, targets, bounds, radius: float, dt: float =
                            radius, dt, integrator, path=path, record=True)
         best.add(np.where(n_steps > 0, nav, np.inf), applied, gap)
     return best.certificates()
+
+
+def _mask(field, x) -> np.ndarray:
+    """The plant's interpolated body mask at (n, 2) points (kernels.field.probe_mask)."""
+    out = np.zeros(len(x), np.float32)
+    field.probe_mask(np.ascontiguousarray(x, np.float32), out)
+    return out.astype(float)

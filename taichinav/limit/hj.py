@@ -131,8 +131,9 @@ def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
 # 3: T* over the whole success disk (not less the start disk's radius), 0 from a start inside
 # it; the forward level set reinitialised. 4: the front's wall points held on the wall, its
 # insertions in one pass. 5: the front stepped SUBSTEPS steps between refinements, its wall's
-# departures emitted inside them, the ends of a pruned run joined.
-SOLVER_REVISION = 5
+# departures emitted inside them, the ends of a pruned run joined. 6: certificates flown
+# aiming at the path's next point, guarded off the body (limit.certificates.fly).
+SOLVER_REVISION = 6
 
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:
