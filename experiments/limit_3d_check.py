@@ -1,0 +1,106 @@
+"""How converged is the 3D time-optimal limit on the 3D navigation grid?
+
+The 3D limit is the level set on the 3D wake's own 0.1 D grid (refine 1); a solve twice
+finer costs 16 times as much on the whole field (about half an hour here). This solves a
+window of the default 3D wake around the case start (x 1..12, y -4..1, the whole span) at
+refine 0.5, 1 and 2 from the case start (4.34, -2.65, 1.0) released at phase 0, to
+--max-time D/U, and the whole field at refine 1 beside them (to show the window changes
+nothing inside it). On the window's nodes at least --margin D from its cut sides, each
+coarser solve against refine 2: the shares of the targets both reach within 0.25 D/U and off
+by more than 1 D/U, reachable-or-not agreement, and the wall times. Prints the JSON and writes
+results/limit_3d_check/summary.json.
+
+    python experiments/limit_3d_check.py                   # 8 D/U, about 5 minutes here
+"""
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from taichinav.backend.runtime import init
+from taichinav.provenance import cpu_model
+
+START = (4.34, -2.65, 1.0)
+WINDOW = ((1.0, 12.0), (-4.0, 1.0))
+
+
+def window(wake, box, t_end):
+    """The wake inside the x-y box (every z) with the snapshots up to t_end."""
+    ix = (wake.x >= box[0][0] - 1e-9) & (wake.x <= box[0][1] + 1e-9)
+    iy = (wake.y >= box[1][0] - 1e-9) & (wake.y <= box[1][1] + 1e-9)
+    it = wake.t <= t_end + 2 * wake.dt
+    solid = None if wake.solid is None else wake.solid[ix][:, iy]
+    return dataclasses.replace(wake, x=wake.x[ix], y=wake.y[iy], t=wake.t[it],
+                               velocity=wake.velocity[it][:, ix][:, :, iy], solid=solid,
+                               time_periodic=False, period=None, path=None)
+
+
+def against(t, ref, max_time):
+    """One solve's T* against the reference's at the same targets."""
+    t = np.where(t <= max_time, t, np.inf)
+    ref = np.where(ref <= max_time, ref, np.inf)
+    both = np.isfinite(t) & np.isfinite(ref)
+    d = np.abs(t - ref)[both]
+    return {"targets_both_reach": int(both.sum()),
+            "within_0.25": float((d <= 0.25).mean()) if both.any() else None,
+            "off_by_1": float((d > 1.0).mean()) if both.any() else None,
+            "p99_abs_diff": float(np.percentile(d, 99)) if both.any() else None,
+            "reachable_agree": float((np.isfinite(t) == np.isfinite(ref)).mean())}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--max-time", type=float, default=8.0, help="D/U after release (8)")
+    p.add_argument("--margin", type=float, default=1.0,
+                   help="D: targets this far inside the window's cut sides (1)")
+    a = p.parse_args(argv)
+    init("cpu")
+    from taichinav.limit.hj import Limit, LimitSettings
+    from taichinav.navigation.field import to_device
+    from taichinav.navigation.run_loop import load_wake_cached
+    from taichinav.navigation.scenarios import phase_origin
+    from taichinav.wake.defaults import default_wake
+
+    wake = load_wake_cached(default_wake(3, 300.0, progress=True))[0]
+    release = phase_origin(wake)
+    sub = window(wake, WINDOW, release + a.max_time)
+    (x0, x1), (y0, y1) = WINDOW
+    inner = ((sub.x[:, None] >= x0 + a.margin) & (sub.x[:, None] <= x1 - a.margin)
+             & (sub.y[None, :] >= y0 + a.margin) & (sub.y[None, :] <= y1 - a.margin))
+    X, Y, Z = np.meshgrid(sub.x, sub.y, sub.z, indexing="ij")
+    sel = np.broadcast_to(inner[:, :, None], X.shape)
+    targets = np.c_[X[sel], Y[sel], Z[sel]]
+    bounds = (0.9, 0.2, 0.5)
+    start = np.asarray(START)
+    t, wall = {}, {}
+    for name, w, refine in (("whole field, refine 1", wake, 1), ("window, refine 0.5", sub, 0.5),
+                            ("window, refine 1", sub, 1), ("window, refine 2", sub, 2)):
+        lim = Limit(to_device(w), bounds, LimitSettings(refine=refine))
+        lim.from_start(start, release, 0.3, 1 / 3)  # compile
+        c = time.perf_counter()
+        am = lim.from_start(start, release, a.max_time, 1 / 3, progress=True)
+        wall[name] = time.perf_counter() - c
+        t[name] = am.at(targets)
+        print(f"{name}: {wall[name]:.1f} s", flush=True)
+    ref = t["window, refine 2"]
+    out = {"what": "3D forward limit (level set): coarser solves against refine 2 on a window",
+           "wake": str(wake.path), "start": START, "release": release, "window": WINDOW,
+           "margin": a.margin, "max_time": a.max_time, "targets": len(targets),
+           "wall_seconds": wall, "cpu": cpu_model(),
+           "against_refine_2": {k: against(v, ref, a.max_time) for k, v in t.items()
+                                if k != "window, refine 2"},
+           "window_against_whole_field_at_refine_1": against(t["window, refine 1"],
+                                                             t["whole field, refine 1"],
+                                                             a.max_time)}
+    dest = Path("results") / "limit_3d_check"
+    dest.mkdir(parents=True, exist_ok=True)
+    (dest / "summary.json").write_text(json.dumps(out, indent=1))
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
