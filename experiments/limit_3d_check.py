@@ -8,9 +8,10 @@ refine 0.5, 1 and 2 from the case start (4.34, -2.65, 1.0) released at phase 0, 
 nothing inside it). On the window's nodes at least --margin D from its cut sides, each
 coarser solve against refine 2: the shares of the targets both reach within 0.25 D/U and off
 by more than 1 D/U, reachable-or-not agreement, and the wall times. Prints the JSON and writes
-results/limit_3d_check/summary.json.
+results/limit_3d_check_<max time>/summary.json.
 
     python experiments/limit_3d_check.py                   # 8 D/U, about 5 minutes here
+    python experiments/limit_3d_check.py --max-time 20 --window -2 12 -4 4   # whole field
 """
 
 import argparse
@@ -57,6 +58,10 @@ def main(argv=None):
     p.add_argument("--max-time", type=float, default=8.0, help="D/U after release (8)")
     p.add_argument("--margin", type=float, default=1.0,
                    help="D: targets this far inside the window's cut sides (1)")
+    p.add_argument("--window", type=float, nargs=4, default=[*WINDOW[0], *WINDOW[1]],
+                   metavar=("X0", "X1", "Y0", "Y1"),
+                   help="the window, D (default 1 12 -4 1; the field's own sides "
+                        "-2 12 -4 4 solve the whole field, once per refinement)")
     a = p.parse_args(argv)
     init("cpu")
     from taichinav.limit.hj import Limit, LimitSettings
@@ -67,8 +72,10 @@ def main(argv=None):
 
     wake = load_wake_cached(default_wake(3, 300.0, progress=True))[0]
     release = phase_origin(wake)
-    sub = window(wake, WINDOW, release + a.max_time)
-    (x0, x1), (y0, y1) = WINDOW
+    box = ((a.window[0], a.window[1]), (a.window[2], a.window[3]))
+    sub = window(wake, box, release + a.max_time)
+    (x0, x1), (y0, y1) = box
+    whole = sub.velocity.shape[1:3] == wake.velocity.shape[1:3]
     inner = ((sub.x[:, None] >= x0 + a.margin) & (sub.x[:, None] <= x1 - a.margin)
              & (sub.y[None, :] >= y0 + a.margin) & (sub.y[None, :] <= y1 - a.margin))
     X, Y, Z = np.meshgrid(sub.x, sub.y, sub.z, indexing="ij")
@@ -77,8 +84,11 @@ def main(argv=None):
     bounds = (0.9, 0.2, 0.5)
     start = np.asarray(START)
     t, wall = {}, {}
-    for name, w, refine in (("whole field, refine 1", wake, 1), ("window, refine 0.5", sub, 0.5),
-                            ("window, refine 1", sub, 1), ("window, refine 2", sub, 2)):
+    solves = [("window, refine 0.5", sub, 0.5), ("window, refine 1", sub, 1),
+              ("window, refine 2", sub, 2)]
+    if not whole:
+        solves.insert(0, ("whole field, refine 1", wake, 1))
+    for name, w, refine in solves:
         lim = Limit(to_device(w), bounds, LimitSettings(refine=refine))
         lim.from_start(start, release, 0.3, 1 / 3)  # compile
         c = time.perf_counter()
@@ -88,15 +98,16 @@ def main(argv=None):
         print(f"{name}: {wall[name]:.1f} s", flush=True)
     ref = t["window, refine 2"]
     out = {"what": "3D forward limit (level set): coarser solves against refine 2 on a window",
-           "wake": str(wake.path), "start": START, "release": release, "window": WINDOW,
+           "wake": str(wake.path), "start": START, "release": release, "window": box,
            "margin": a.margin, "max_time": a.max_time, "targets": len(targets),
            "wall_seconds": wall, "cpu": cpu_model(),
            "against_refine_2": {k: against(v, ref, a.max_time) for k, v in t.items()
                                 if k != "window, refine 2"},
-           "window_against_whole_field_at_refine_1": against(t["window, refine 1"],
-                                                             t["whole field, refine 1"],
-                                                             a.max_time)}
-    dest = Path("results") / "limit_3d_check"
+           }
+    if not whole:
+        out["window_against_whole_field_at_refine_1"] = against(
+            t["window, refine 1"], t["whole field, refine 1"], a.max_time)
+    dest = Path("results") / f"limit_3d_check_{a.max_time:g}"
     dest.mkdir(parents=True, exist_ok=True)
     (dest / "summary.json").write_text(json.dumps(out, indent=1))
     print(json.dumps(out, indent=1))
