@@ -3,6 +3,7 @@
     python bench/hj.py [--threads N] [--arch cpu] [--quick] [--max-time 40] [--repeat 3]
     python bench/hj.py --converge     # the 2D map at refine 1 and 2 against refine 4
     python bench/hj.py --front        # the front-tracking map at refine 1, 2, 4 against 8
+    python bench/hj.py --converge-backward   # the 2D time to go at refine 0.5, 1 against 2
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
@@ -176,6 +177,35 @@ def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     return out
 
 
+def backward_convergence_case(wake, label, max_time, threads, arch, refines=(0.5, 1, 2)):
+    """The 2D backward time to go to the case target for one departure at phase 0 (what
+    MPC plans with and the time_optimal controller flies), at each refinement, against the
+    finest, at the starts of the reach_start grid (_against_finest)."""
+    from taichinav.limit.hj import Limit, LimitSettings
+    from taichinav.navigation.field import to_device
+    from taichinav.navigation.scenarios import phase_origin
+
+    field = to_device(wake)
+    t0 = phase_origin(wake)
+    X, Y = np.meshgrid(np.linspace(-2, 12, 200), np.linspace(-4, 4, 100), indexing="ij")
+    starts = np.c_[X.ravel(), Y.ravel()]
+    target = np.asarray(CASE_TARGET[:2])
+    t, walls = {}, {}
+    for k in refines:
+        lim = Limit(field, (0.9, 0.2), LimitSettings(refine=k))
+        ttg = lim.to_target(target, t0, t0, max_time, 1 / 3)
+        t[k] = np.where((ts := ttg.at(starts, t0)) <= max_time, ts, np.inf)
+        walls[k] = ttg.wall_seconds
+    out = {"what": "HJ backward time to go (2D): convergence against the finest refinement",
+           "wake": label, "target": list(CASE_TARGET[:2]), "starts": len(starts),
+           "max_time": max_time, "reference_refine": refines[-1], "arch": arch,
+           "threads": threads, "cpu": cpu_model(),
+           "cases": [dict(c, wall_seconds=walls[c["refine"]])
+                     for c in _against_finest(t, refines, max_time)]}
+    out["reference_wall_seconds"] = walls[refines[-1]]
+    return out
+
+
 def _signed(t, ref):
     """How many targets both reach t puts later, and earlier, than ref by over 0.25 D/U."""
     both = np.isfinite(t) & np.isfinite(ref)
@@ -270,6 +300,9 @@ def main(argv=None):
     p.add_argument("--converge", action="store_true",
                    help="only the 2D map's convergence: refine 1 and 2 against refine 4 (the "
                    "last takes minutes; docs/reachability.md quotes it)")
+    p.add_argument("--converge-backward", action="store_true",
+                   help="only the 2D backward time to go's convergence: refine 0.5 and 1 "
+                   "against refine 2 (minutes)")
     p.add_argument("--front", action="store_true",
                    help="only the front-tracking 2D map: refine 1, 2 and 4 against refine 8 "
                    "(which takes minutes), and the level set against it")
@@ -288,6 +321,13 @@ def main(argv=None):
         print(json.dumps(r), flush=True)
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.with_name("hj_front.json").write_text(json.dumps(r, indent=1))
+        return
+    if a.converge_backward:
+        wake2, label2 = _wake(2, not a.no_generate)
+        r = backward_convergence_case(wake2, label2, max_time, a.threads, arch)
+        print(json.dumps(r), flush=True)
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.with_name("hj_converge_backward.json").write_text(json.dumps(r, indent=1))
         return
     if a.converge:
         wake2, label2 = _wake(2, not a.no_generate)
