@@ -5,10 +5,10 @@ finer costs 16 times as much on the whole field (about half an hour here). This 
 window of the default 3D wake around the case start (x 1..12, y -4..1, the whole span) at
 refine 0.5, 1 and 2 from the case start (4.34, -2.65, 1.0) released at phase 0, to
 --max-time D/U, and the whole field at refine 1 beside them (to show the window changes
-nothing inside it; not when the window is the whole field). On the window's nodes at least --margin D from its cut sides, each
-coarser solve against refine 2: the shares of the targets both reach within 0.25 D/U and off
-by more than 1 D/U, reachable-or-not agreement, and the wall times. Prints the JSON and writes
-results/limit_3d_check_<max time>/summary.json.
+nothing inside it; not when the window is the whole field). On the window's nodes at least
+--margin D from its cut sides, each coarser solve against refine 2: the shares of the targets
+both reach within 0.25 D/U and off by more than 1 D/U, reachable-or-not agreement, and the
+wall times. Prints the JSON and writes results/limit_3d_check_<max time>/summary.json.
 
     python experiments/limit_3d_check.py                   # 8 D/U, about 5 minutes here
     python experiments/limit_3d_check.py --max-time 20 --window -2 12 -4 4   # whole field
