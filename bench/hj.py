@@ -145,13 +145,10 @@ def _against_finest(t, refines, max_time):
     return cases
 
 
-def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
-    """The 2D forward map from the case start at phase 0 on the reach_start grid (200 x 100
-    targets) at each refinement: wall time, and against the finest: the share of the targets
-    both call reachable whose T* differs by more than 0.25 and 1 D/U, reachable-or-not
-    agreement; and how honest the measured error (each solve against the one at half its
-    resolution) is: of the rows it puts within 0.25 D/U, the share the finest puts further
-    (_against_finest)."""
+def _refinement_sweep(wake, label, what, solve, refines, max_time, threads, arch, **extra):
+    """One 2D limit solved at each refinement on the reach_start grid's 200 x 100 nodes:
+    solve(lim, t0, nodes) gives T* there. Wall times, and each coarser solve against the
+    finest (_against_finest)."""
     from taichinav.limit.hj import Limit, LimitSettings
     from taichinav.navigation.field import to_device
     from taichinav.navigation.scenarios import phase_origin
@@ -159,51 +156,46 @@ def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
     field = to_device(wake)
     t0 = phase_origin(wake)
     X, Y = np.meshgrid(np.linspace(-2, 12, 200), np.linspace(-4, 4, 100), indexing="ij")
-    targets = np.c_[X.ravel(), Y.ravel()]
-    start = np.asarray(CASE_START[:2])
+    nodes = np.c_[X.ravel(), Y.ravel()]
     t, walls = {}, {}
     for k in refines:
-        lim = Limit(field, (0.9, 0.2), LimitSettings(refine=k))
-        am = lim.from_start(start, t0, max_time, 1 / 3)
-        t[k], walls[k] = np.where((ts := am.at(targets)) <= max_time, ts, np.inf), \
-            am.wall_seconds
-    out = {"what": "HJ forward map (2D): convergence against the finest refinement",
-           "wake": label, "targets": len(targets), "max_time": max_time,
-           "reference_refine": refines[-1], "arch": arch, "threads": threads,
-           "cpu": cpu_model(),
-           "cases": [dict(c, wall_seconds=walls[c["refine"]])
-                     for c in _against_finest(t, refines, max_time)]}
-    out["reference_wall_seconds"] = walls[refines[-1]]
-    return out
+        ts, walls[k] = solve(Limit(field, (0.9, 0.2), LimitSettings(refine=k)), t0, nodes)
+        t[k] = np.where(ts <= max_time, ts, np.inf)
+    return {"what": what, "wake": label, **extra, "nodes": len(nodes), "max_time": max_time,
+            "reference_refine": refines[-1], "arch": arch, "threads": threads,
+            "cpu": cpu_model(),
+            "cases": [dict(c, wall_seconds=walls[c["refine"]])
+                      for c in _against_finest(t, refines, max_time)],
+            "reference_wall_seconds": walls[refines[-1]]}
+
+
+def convergence_case(wake, label, max_time, threads, arch, refines=(1, 2, 4)):
+    """The 2D forward map from the case start at phase 0 at each refinement, against the
+    finest: the share of the targets both call reachable whose T* differs by more than 0.25
+    and 1 D/U, reachable-or-not agreement, and how honest the measured error (each solve
+    against the one at half its resolution) is (_against_finest)."""
+    def solve(lim, t0, targets):
+        am = lim.from_start(np.asarray(CASE_START[:2]), t0, max_time, 1 / 3)
+        return am.at(targets), am.wall_seconds
+
+    return _refinement_sweep(
+        wake, label, "HJ forward map (2D): convergence against the finest refinement", solve,
+        refines, max_time, threads, arch)
 
 
 def backward_convergence_case(wake, label, max_time, threads, arch, refines=(0.5, 1, 2)):
     """The 2D backward time to go to the case target for one departure at phase 0 (what
     MPC plans with and the time_optimal controller flies), at each refinement, against the
-    finest, at the starts of the reach_start grid (_against_finest)."""
-    from taichinav.limit.hj import Limit, LimitSettings
-    from taichinav.navigation.field import to_device
-    from taichinav.navigation.scenarios import phase_origin
-
-    field = to_device(wake)
-    t0 = phase_origin(wake)
-    X, Y = np.meshgrid(np.linspace(-2, 12, 200), np.linspace(-4, 4, 100), indexing="ij")
-    starts = np.c_[X.ravel(), Y.ravel()]
+    finest, at the reach_start grid's nodes as starts (_against_finest)."""
     target = np.asarray(CASE_TARGET[:2])
-    t, walls = {}, {}
-    for k in refines:
-        lim = Limit(field, (0.9, 0.2), LimitSettings(refine=k))
+
+    def solve(lim, t0, starts):
         ttg = lim.to_target(target, t0, t0, max_time, 1 / 3)
-        t[k] = np.where((ts := ttg.at(starts, t0)) <= max_time, ts, np.inf)
-        walls[k] = ttg.wall_seconds
-    out = {"what": "HJ backward time to go (2D): convergence against the finest refinement",
-           "wake": label, "target": list(CASE_TARGET[:2]), "starts": len(starts),
-           "max_time": max_time, "reference_refine": refines[-1], "arch": arch,
-           "threads": threads, "cpu": cpu_model(),
-           "cases": [dict(c, wall_seconds=walls[c["refine"]])
-                     for c in _against_finest(t, refines, max_time)]}
-    out["reference_wall_seconds"] = walls[refines[-1]]
-    return out
+        return ttg.at(starts, t0), ttg.wall_seconds
+
+    return _refinement_sweep(
+        wake, label, "HJ backward time to go (2D): convergence against the finest refinement",
+        solve, refines, max_time, threads, arch, target=list(CASE_TARGET[:2]))
 
 
 def _signed(t, ref):

@@ -211,9 +211,9 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
         reach = dt * (float(np.sqrt((np.asarray(field.max_speed(), float) ** 2).sum()))
                       + float(np.sqrt((eta ** 2).sum())))
     for k in range(total):
-        kk = np.minimum(k, last)
-        u = controls[rows, kk].astype(float)
-        if path is not None:
+        if path is None:
+            u = controls[rows, np.minimum(k, last)].astype(float)
+        else:
             x = sw.position.to_numpy().astype(float)
             aim = np.where((k < n_steps)[:, None], path[rows, np.minimum(k + 1, last + 1)],
                            targets)
