@@ -124,7 +124,7 @@ def _against_finest(t, refines, max_time):
     reachable-or-not agreement, and how honest the measured error is (each against the one
     at half its resolution: of the rows it settles within 0.25 D/U, the share the finest puts
     further)."""
-    from taichinav.limit.hj import t_star_error
+    from taichinav.limit.settings import t_star_error
 
     ref = t[refines[-1]]
     cases = []
@@ -149,7 +149,8 @@ def _refinement_sweep(wake, label, what, solve, refines, max_time, threads, arch
     """One 2D limit solved at each refinement on the reach_start grid's 200 x 100 nodes:
     solve(lim, t0, nodes) gives T* there. Wall times, and each coarser solve against the
     finest (_against_finest)."""
-    from taichinav.limit.hj import Limit, LimitSettings
+    from taichinav.limit.hj import Limit
+    from taichinav.limit.settings import LimitSettings
     from taichinav.navigation.field import to_device
     from taichinav.navigation.scenarios import phase_origin
 
@@ -216,7 +217,8 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
     grid lost)."""
     from taichinav.limit.certificates import certify
     from taichinav.limit.front import front_solver
-    from taichinav.limit.hj import Limit, LimitSettings
+    from taichinav.limit.hj import Limit
+    from taichinav.limit.settings import LimitSettings
     from taichinav.navigation.field import to_device
     from taichinav.navigation.scenarios import phase_origin
 

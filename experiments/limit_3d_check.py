@@ -64,7 +64,8 @@ def main(argv=None):
                         "-2 12 -4 4 solve the whole field, once per refinement)")
     a = p.parse_args(argv)
     init("cpu")
-    from taichinav.limit.hj import Limit, LimitSettings
+    from taichinav.limit.hj import Limit
+    from taichinav.limit.settings import LimitSettings
     from taichinav.navigation.field import to_device
     from taichinav.navigation.run_loop import load_wake_cached
     from taichinav.navigation.scenarios import phase_origin

@@ -23,7 +23,7 @@ import numpy as np
 
 from .config import ExperimentConfig, RunConfig
 from .limit.api import LimitMap
-from .limit.hj import LimitSettings
+from .limit.settings import LimitSettings
 from .navigation import results as _results
 from .wake.file import Wake
 

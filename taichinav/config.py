@@ -251,7 +251,7 @@ class StudyConfig:
 
 @dataclass(frozen=True)
 class LimitConfig:
-    """How the time-optimal limit is solved (taichinav.limit.hj.LimitSettings; costs in
+    """How the time-optimal limit is solved (taichinav.limit.settings.LimitSettings; costs in
     docs/reachability.md).
 
     refine: HJ grid steps per wake grid step (1: the wake's nodes; a map at refine 2 costs
@@ -287,9 +287,9 @@ class LimitConfig:
             raise ConfigError("limit.reinit_every must be 0 (never) or a positive integer")
 
     def settings(self, dim: int = 2, maps: bool = True):
-        """The solver's settings (taichinav.limit.hj.LimitSettings) for the maps of a wake of
+        """The solver's settings (taichinav.limit.settings.LimitSettings) for the maps of a wake of
         `dim` (maps=False: the controllers' time to go)."""
-        from .limit.hj import LimitSettings
+        from .limit.settings import LimitSettings
 
         auto = (4 if self.forward == "front" else 2) if dim == 2 and maps else 1
         refine = int(self.refine) or auto

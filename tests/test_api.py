@@ -113,7 +113,7 @@ def test_the_limit_in_a_uniform_stream_matches_the_closed_form():
     exact = (d - r) / 1.5
     fwd = tn.solve_limit(wake, start=(1.0, 0.0), bounds=bounds, max_time=5.0, radius=r)
     assert fwd.t_star.shape == (len(wake.x), len(wake.y))
-    tol = 2 * 0.1 / 0.5 + 0.1 * exact  # the stated error (hj.error_margin)
+    tol = 2 * 0.1 / 0.5 + 0.1 * exact  # the stated error (settings.error_margin)
     t = fwd.at([(1.0 + d, 0.0)])[0]
     assert abs(t - exact) <= tol
     i, j = np.argmin(np.abs(fwd.x - 5.0)), np.argmin(np.abs(fwd.y))

@@ -7,7 +7,7 @@ import pytest
 
 from taichinav.limit import certificates as cert
 from taichinav.limit.front import front_solver
-from taichinav.limit.hj import LimitSettings, t_star_error
+from taichinav.limit.settings import LimitSettings, t_star_error
 from taichinav.navigation.field import to_device
 from taichinav.wake import analytic
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from taichinav.limit.hj import Limit, LimitSettings, error_margin
+from taichinav.limit.hj import Limit
+from taichinav.limit.settings import LimitSettings, error_margin
 from taichinav.navigation.field import to_device
 from taichinav.wake import analytic
 

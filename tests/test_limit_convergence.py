@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from taichinav.limit import certificates as cert
-from taichinav.limit.hj import Limit, LimitSettings, companion, t_star_error
+from taichinav.limit.hj import Limit
+from taichinav.limit.settings import LimitSettings, companion, t_star_error
 from taichinav.navigation.field import to_device
 from taichinav.wake import analytic
 

@@ -12,7 +12,7 @@ every target):
 - the planner, to the target: 3D reaches from more starts, > 0 (points);
 - the planner, from the start: 3D reaches fewer targets, < 0 (points).
 
-Intervals. The limit has no sampling: its interval is its stated error (hj.error_margin), each
+Intervals. The limit has no sampling: its interval is its stated error (settings.error_margin), each
 node counted one way only where its arrival time is certain that way, and no controller seed
 moves it. The planner's is a bootstrap over blocks of BLOCK x BLOCK nodes (neighbouring
 starts share their fate: on the default quick grid a block is 1.4 x 1.6 D, about one vortex

@@ -224,7 +224,7 @@ def check_experiment(cfg, wake, release_time=None) -> None:
     if cfg.controller.kind == "time_optimal" or cfg.controller.terminal == "time_to_go":
         import numpy as np
 
-        from ..limit.hj import LimitSettings
+        from ..limit.settings import LimitSettings
 
         ds = LimitSettings().save_interval
         if release_time is not None and len(release_time):  # as Navigator sizes it

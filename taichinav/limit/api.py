@@ -1,7 +1,7 @@
 """The time-optimal limit as the library gives it: one call, one map of T* on the grid.
 
 A thin layer over :class:`taichinav.limit.hj.Limit` (``from_start``, ``to_target``) and its
-:class:`~taichinav.limit.hj.LimitSettings`: :func:`solve` solves on a device field forward
+:class:`~taichinav.limit.settings.LimitSettings`: :func:`solve` solves on a device field forward
 from a start (T* of every target) or backward to a target (T* of every start, at one release
 time or a window of them) and returns a :class:`LimitMap`; ``taichinav.solve_limit`` puts a
 wake on the device and calls it.
@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .hj import LimitSettings, companion, error_margin, limit_for, t_star_error
+from .hj import limit_for
+from .settings import LimitSettings, companion, error_margin, t_star_error
 
 
 @dataclass
@@ -29,7 +30,7 @@ class LimitMap:
     x, y[, z] : (nx,), (ny,)[, (nz,)] the grid's node coordinates, D (the wake's nodes, or
         finer with settings.refine)
     bounds : (dim,) swimming bounds eta, U; radius : success radius, D; max_time : D/U
-    raw : the solver's map (hj.ArrivalMap or hj.TimeToGoMap), for its own methods
+    raw : the solver's map (maps.ArrivalMap or maps.TimeToGoMap), for its own methods
     coarse : the error check's map at half the resolution (settings.error_check), or None
     """
 
@@ -75,9 +76,9 @@ class LimitMap:
     @property
     def error(self) -> np.ndarray:
         """The measured error of each T*, D/U, like t_star: |T*(h) - T*(2h)|, the same solve
-        at half the resolution (hj.t_star_error; 0 where both are out of reach, inf where
+        at half the resolution (settings.t_star_error; 0 where both are out of reach, inf where
         only one is). Without settings.error_check, the heuristic stated error instead
-        (hj.error_margin: two grid cells at the slowest bound plus 10% of T*; NaN where T* is
+        (settings.error_margin: two grid cells at the slowest bound plus 10% of T*; NaN where T* is
         inf)."""
         t = self.t_star
         if self.coarse is not None:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .hj import disk_argmin, disk_min
+from .maps import disk_argmin, disk_min
 
 
 @dataclass

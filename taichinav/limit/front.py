@@ -194,7 +194,7 @@ def front_solver(field, bounds, settings, radius: float) -> FrontSolver:
     """The process's FrontSolver on this field for these bounds, settings and success radius:
     points hj.FRONT_SPACING radii / settings.refine apart, stepped by hj.FRONT_CFL such gaps
     at the fastest speed anywhere (max |v| + |eta|)."""
-    from .hj import FRONT_CFL, FRONT_SPACING
+    from .settings import FRONT_CFL, FRONT_SPACING
 
     k = float(settings.refine)
     key = (id(field), tuple(float(b) for b in bounds[:2]), k, float(radius))

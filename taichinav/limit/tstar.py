@@ -23,7 +23,8 @@ import numpy as np
 from .. import dimscales
 from ..paths import atomic_output
 from ..provenance import code_version
-from .hj import SOLVER_REVISION, LimitSettings, companion, error_margin, limit_for, t_star_error
+from .hj import limit_for
+from .settings import SOLVER_REVISION, LimitSettings, companion, error_margin, t_star_error
 
 FORMAT = "taichinav.limit"
 VERSION = 1
@@ -42,9 +43,9 @@ class LimitResult:
     """T* (D/U, inf: not within max_time + margin) of each scenario row, and provenance.
 
     t_star : (N,) float64; group : (N,) int32 (release phase); margin : the heuristic error
-    at max_time (D/U, hj.error_margin): how far beyond max_time the solves look;
+    at max_time (D/U, settings.error_margin): how far beyond max_time the solves look;
     solve_horizon : max_time + margin (D/U)
-    t_star_error : (N,) float64, D/U: each T*'s measured error (hj.t_star_error: the same
+    t_star_error : (N,) float64, D/U: each T*'s measured error (settings.t_star_error: the same
         solve at half the resolution; inf where the two disagree on reachability), or the
         heuristic margin where no check ran
     certificate_time : (N,) float64 or None, D/U: the arrival of the flown optimal path
@@ -78,7 +79,7 @@ class LimitResult:
                                  else np.full(len(self.t_star), float(self.margin)))
 
     def margin_at(self, t) -> np.ndarray:
-        """The heuristic error (D/U) of arrival times t (hj.error_margin)."""
+        """The heuristic error (D/U) of arrival times t (settings.error_margin)."""
         return error_margin(self.attrs["grid_spacing"], self.attrs["bounds"], np.asarray(t))
 
     @property
@@ -320,7 +321,7 @@ def ratio_stats(ratio) -> dict:
 
 
 def below_speed_bound(ttg, wake, bounds) -> dict:
-    """The nodes of a backward time to go (hj.TimeToGoMap) below a straight line to the target
+    """The nodes of a backward time to go (maps.TimeToGoMap) below a straight line to the target
     at the largest flow speed of the wake plus the largest swimmer speed |eta|: no path is that
     fast, so such a value is a spurious target. Returns their count (it must be 0), the
     node-slices checked and how far below the worst lies (D/U)."""
