@@ -150,6 +150,19 @@ def test_cost_of_the_default_3d_run_follows_from_its_configuration():
     assert c["output_bytes"] == cfg.n_record * 141 * 81 * 40 * 3 * 2
 
 
+def test_a_fine_3d_wake_spins_up_until_it_is_three_dimensional():
+    # at 20 cells/D the wake turns three-dimensional only at t = 70 D/U: a default record
+    # from 50 D/U would mix two states (wake.diagnostics.unsettled)
+    assert wakegen.default_config(3, 300.0).spinup == 50.0
+    assert wakegen.default_config(3, 300.0, resolution=16).spinup == 50.0
+    fine = wakegen.default_config(3, 300.0, resolution=20)
+    assert fine.spinup >= 110.0
+    assert wakegen.cost(fine)["simulated_time"] == fine.spinup + fine.record
+    # an explicit spin-up is kept, and 2D is unchanged
+    assert wakegen.default_config(3, 300.0, resolution=20, spinup=5.0).spinup == 5.0
+    assert wakegen.default_config(2, 300.0, resolution=28).spinup == 40.0
+
+
 def test_estimate_times_the_solver_and_writes_nothing(tmp_path, capsys):
     cfg = _tiny()
     est = wakegen.estimate(cfg, seconds=0.2)

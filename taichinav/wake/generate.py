@@ -120,7 +120,8 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
                    help="largest lattice Mach number, which sets the lattice time step "
                    "(default 0.15)")
     p.add_argument("--spinup", type=float, default=None, help="simulated time before recording "
-                   "starts, D/U (default 40 in 2D, 50 in 3D)")
+                   "starts, D/U (default 40 in 2D, 50 in 3D, 110 in 3D from 20 cells/D: "
+                   "a finer wake turns three-dimensional later)")
     p.add_argument("--record", type=float, default=None, help="recorded window, D/U (60)")
     p.add_argument("--out-interval", type=float, default=None, help="time between "
                    "snapshots, D/U (default 0.05)")

@@ -191,15 +191,19 @@ def flow_differences(a: GenerateConfig, b: GenerateConfig) -> list[str]:
             and getattr(a, f.name) != getattr(b, f.name)]
 
 
+SETTLED_SPINUP_FINE = 110.0  # 3D spin-up from 20 cells/D up, D/U (docs/wake.md)
+
+
 def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
     """Default configuration for a dimension (docs/wake.md gives the measured accuracy).
 
     2D: 20 cells per D, lattice x in [-10, 20], y in [-12, 12] (blockage 4.2%), 40 D/U of
     spin-up, 60 D/U recorded, output 0.05 D every 0.05 D/U, float32.
     3D: 12 cells per D, x in [-10, 17], y in [-10, 10] (blockage 5%), span 4 D, 50 D/U of
-    spin-up, 60 D/U recorded, output 0.1 D every 0.05 D/U, float16 (about 3 GB); the
-    in-place (AA) step in float32, which gives the two-buffer step's wake to the digits
-    `wake info` prints at twice its rate on a CPU (docs/wake.md).
+    spin-up (SETTLED_SPINUP_FINE from 20 cells/D), 60 D/U recorded, output 0.1 D every
+    0.05 D/U, float16 (about 3 GB); the in-place (AA) step in float32, which gives the
+    two-buffer step's wake to the digits `wake info` prints at twice its rate on a CPU
+    (docs/wake.md).
     """
     if dim == 2:
         base = {"dim": 2, "reynolds": float(re)}
@@ -214,6 +218,10 @@ def default_config(dim: int, re: float = 300.0, **overrides) -> GenerateConfig:
     else:
         raise ValueError(f"--dim must be 2 or 3, got {dim}")
     base.update({k: v for k, v in overrides.items() if v is not None})
+    if dim == 3 and overrides.get("spinup") is None and base["resolution"] >= 20:
+        # the finer lattice seeds the spanwise instability later: at 20 cells/D the wake
+        # turns three-dimensional only at t = 70 D/U, and its settled record starts at 110
+        base["spinup"] = SETTLED_SPINUP_FINE
     return GenerateConfig(**base)
 
 
