@@ -31,6 +31,10 @@ def test_a_known_order_and_its_limit_are_recovered(order):
 def test_oscillating_unchanged_and_diverging_values_get_no_order():
     h = (1 / 20, 1 / 16, 1 / 12)
     assert richardson(h, (1.0, 1.1, 1.0))["kind"] == "oscillating"
+    assert not richardson(h, (1.0, 1.1, 1.0))["converging"]
+    # the mean drag of the 3D wakes: -0.027 from 12 to 16 cells/D, then +0.0008
+    damped = richardson((1 / 20, 1 / 16, 1 / 12), (1.341, 1.340, 1.367))
+    assert damped == {"kind": "oscillating", "converging": True}
     assert richardson(h, (1.0, 1.0, 1.2))["kind"] == "unchanged"
     # the change from 16 to 20 as large as from 12 to 16: no positive order gives that
     assert richardson(h, (1.2, 1.1, 1.0))["kind"] == "diverging"

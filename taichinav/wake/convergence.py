@@ -38,7 +38,7 @@ def richardson(h: tuple, f: tuple, iterations: int = 100) -> dict:
     h : spacings (h1, h2, h3), finest first (for cells/D n: 1 / n); f : the values there.
     Returns {"kind": "monotone", "order": p, "extrapolated": f_exact, "gci_fine": relative
     GCI on the finest grid}, or {"kind": k} with k "oscillating" (the two changes differ in
-    sign), "diverging" (the finer change is not as much smaller as any positive order
+    sign; "converging": True where the finer one is the smaller), "diverging" (the finer change is not as much smaller as any positive order
     makes it) or "unchanged" (the two finest agree exactly).
     """
     h1, h2, h3 = (float(x) for x in h)
@@ -49,7 +49,9 @@ def richardson(h: tuple, f: tuple, iterations: int = 100) -> dict:
     if e21 == 0:
         return {"kind": "unchanged"}
     if e32 == 0 or (e32 > 0) != (e21 > 0):
-        return {"kind": "oscillating"}
+        # Celik's oscillatory convergence: the finer change the smaller; no order, and the
+        # finest value is uncertain by about its last change
+        return {"kind": "oscillating", "converging": abs(e21) < abs(e32)}
     r21, r32 = h2 / h1, h3 / h2
     ratio = e32 / e21  # > 0: monotone
     # the order solves ratio = r21^p (r32^p - 1) / (r21^p - 1), by Celik's fixed point
@@ -95,6 +97,8 @@ def convergence_table(entries) -> dict:
             row.update(r)
             row["verdict"] = {"monotone": "converging", "unchanged": "converged",
                               "diverging": "not converging"}.get(r["kind"], r["kind"])
+            if r.get("converging"):
+                row["verdict"] = "converging, oscillating"
         else:
             row["verdict"] = "two resolutions: no order"
         rows.append(row)
