@@ -38,8 +38,9 @@ def richardson(h: tuple, f: tuple, iterations: int = 100) -> dict:
     h : spacings (h1, h2, h3), finest first (for cells/D n: 1 / n); f : the values there.
     Returns {"kind": "monotone", "order": p, "extrapolated": f_exact, "gci_fine": relative
     GCI on the finest grid}, or {"kind": k} with k "oscillating" (the two changes differ in
-    sign; "converging": True where the finer one is the smaller), "diverging" (the finer change is not as much smaller as any positive order
-    makes it) or "unchanged" (the two finest agree exactly).
+    sign; "converging": True where the finer one is the smaller), "diverging" (the finer
+    change is not as much smaller as any positive order makes it) or "unchanged" (the two
+    finest agree exactly).
     """
     h1, h2, h3 = (float(x) for x in h)
     f1, f2, f3 = (float(x) for x in f)
