@@ -259,3 +259,31 @@ def test_no_time_to_go_beats_the_fastest_straight_line():
     check = below_speed_bound(replace(ttg, tau=planted), wake, bounds)
     assert check["nodes_below_speed_bound"] == 1
     assert check["worst_below"] == pytest.approx((dist[far] - RADIUS) / speed, rel=1e-5)
+
+
+def test_reinitialisation_keeps_the_level_set_a_distance_without_moving_the_front(
+        karman_limit):
+    """reinit_every > 0 brings the forward level set back to a distance to its front: the
+    wake's strain steepens and flattens it otherwise. Near the front |grad phi| then stays
+    close to 1, where without it the gradients spread; the arrival times stay those of the
+    solve without (the front is held where it is)."""
+    wake, field, lim = karman_limit
+    redone = Limit(field, (0.9, 0.2), LimitSettings(reinit_every=4))
+    start, release, t_max = np.array([4.0, -2.5]), 1.3, 12.0
+    spread = {}
+    arrival = {}
+    for name, solver in (("plain", lim), ("reinit", redone)):
+        arrival[name] = solver.from_start(start, release, t_max, RADIUS).arrival
+        phi = solver.last_value().astype(float)
+        gx, gy = np.gradient(phi, *solver.spacing)
+        g = np.hypot(gx, gy)
+        near = np.abs(phi) < 2 * max(solver.spacing)
+        near[[0, -1], :] = near[:, [0, -1]] = False
+        lo, hi = np.percentile(g[near], [10, 90])
+        spread[name] = (lo, hi)
+    lo, hi = spread["reinit"]
+    assert 0.9 < lo and hi < 1.1, spread
+    assert spread["plain"][1] - spread["plain"][0] > 2 * (hi - lo), spread
+    both = np.isfinite(arrival["plain"]) & np.isfinite(arrival["reinit"])
+    d = np.abs(arrival["plain"][both] - arrival["reinit"][both])
+    assert np.percentile(d, 99) < 0.5 * lim.margin, np.percentile(d, 99)
