@@ -31,7 +31,7 @@ class LimitSettings:
     reinit_every, reinit_iterations : every so many steps the forward level set is brought
         back to a distance to its front by so many pseudo-time steps (0: never)
     error_check : solve a second time at half the resolution (refine / 2) and state each
-        T*'s error as the difference (taichinav.limit.tstar.t_star_error)
+        T*'s error as the difference (t_star_error, below)
     tolerance : D/U; a T* whose stated error is larger is reported as not converged
     certify : back every reached target of a forward map with a flown optimal path
         (taichinav.limit.certificates)
@@ -85,6 +85,7 @@ FRONT_SPACING = 0.15  # the front's largest gap between neighbours at refine 1, 
 FRONT_CFL = 1.5  # its RK4 step at refine 1: so many gaps at the fastest speed (|v| + |eta|)
 
 RELATIVE_ERROR = 0.1  # the part of the stated error that grows with the arrival time
+
 
 def companion(settings: LimitSettings) -> LimitSettings:
     """The settings of the error check's second solve: half the resolution, no check of its
