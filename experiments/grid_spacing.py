@@ -31,18 +31,19 @@ from taichinav.wake.file import read_wake
 from taichinav.wake.resolve import wake_file
 
 
-def coarsened(src: Path) -> Path:
-    """The wake of src with every other node along each axis (cached beside the others)."""
-    dst = data_dir() / "wakes" / f"{src.stem}_every2{src.suffix}"
+def coarsened(src: Path, k: int = 2) -> Path:
+    """The wake of src with every k-th node along each axis, the same snapshots and
+    attributes (cached beside the others; experiments/grid_window.py uses it too)."""
+    dst = data_dir() / "wakes" / f"{src.stem}_every{k}{src.suffix}"
     if dst.exists() and dst.stat().st_mtime >= src.stat().st_mtime:
         return dst
     w = read_wake(src)
-    sl = (slice(None, None, 2),) * w.dim
+    sl = (slice(None, None, k),) * w.dim
     c = dataclasses.replace(
-        w, x=w.x[::2], y=w.y[::2], z=None if w.z is None else w.z[::2],
+        w, x=w.x[::k], y=w.y[::k], z=None if w.z is None else w.z[::k],
         velocity=np.ascontiguousarray(w.velocity[(slice(None), *sl)]),
         solid=None if w.solid is None else np.ascontiguousarray(w.solid[sl]),
-        source=f"{w.source}; every other node of {src.name}", path=None)
+        source=f"{w.source}; every {k}th node of {src.name}", path=None)
     c.save(dst)
     return dst
 

@@ -25,11 +25,11 @@ whole-file check bounds it.
 """
 
 import argparse
-import dataclasses
 import json
 from pathlib import Path
 
 import numpy as np
+from grid_spacing import coarsened  # the script's own folder is on the path
 
 from taichinav import config
 from taichinav.navigation.results import read_results
@@ -43,22 +43,6 @@ MAKE = ("taichinav wake generate --dim 3 --resolution 20 --spinup 1 --record 10 
         "--region 0 8 -3 3 --out-spacing 0.05 "
         "--initial-state data/wakes/cylinder3d_re300_n20_state.npz "
         f"--out {WINDOW}")
-
-
-def every(src: Path, k: int) -> Path:
-    """The window with every k-th node along each axis (cached beside it)."""
-    dst = src.with_name(f"{src.stem}_every{k}{src.suffix}")
-    if dst.exists() and dst.stat().st_mtime >= src.stat().st_mtime:
-        return dst
-    w = read_wake(src)
-    sl = (slice(None, None, k),) * 3
-    c = dataclasses.replace(
-        w, x=w.x[::k], y=w.y[::k], z=w.z[::k],
-        velocity=np.ascontiguousarray(w.velocity[(slice(None), *sl)]),
-        solid=None if w.solid is None else np.ascontiguousarray(w.solid[sl]),
-        source=f"{w.source}; every {k}th node of {src.name}", path=None)
-    c.save(dst)
-    return dst
 
 
 def against_full(win) -> float:
@@ -180,7 +164,7 @@ def main(argv=None):
     summary["interpolation"] = [interpolation_error(win, k) for k in (2, 4)]
     print(json.dumps({"interpolation": summary["interpolation"]}))
     del win
-    files = {"0.05": WINDOW, "0.1": every(WINDOW, 2), "0.2": every(WINDOW, 4)}
+    files = {"0.05": WINDOW, "0.1": coarsened(WINDOW, 2), "0.2": coarsened(WINDOW, 4)}
     summary["max_time"] = args.max_time
     summary["flights"] = flights(files, args.max_time, args.count, out)
     print(json.dumps({"flights": summary["flights"]}))
