@@ -43,20 +43,26 @@ class Certificates:
     dt: float
 
     def summary(self, t_star, t_star_error) -> dict:
-        """How the certificates compare with T*: flown, arrived, how many beat T* by more
-        than its error (must be 0), and N_cert / T* (median, worst) where both arrive."""
+        """How the certificates compare with T* (summarise), every reached target flown."""
         t_star = np.asarray(t_star, float)
-        err = np.asarray(t_star_error, float)
-        flown = np.isfinite(t_star) & (t_star > 0)
-        arrived = flown & np.isfinite(self.nav_time)
-        ratio = self.nav_time[arrived] / t_star[arrived]
-        out = {"flown": int(flown.sum()), "arrived": int(arrived.sum()),
-               "beat_t_star_beyond_error": int((arrived & (self.nav_time
-                                                           < t_star - err)).sum())}
-        if arrived.any():
-            out.update(ratio_median=float(np.median(ratio)), ratio_worst=float(ratio.max()),
-                       ratio_best=float(ratio.min()))
-        return out
+        return summarise(self.nav_time, t_star, t_star_error, np.isfinite(t_star) & (t_star > 0))
+
+
+def summarise(nav_time, t_star, t_star_error, flown) -> dict:
+    """Certificates against T* at the rows flown: how many flew and arrived, how many arrive
+    before T* minus its error (must be 0: the solve is wrong there), and N_cert / T* (median,
+    worst, best) where both arrive."""
+    c, t = np.asarray(nav_time, float), np.asarray(t_star, float)
+    arrived = np.asarray(flown, bool) & np.isfinite(c)
+    with np.errstate(invalid="ignore"):
+        beat = arrived & (c < t - np.asarray(t_star_error, float))
+    out = {"flown": int(np.sum(flown)), "arrived": int(arrived.sum()),
+           "beat_t_star_beyond_error": int(beat.sum())}
+    if arrived.any():
+        ratio = c[arrived] / t[arrived]
+        out.update(ratio_median=float(np.median(ratio)), ratio_worst=float(ratio.max()),
+                   ratio_best=float(ratio.min()))
+    return out
 
 
 def _multilinear(values, slab, origin, spacing, points, span=0.0):

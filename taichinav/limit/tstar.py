@@ -242,22 +242,16 @@ def _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star, cert, pro
 
 
 def certificate_summary(lim: LimitResult) -> dict:
-    """The certificates against T*: rows flown and arrived, how many arrive before T* minus
-    its error (must be 0: the solve is wrong there), and N_cert / T* (median, worst)."""
+    """The certificates against T* at the rows reachable within max_time
+    (certificates.summarise), and how many beat the T* the solve itself gave."""
+    from .certificates import summarise
+
     if lim.certificate_time is None:
         return {}
-    t, err, c = lim.t_star, lim.t_star_error, lim.certificate_time
-    flown = (t <= lim.max_time) & (t > 0)
-    arrived = flown & np.isfinite(c)
-    with np.errstate(invalid="ignore"):
-        beat = arrived & (c < t - err)
-    out = {"flown": int(flown.sum()), "arrived": int(arrived.sum()),
-           "beat_t_star_beyond_error": int(beat.sum()),
-           "before_solved_t_star": int(np.sum(lim.certificate_beat))
-           if lim.certificate_beat is not None else 0}
-    if arrived.any():
-        ratio = c[arrived] / t[arrived]
-        out.update(ratio_median=float(np.median(ratio)), ratio_worst=float(ratio.max()))
+    t = lim.t_star
+    out = summarise(lim.certificate_time, t, lim.t_star_error, (t <= lim.max_time) & (t > 0))
+    out["before_solved_t_star"] = (int(np.sum(lim.certificate_beat))
+                                   if lim.certificate_beat is not None else 0)
     return out
 
 
