@@ -2,7 +2,7 @@
 
 import pytest
 
-from taichinav import config
+from taichinav import config, config_toml
 from taichinav.config import ConfigError
 
 
@@ -136,7 +136,7 @@ def wrong_value(draw):
     name = f"{sec}.{key}"
     if not isinstance(default, tuple):
         return sec, key, draw(WRONG[_kind(default)]), name
-    kind = config._element_kind(name, default)
+    kind = config_toml._element_kind(name, default)
     if kind is None or draw(st.booleans()):  # not a list at all
         return sec, key, draw(st.one_of(_int, _float, _text, st.booleans(), _dict)), name
     good = draw(st.lists(RIGHT[kind], max_size=3))
@@ -165,7 +165,7 @@ def test_a_value_of_the_right_type_is_taken_or_refused_in_one_sentence(key, data
     its key (a value may still be out of range)."""
     sec, key, default = key
     if isinstance(default, tuple):
-        kind = config._element_kind(f"{sec}.{key}", default)
+        kind = config_toml._element_kind(f"{sec}.{key}", default)
         value = data.draw(st.lists(RIGHT[kind], max_size=4)) if kind else []
     elif isinstance(default, bool):
         value = data.draw(st.booleans())
