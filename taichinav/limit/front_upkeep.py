@@ -115,15 +115,18 @@ class FrontUpkeep:
             xm = x[i] + f * (x[j] - x[i])
             pm = _unit(p[i] + f * (p[j] - p[i]), p[i])
             parent = ids[i]
+            extra = ()
             if q is not None:
                 w = np.where(slide[i] != 0, i, j)
                 emit = (slide[i] != 0) != (slide[j] != 0)
                 xm[emit], pm[emit], parent[emit] = x[w[emit]], q[w[emit]], ids[w[emit]]
-                (q,) = _insert_after(i, (q, 0.0))
+                extra = ((q, 0.0),)
             # a new point leaves the wall: free
-            x, p, link, slide, ids, fresh = _insert_after(
+            x, p, link, slide, ids, fresh, *rest = _insert_after(
                 i, (x, xm), (p, pm), (link, True), (slide, 0), (ids, self._name(parent)),
-                (np.zeros(n, bool), True))
+                (np.zeros(n, bool), True), *extra)
+            if q is not None:
+                (q,) = rest
         return x, p, link, slide, ids, q
 
     def _prune(self, keep, x, p, link, slide, ids, q):
