@@ -2,7 +2,7 @@
 
     python bench/hj.py [--threads N] [--arch cpu] [--quick] [--max-time 40] [--repeat 3]
     python bench/hj.py --converge     # the 2D map at refine 1 and 2 against refine 4
-    python bench/hj.py --front        # the front-tracking map at refine 1, 2, 4 against 8
+    python bench/hj.py --front        # the front-tracking map at refine 1 to 4 against 8
     python bench/hj.py --converge-backward   # the 2D time to go at refine 0.5, 1 against 2
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
@@ -134,8 +134,9 @@ def _against_finest(t, refines, max_time):
         case = {"refine": k, "off_by_0.25": float((d > 0.25).mean()),
                 "within_0.25": float((d <= 0.25).mean()), "off_by_1": float((d > 1).mean()),
                 "reachable_agree": float((np.isfinite(t[k]) == np.isfinite(ref)).mean())}
-        if i > 0:
-            err = t_star_error(t[k], t[refines[i - 1]], max_time)
+        if i > 0:  # the error check: against the solve at half the resolution
+            half = k / 2 if k / 2 in t else refines[i - 1]
+            err = t_star_error(t[k], t[half], max_time)
             true = t_star_error(t[k], ref, max_time)
             either = np.isfinite(t[k]) | np.isfinite(ref)
             settled = (err <= 0.25) & either
@@ -206,7 +207,7 @@ def _signed(t, ref):
     return {"later_by_0.25": int((d > 0.25).sum()), "earlier_by_0.25": int((d < -0.25).sum())}
 
 
-def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
+def front_case(wake, label, max_time, threads, arch, refines=(1, 1.5, 2, 3, 4, 8)):
     """The 2D forward map by front tracking (limit.forward = "front") from the case start at
     phase 0 on the reach_start grid, to max_time + 2.5 D/U, at each refinement: wall time,
     the front's largest size, and against the finest front the same shares as
@@ -229,7 +230,7 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
     start = np.asarray(CASE_START[:2])
     t, raw, walls, points = {}, {}, {}, {}
     for k in refines:
-        fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=k), 1 / 3)
+        fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=k, forward="front"), 1 / 3)
         fs.from_start(start, t0, 0.2, targets[:10], (1 / 3,))  # compile
         fa = fs.from_start(start, t0, max_time + 2.5, targets, (1 / 3,))
         raw[k] = fa.t_star[0]  # to max_time + 2.5: a flight at max_time is judged fairly
@@ -246,8 +247,8 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 2, 4, 8)):
     out["reference_wall_seconds"] = walls[refines[-1]]
     out["reference_max_points"] = points[refines[-1]]
     out["substeps"] = fs.substeps
-    # the default front map (refine 4) with its error check (refine 2)
-    out["default_map_with_error_check_wall_seconds"] = walls[4] + walls[2]
+    # the front's default map (refine 3) with its error check (refine 1.5)
+    out["default_map_with_error_check_wall_seconds"] = walls[3] + walls[1.5]
     # the same refine 2 front refined after every step (one step a round, as before rounds)
     fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=2), 1 / 3)
     fs.substeps, m = 1, fs.substeps
@@ -298,7 +299,7 @@ def main(argv=None):
                    help="only the 2D backward time to go's convergence: refine 0.5 and 1 "
                    "against refine 2 (minutes)")
     p.add_argument("--front", action="store_true",
-                   help="only the front-tracking 2D map: refine 1, 2 and 4 against refine 8 "
+                   help="only the front-tracking 2D map: refine 1, 1.5, 2, 3 and 4 against refine 8 "
                    "(which takes minutes), and the level set against it")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)

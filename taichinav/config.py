@@ -253,7 +253,7 @@ class LimitConfig:
 
     refine: HJ grid steps per wake grid step (1: the wake's nodes; a map at refine 2 costs
     about 4x in 2D and 16x in 3D); 0 (the default) picks 2 for the maps of a 2D wake (4 for
-    the front, whose gaps are FRONT_SPACING success radii / refine: 0.0125 D) and 1 for a 3D
+    the front, whose gaps are FRONT_SPACING success radii / refine: 0.0167 D) and 1 for a 3D
     wake's maps and for the time to go the controllers read; tolerance: D/U, a T*
     whose measured error exceeds it is reported as not converged; scheme: "weno5" or
     "upwind1"; error_check: solve again at half the resolution to measure each T*'s error
@@ -288,7 +288,7 @@ class LimitConfig:
         `dim` (maps=False: the controllers' time to go)."""
         from .limit.settings import LimitSettings
 
-        auto = (4 if self.forward == "front" else 2) if dim == 2 and maps else 1
+        auto = (3 if self.forward == "front" else 2) if dim == 2 and maps else 1
         refine = int(self.refine) or auto
         return LimitSettings(scheme=self.scheme, refine=refine,
                              tolerance=float(self.tolerance), error_check=bool(self.error_check),

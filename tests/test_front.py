@@ -189,3 +189,45 @@ def test_a_certificate_along_the_wall_is_flown_without_touching_it(guarded, monk
         assert status == ksw.REACHED and nav[0] < n * DT + 2.0, (status, nav)
     else:
         assert status == ksw.HIT_BODY, status
+
+
+def test_the_inner_layers_of_a_fold_are_found_at_any_separation():
+    """An accordion: one closed curve folded into three horizontal layers facing down (-y),
+    a tenth of a gap apart, far thinner than the raster of front_upkeep._behind. The upper
+    two are behind the lowest (the reached set lies ahead of them too) and are found; the
+    lowest, the boundary, is not. Nor is a sheet with an unreached channel ahead, whose far
+    side faces it, nor a point on the wall."""
+    from taichinav.limit.front_upkeep import sheets_ahead
+
+    gap = 0.01
+    xs = np.arange(0.0, 0.3, gap)
+    sep = 0.1 * gap
+    down = np.array([0.0, -1.0])
+    # right along y = 2 sep, back along y = sep, right along y = 0: the cusps join them
+    layers = [np.c_[xs, np.full_like(xs, 2 * sep)], np.c_[xs[::-1], np.full_like(xs, sep)],
+              np.c_[xs, np.zeros_like(xs)]]
+    # then the rest of the curve closes far above (a wide loop, facing up)
+    top = np.c_[np.linspace(0.3, 0.0, 40), np.full(40, 1.0)]
+    x = np.concatenate(layers + [top]).astype(np.float32)
+    p = np.concatenate([np.tile(down, (len(v), 1)) for v in layers]
+                       + [np.tile([0.0, 1.0], (len(top), 1))]).astype(np.float32)
+    n = len(x)
+    link = np.ones(n, bool)
+    link[-1] = False  # the far loop's chord back to the start is open
+    slide = np.zeros(n, np.int32)
+    inner = sheets_ahead(x, p, link, slide, np.arange(n), gap)
+    k = len(xs)
+    interior = slice(2, k - 2)  # away from the cusps, where no layer lies ahead
+    assert inner[:k][interior].all() and inner[k:2 * k][interior].all()
+    assert not inner[2 * k:3 * k].any()  # the boundary layer
+    assert not inner[3 * k:].any()  # the far side, 1 D away: beyond the reach
+    # a channel: the lowest layer's far side turned to face it (up) across 2 gaps
+    facing = np.concatenate([x, np.c_[xs, np.full_like(xs, -2 * gap)].astype(np.float32)])
+    pf = np.concatenate([p, np.tile([0.0, 1.0], (k, 1)).astype(np.float32)])
+    lf, sf = np.ones(len(facing), bool), np.zeros(len(facing), np.int32)
+    lf[n - 1] = False
+    out = sheets_ahead(facing, pf, lf, sf, np.arange(len(facing)), gap)
+    assert not out[2 * k:3 * k].any()
+    # a point on the wall is never an inner layer
+    slide[k + 5] = 1
+    assert not sheets_ahead(x, p, link, slide, np.array([k + 5]), gap)[0]

@@ -218,6 +218,10 @@ def _warm_up_front(kern, m):
               np.zeros((0, 1), i), 0, m, 0.0, 0.1, 1.0, 1.0, DELTA, 0.1)
     kern.bisect_edge(x, x, n1, n1, x, x, n1, 0, m, 0.0, 0.1, 1.0, 1.0, DELTA, 1)
     kern.in_body_at(n2, n1, 0)
+    from ..kernels.front_sheets import sheet_ahead
+
+    sheet_ahead(n2, n2, n1, n1, n1, np.zeros(2, i), 0, 1, 1, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0, n1,
+                0, n1)
 
 
 def _warm_up_targets(tgt):

@@ -1,6 +1,7 @@
-"""The front's upkeep between rounds (taichinav.limit.front): its curve refined, the wall's
-departures inside a round inserted, the dead bisected at the field's edge and the folded
-parts pruned. A mixin of FrontSolver (spacing, eta, field, _name)."""
+"""The front's upkeep between rounds (taichinav.limit.front): its curve refined (the inner
+layers of its folds coarsely), the wall's departures inside a round inserted, the dead
+bisected at the field's edge and the folded parts pruned. A mixin of FrontSolver (spacing,
+eta, field, _name)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,13 @@ COS_ANGLE = float(np.cos(ANGLE)) + 1e-6  # a dot product below this may turn by 
 DEATH_BISECTIONS = 8  # the front ends within 1/256 of a gap of the field's edge
 RELINK = 2.0  # gaps: the ends of a pruned run nearer than this are joined (_prune)
 SIDE_CELLS = 3.0  # how far off the front (raster cells) each side is sampled
+SHEET_REACH = 3.0  # gaps: how far ahead along its normal a point looks for a sheet (sheets_ahead)
+# the gaps allowed between two points just behind another sheet, in spacings (_refine): on
+# the default map at refine 3 this keeps the front under 4,500 points (13,700 refined like
+# the boundary), 30% faster, and moves T* by 0.013 D/U at the 99.9th percentile (at most
+# 0.09), reachability nowhere
+COARSE = 16.0
+SHEET_CAP = 2.0  # gaps: a longer segment is passed over by the sheet test (its bins' size)
 
 
 class FrontUpkeep:
@@ -63,8 +71,10 @@ class FrontUpkeep:
         more than ANGLE (and which are more than spacing / 8 apart), until none is; a pair
         both sliding on the wall is not split (the wall is its chord), and a wall point
         within spacing / 4 of the wall point before it is merged into it (they slide as
-        one). q: the departures' costates at the wall points (None: no point slides).
-        Returns the refined (x, p, link, slide, ids, q)."""
+        one); a pair both just behind another sheet of the front (sheets_ahead: the inner
+        layers of a fold) only beyond COARSE spacings. q: the departures' costates at the
+        wall points (None: no point slides). Returns the refined (x, p, link, slide, ids,
+        q)."""
         if not (slide != 0).any():
             q = None  # nothing to emit
         if len(x) > 2 and q is not None:
@@ -80,6 +90,7 @@ class FrontUpkeep:
                     link[prev[i]] = link[i]
                 x, p, link, slide, ids = x[keep], p[keep], link[keep], slide[keep], ids[keep]
                 q = None if q is None else q[keep]
+        inside = None  # the points just behind another sheet (first pass)
         fresh = None  # after a pass, the rows it inserted: only their pairs can need more
         for _ in range(8):
             n = len(x)
@@ -97,6 +108,18 @@ class FrontUpkeep:
             # turns under ANGLE
             need_r = np.maximum(np.ceil(gap / self.spacing) - 1,
                                 np.where(gap > self.spacing / 8, np.ceil(turn / ANGLE) - 1, 0))
+            if fresh is None and len(x) > 2:
+                # the layers of a fold just behind another sheet are not the boundary: they
+                # are kept (dropping them would tear the front where the fold is thinner than
+                # a gap) but refined COARSE times more coarsely, so that they stop
+                # multiplying as they stretch; only the pairs to be split are asked
+                ask = np.flatnonzero((need_r > 0) & link & ~walled)
+                ask = np.union1d(ask, nxt[ask])
+                inside = np.zeros(n, bool)
+                inside[ask] = sheets_ahead(x, p, link, slide, ask, self.spacing)
+            if inside is not None:
+                both = inside[rows] & inside[nxt[rows]]
+                need_r[both] = np.maximum(np.ceil(gap[both] / (COARSE * self.spacing)) - 1, 0)
             need_r = np.where(link[rows] & ~walled, np.minimum(need_r, 1024), 0)
             if q is not None:
                 # beside a wall point, the new point is an extremal leaving the wall from
@@ -122,11 +145,15 @@ class FrontUpkeep:
                 xm[emit], pm[emit], parent[emit] = x[w[emit]], q[w[emit]], ids[w[emit]]
                 extra = ((q, 0.0),)
             # a new point leaves the wall: free
+            if inside is not None:  # a point inserted between two inside is inside
+                extra += ((inside, inside[i] & inside[j]),)
             x, p, link, slide, ids, fresh, *rest = _insert_after(
                 i, (x, xm), (p, pm), (link, True), (slide, 0), (ids, self._name(parent)),
                 (np.zeros(n, bool), True), *extra)
             if q is not None:
-                (q,) = rest
+                q = rest.pop(0)
+            if inside is not None:
+                (inside,) = rest
         return x, p, link, slide, ids, q
 
     def _prune(self, keep, x, p, link, slide, ids, q):
@@ -236,6 +263,38 @@ class FrontUpkeep:
         return tuple(_insert_after(
             i[ok], (xs, xm[ok]), (ps, pm[ok]), (alive, 1), (link, True), (slide, 0),
             (ids, self._name(ids[live[ok]])), (q, 0.0)))
+
+
+def sheets_ahead(x, p, link, slide, ask, spacing: float) -> np.ndarray:
+    """(len(ask),) bool: which of the points `ask` of the front (x, p, link, slide; gaps of
+    about `spacing`) are free and have another sheet of it facing their way within
+    SHEET_REACH gaps ahead along their normal (kernels.front_sheets)."""
+    from ..kernels.front_sheets import sheet_ahead
+
+    if not len(ask):
+        return np.zeros(0, bool)
+    n = len(x)
+    nxt = _next(n)
+    seg = np.sqrt(((x[nxt] - x) ** 2).sum(1))
+    # the wall's chords are not sheets of the front, and a long segment is passed over so
+    # that the bins stay a few gaps wide
+    cap = SHEET_CAP * spacing
+    skip = ((slide != 0) & (slide[nxt] != 0)) | (seg > cap)
+    reach = SHEET_REACH * spacing
+    size = 0.5 * (reach + 2 * cap)  # a ray's widened box spans 2 or 3 bins a side
+    o = x.min(0).astype(np.float64) - size
+    nb = np.ceil((x.max(0) - o) / size).astype(np.int64) + 2
+    ij = np.floor((x - o) / size).astype(np.int64)
+    flat = ij[:, 0] * nb[1] + ij[:, 1]
+    order = np.argsort(flat, kind="stable").astype(np.int32)
+    starts = np.concatenate([[0], np.cumsum(np.bincount(flat, minlength=nb[0] * nb[1]))])
+    ask = np.ascontiguousarray(ask, np.int32)
+    out = np.zeros(len(ask), np.int32)
+    sheet_ahead(np.ascontiguousarray(x, np.float32), np.ascontiguousarray(p, np.float32),
+                np.ascontiguousarray(link, np.int32), skip.astype(np.int32), order,
+                starts.astype(np.int32), n, int(nb[0]), int(nb[1]), float(o[0]), float(o[1]),
+                float(size), float(reach), float(cap), 0.01 * spacing, ask, len(ask), out)
+    return (out != 0) & (slide[ask] == 0)
 
 
 def _insert_after(i, *columns):

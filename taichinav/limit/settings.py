@@ -67,7 +67,12 @@ class LimitSettings:
             raise ValueError(f"limit forward must be level_set or front, got {self.forward!r}")
         if self.tolerance <= 0:
             raise ValueError(f"limit tolerance must be positive, got {self.tolerance}")
-        if not (self.refine == 0.5 or (float(self.refine).is_integer() and self.refine >= 1)):
+        if self.forward == "front":  # a front has no grid: any step of halves will do
+            if not (self.refine >= 0.5 and float(2 * self.refine).is_integer()):
+                raise ValueError(f"limit refine of a front must be a positive multiple of "
+                                 f"0.5, got {self.refine}")
+        elif not (self.refine == 0.5 or (float(self.refine).is_integer()
+                                         and self.refine >= 1)):
             raise ValueError(f"limit refine must be 0.5 or a positive integer, got "
                              f"{self.refine}")
 
@@ -117,8 +122,9 @@ def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
 # it; the forward level set reinitialised. 4: the front's wall points held on the wall, its
 # insertions in one pass. 5: the front stepped SUBSTEPS steps between refinements, its wall's
 # departures emitted inside them, the ends of a pruned run joined. 6: certificates flown
-# aiming at the path's next point, guarded off the body (limit.certificates.fly).
-SOLVER_REVISION = 6
+# aiming at the path's next point, guarded off the body (limit.certificates.fly). 7: the
+# front's layers just behind another sheet refined coarsely (limit.front_upkeep.COARSE).
+SOLVER_REVISION = 7
 
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:
