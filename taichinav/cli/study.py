@@ -152,7 +152,7 @@ def add_study_parsers(sub) -> None:
         "swimmers' plant; about as long as the solves in 2D), reinit_every (0: never "
         "reinitialise the level set), forward (level_set, the default, or front: a 2D map "
         "from a start by tracking the reached set's boundary, converged at its default refine "
-        "4 in about 16 s here, 26 s with its error check). docs/reachability.md gives the "
+        "3 in about 10 s here, 15 s with its error check). docs/reachability.md gives the "
         "measurements.")
     rc.add_argument("config", help="reachability config, a TOML file whose scenarios are "
                     "a reach_grid (experiments/reach_start.toml, reach_target.toml)")
