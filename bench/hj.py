@@ -299,8 +299,8 @@ def main(argv=None):
                    help="only the 2D backward time to go's convergence: refine 0.5 and 1 "
                    "against refine 2 (minutes)")
     p.add_argument("--front", action="store_true",
-                   help="only the front-tracking 2D map: refine 1, 1.5, 2, 3 and 4 against refine 8 "
-                   "(which takes minutes), and the level set against it")
+                   help="only the front-tracking 2D map: refine 1, 1.5, 2, 3 and 4 against "
+                   "refine 8 (which takes minutes), and the level set against it")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)
     from taichinav.backend import runtime

@@ -25,10 +25,10 @@ def sheet_ahead(x: ti.types.ndarray(), p: ti.types.ndarray(), link: ti.types.nda
                 starts: ti.types.ndarray(), n: ti.i32, nbx: ti.i32, nby: ti.i32, ox: ti.f32,
                 oy: ti.f32, bin_size: ti.f32, reach: ti.f32, cap: ti.f32, least: ti.f32,
                 query: ti.types.ndarray(), n_query: ti.i32, out: ti.types.ndarray()):
-    """out[q] = 1 where, for the point i = query[q] of the n on the curve, the ray
-    x_i + s p_i, least < s <= reach, crosses a joined segment
-    (j, j + 1) of the closed curve that faces the same way ((p_j + p_j+1) . p_i > 0) and
-    touches neither x_i nor a segment marked skip (every other one is at most cap long).
+    """out[q] = 1 where, for the point i = query[q] of the n on the closed curve, the ray
+    x_i + s p_i, least < s <= reach, crosses a joined segment (j, j + 1) that faces the same
+    way ((p_j + p_j+1) . p_i > 0) and touches neither x_i nor a segment marked skip (every
+    other one is at most cap long).
     Segments are binned by their first point in square bins of bin_size (CSR: order, starts;
     nbx x nby bins from (ox, oy))."""
     for q in range(n_query):

@@ -252,7 +252,7 @@ class LimitConfig:
     docs/reachability.md).
 
     refine: HJ grid steps per wake grid step (1: the wake's nodes; a map at refine 2 costs
-    about 4x in 2D and 16x in 3D); 0 (the default) picks 2 for the maps of a 2D wake (4 for
+    about 4x in 2D and 16x in 3D); 0 (the default) picks 2 for the maps of a 2D wake (3 for
     the front, whose gaps are FRONT_SPACING success radii / refine: 0.0167 D) and 1 for a 3D
     wake's maps and for the time to go the controllers read; tolerance: D/U, a T*
     whose measured error exceeds it is reported as not converged; scheme: "weno5" or

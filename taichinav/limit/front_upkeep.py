@@ -14,7 +14,7 @@ COS_ANGLE = float(np.cos(ANGLE)) + 1e-6  # a dot product below this may turn by 
 DEATH_BISECTIONS = 8  # the front ends within 1/256 of a gap of the field's edge
 RELINK = 2.0  # gaps: the ends of a pruned run nearer than this are joined (_prune)
 SIDE_CELLS = 3.0  # how far off the front (raster cells) each side is sampled
-SHEET_REACH = 3.0  # gaps: how far ahead along its normal a point looks for a sheet (sheets_ahead)
+SHEET_REACH = 3.0  # gaps: how far ahead along its normal a point looks for a sheet
 # the gaps allowed between two points just behind another sheet, in spacings (_refine): on
 # the default map at refine 3 this keeps the front under 4,500 points (13,700 refined like
 # the boundary), 30% faster, and moves T* by 0.013 D/U at the 99.9th percentile (at most
