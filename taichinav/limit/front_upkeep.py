@@ -113,8 +113,8 @@ class FrontUpkeep:
                 # are kept (dropping them would tear the front where the fold is thinner than
                 # a gap) but refined COARSE times more coarsely, so that they stop
                 # multiplying as they stretch; only the pairs to be split are asked
-                ask = np.flatnonzero((need_r > 0) & link & ~walled)
-                ask = np.union1d(ask, nxt[ask])
+                split = (need_r > 0) & link & ~walled
+                ask = np.flatnonzero(split | split[np.roll(np.arange(n), 1)])  # both ends
                 inside = np.zeros(n, bool)
                 inside[ask] = sheets_ahead(x, p, link, slide, ask, self.spacing)
             if inside is not None:
