@@ -215,16 +215,17 @@ def main(argv=None) -> int:
     take(out / "reach_target-quick" / "reach_phase0.png", "reach_target_quick.png")
     cli("reach", "experiments/reach_start.toml", "--dims", d, *q)
     take(out / "reach_start-quick" / "reach_phase0.png", "reach_start_quick.png")
-    # the limit's measured error and its flown certificates on the full 2D map (3 min)
+    # the limit's measured error and its flown certificates on the full 2D map (the front,
+    # the default: 1 min)
     cli("reach", "experiments/reach_start.toml", "--limit-only", "--dims", "2", "--phases", "1",
         "--out", str(out), "--quiet")
     take(out / "reach_start-1phases" / "limit_certificates_phase0.png",
          "limit_certificates_2d.png")
-    # the same map by front tracking ([limit] forward = "front", 2 min)
-    cli("reach", "experiments/reach_start_front.toml", "--limit-only", "--dims", "2",
+    # the same map by the level set ([limit] forward = "level_set", 3 min)
+    cli("reach", "experiments/reach_start_level_set.toml", "--limit-only", "--dims", "2",
         "--phases", "1", "--out", str(out), "--quiet")
-    take(out / "reach_start_front-1phases" / "limit_certificates_phase0.png",
-         "limit_certificates_2d_front.png")
+    take(out / "reach_start_level_set-1phases" / "limit_certificates_phase0.png",
+         "limit_certificates_2d_level_set.png")
     if args.limit:
         # the main job's scenarios against the limit a time-to-go run solved on them
         crossings = {2: ("experiments/crossing_time_to_go.toml", None)}

@@ -252,8 +252,8 @@ def solve_limit(wake: Wake, start=None, target=None, release=0.0, bounds=(0.9, 0
                 settings: LimitSettings | None = None, dtype: str = "auto",
                 progress: bool = False) -> LimitMap:
     """The time-optimal limit T* of the swimmer x' = v(x, t) + u, |u_i| <= eta_i, in `wake`
-    (a Hamilton-Jacobi level-set solve on the field the swimmers sample: no controller beats
-    it, up to its stated error).
+    (a Hamilton-Jacobi solve on the field the swimmers sample, a level set or, in 2D from a
+    start, the reached set's front: no controller beats it, up to its measured error).
 
     Parameters
     ----------
@@ -267,7 +267,9 @@ def solve_limit(wake: Wake, start=None, target=None, release=0.0, bounds=(0.9, 0
     radius : success radius, D (the paper's D/3)
     settings : LimitSettings: scheme, cfl, refine (accuracy and cost), error_check (the
         same solve at half the resolution: LimitMap.error), tolerance, certify (keep the
-        forward level sets so that LimitMap.certify(targets) can fly the optimal paths)
+        forward solve so that LimitMap.certify(targets) can fly the optimal paths), forward;
+        by default those of a config's [limit] section (config.LimitConfig): a 2D map from a
+        start by front tracking at refine 3, the level set otherwise (refine 2 in 2D, 1 in 3D)
     dtype : the wake's storage on the device: "auto", "float32", "float16"
 
     Returns a LimitMap: t_star (nx, ny[, nz]) D/U, or (n_release, nx, ny[, nz]) for a window
@@ -285,6 +287,9 @@ def solve_limit(wake: Wake, start=None, target=None, release=0.0, bounds=(0.9, 0
         while len(_FIELDS) >= 2:
             _FIELDS.pop(next(iter(_FIELDS)))
         _FIELDS[key] = (wake, to_device(wake, dtype))
+    if settings is None:
+        mode = "from_start" if start is not None else "to_target"
+        settings = ExperimentConfig().limit.settings(wake.dim, mode=mode)
     return solve(_FIELDS[key][1], start=start, target=target, release=release, bounds=bounds,
                  max_time=max_time, radius=radius, settings=settings, progress=progress)
 

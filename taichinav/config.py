@@ -252,17 +252,19 @@ class LimitConfig:
     docs/reachability.md).
 
     refine: HJ grid steps per wake grid step (1: the wake's nodes; a map at refine 2 costs
-    about 4x in 2D and 16x in 3D); 0 (the default) picks 2 for the maps of a 2D wake (3 for
-    the front, whose gaps are FRONT_SPACING success radii / refine: 0.0167 D) and 1 for a 3D
-    wake's maps and for the time to go the controllers read; tolerance: D/U, a T*
+    about 4x in 2D and 16x in 3D); 0 (the default) picks 3 for a front (its gaps are
+    FRONT_SPACING success radii / refine: 0.0167 D), 2 for the other maps of a 2D wake and 1
+    for a 3D wake's maps and for the time to go the controllers read; tolerance: D/U, a T*
     whose measured error exceeds it is reported as not converged; scheme: "weno5" or
     "upwind1"; error_check: solve again at half the resolution to measure each T*'s error
     (about +25% in 2D, +6% in 3D);
     certify: fly the optimal path to every reached target of a map from a start;
     reinit_every: steps between reinitialisations of the forward level set (0: never);
-    forward: how a 2D map from a start is solved, "level_set" (default) or "front" (the
-    reached set's boundary tracked as a curve of extremals: no grid to lose filaments; misses
-    some paths that hug the body; docs/reachability.md).
+    forward: how a map from a start is solved: "auto" (the default: "front" in 2D, the only
+    solve that converges there, and "level_set" in 3D, which has no front), "level_set" or
+    "front" (the reached set's boundary tracked as a curve of extremals: no grid to lose
+    filaments; 2D only, a 3D map is a level set whatever this says; docs/reachability.md).
+    Maps to a target and the controllers' time to go are always level sets.
     """
 
     refine: int = 0
@@ -271,11 +273,11 @@ class LimitConfig:
     error_check: bool = True
     certify: bool = True
     reinit_every: int = 0
-    forward: str = "level_set"
+    forward: str = "auto"
 
     def validate(self):
         _choice("limit.scheme", self.scheme, ("weno5", "upwind1"))
-        _choice("limit.forward", self.forward, ("level_set", "front"))
+        _choice("limit.forward", self.forward, ("auto", "level_set", "front"))
         _positive("limit.tolerance", self.tolerance)
         if int(self.refine) < 0:
             raise ConfigError(f"limit.refine must be 0 (auto) or a positive integer, got "
@@ -283,17 +285,21 @@ class LimitConfig:
         if int(self.reinit_every) < 0:
             raise ConfigError("limit.reinit_every must be 0 (never) or a positive integer")
 
-    def settings(self, dim: int = 2, maps: bool = True):
+    def settings(self, dim: int = 2, maps: bool = True, mode: str = "from_start"):
         """The solver's settings (taichinav.limit.settings.LimitSettings) for the maps of a wake of
-        `dim` (maps=False: the controllers' time to go)."""
+        `dim` in `mode` ("from_start" or "to_target"; maps=False: the controllers' time to go).
+        What a solve does not use is left at its default, so that a stored limit is found
+        again whatever the keys it ignores say (limit.identity)."""
         from .limit.settings import LimitSettings
 
-        auto = (3 if self.forward == "front" else 2) if dim == 2 and maps else 1
+        front = (dim == 2 and maps and mode == "from_start"
+                 and self.forward in ("auto", "front"))
+        auto = 3 if front else (2 if dim == 2 and maps else 1)
         refine = int(self.refine) or auto
         return LimitSettings(scheme=self.scheme, refine=refine,
                              tolerance=float(self.tolerance), error_check=bool(self.error_check),
                              certify=bool(self.certify), reinit_every=int(self.reinit_every),
-                             forward=str(self.forward))
+                             forward="front" if front else "level_set")
 
 
 @dataclass(frozen=True)

@@ -107,11 +107,14 @@ def test_the_cli_run_prints_the_api_summary(tmp_path, capsys, street):
 
 
 def test_the_limit_in_a_uniform_stream_matches_the_closed_form():
-    """Downstream in a uniform stream U = 1 with |u_x| <= 0.5: T* = (d - r) / 1.5."""
+    """Downstream in a uniform stream U = 1 with |u_x| <= 0.5: T* = (d - r) / 1.5, by the
+    level set (LimitSettings' own default) forward and backward."""
     wake = tn.Wake.analytic("uniform", spacing=0.1, extent=((-1.0, 7.0), (-2.0, 2.0)))
     bounds, d, r = (0.5, 0.5), 4.0, 1.0 / 3.0
     exact = (d - r) / 1.5
-    fwd = tn.solve_limit(wake, start=(1.0, 0.0), bounds=bounds, max_time=5.0, radius=r)
+    level_set = tn.LimitSettings()
+    fwd = tn.solve_limit(wake, start=(1.0, 0.0), bounds=bounds, max_time=5.0, radius=r,
+                         settings=level_set)
     assert fwd.t_star.shape == (len(wake.x), len(wake.y))
     tol = 2 * 0.1 / 0.5 + 0.1 * exact  # the stated error (settings.error_margin)
     t = fwd.at([(1.0 + d, 0.0)])[0]
@@ -126,7 +129,8 @@ def test_the_limit_in_a_uniform_stream_matches_the_closed_form():
     assert np.isinf(fwd.at([(0.2, 1.9)])[0])  # upstream and aside: out of reach in 5 D/U
     ds = fwd.to_xarray()
     assert ds.t_star.dims == ("x", "y") and ds.attrs["mode"] == "from_start"
-    back = tn.solve_limit(wake, target=(1.0 + d, 0.0), bounds=bounds, max_time=5.0, radius=r)
+    back = tn.solve_limit(wake, target=(1.0 + d, 0.0), bounds=bounds, max_time=5.0, radius=r,
+                          settings=level_set)
     assert back.t_star.shape == fwd.t_star.shape
     assert abs(back.at([(1.0, 0.0)])[0] - exact) <= tol
     with pytest.raises(ValueError, match="one of start"):
@@ -134,13 +138,14 @@ def test_the_limit_in_a_uniform_stream_matches_the_closed_form():
 
 
 def test_the_front_limit_through_the_library():
-    """The same stream with settings.forward = "front": T* within 0.02 D/U of the closed form,
-    a small measured error, a flown certificate no earlier than T* less a plant step."""
+    """The same stream with solve_limit's defaults, a config's: a 2D map from a start is a
+    front at refine 3; T* within 0.02 D/U of the closed form, a small measured error, a flown
+    certificate no earlier than T* less a plant step."""
     wake = tn.Wake.analytic("uniform", spacing=0.1, extent=((-1.0, 7.0), (-2.0, 2.0)))
     bounds, d, r = (0.5, 0.5), 4.0, 1.0 / 3.0
     exact = (d - r) / 1.5
-    fwd = tn.solve_limit(wake, start=(1.0, 0.0), bounds=bounds, max_time=5.0, radius=r,
-                         settings=tn.LimitSettings(forward="front", refine=1))
+    fwd = tn.solve_limit(wake, start=(1.0, 0.0), bounds=bounds, max_time=5.0, radius=r)
+    assert (fwd.settings.forward, fwd.settings.refine) == ("front", 3)
     assert fwd.t_star.shape == (len(wake.x), len(wake.y))
     t = fwd.at([(1.0 + d, 0.0)])[0]
     assert abs(t - exact) <= 0.02

@@ -194,6 +194,19 @@ def test_a_wrong_type_in_a_file_names_the_file_and_the_element(tmp_path, capsys)
 
 
 def test_limit_forward_reaches_the_solver_settings():
-    c = config.loads("[limit]\nforward = 'front'\n")
-    assert c.limit.settings(2).forward == "front"
-    assert config.ExperimentConfig().limit.settings(2).forward == "level_set"
+    """By default a 2D map from a start is a front at refine 3, a 2D map to a target a level
+    set at refine 2, 3D maps and the controllers' time to go level sets at refine 1; a choice
+    of forward solver never reaches a solve that cannot use it."""
+    lim = config.ExperimentConfig().limit
+    s = lim.settings(2)
+    assert (s.forward, s.refine) == ("front", 3)
+    s = lim.settings(2, mode="to_target")
+    assert (s.forward, s.refine) == ("level_set", 2)
+    for s in (lim.settings(3), lim.settings(3, mode="to_target"), lim.settings(2, maps=False),
+              lim.settings(3, maps=False)):
+        assert (s.forward, s.refine) == ("level_set", 1)
+    c = config.loads("[limit]\nforward = 'level_set'\n")
+    assert (c.limit.settings(2).forward, c.limit.settings(2).refine) == ("level_set", 2)
+    c = config.loads("[limit]\nforward = 'front'\nrefine = 4\n")
+    assert (c.limit.settings(2).forward, c.limit.settings(2).refine) == ("front", 4)
+    assert c.limit.settings(2, mode="to_target").forward == "level_set"

@@ -121,7 +121,7 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None 
     runtime.require_init()
     wake, sha = load_wake_cached(wake_file(cfg.wake, progress=study.progress))
     sc = build_scenarios(cfg.scenarios, wake)
-    settings = cfg.limit.settings(dim)
+    settings = cfg.limit.settings(dim, mode=cfg.scenarios.mode)
     name = name or f"limit_{dim}d"
     path = study.out / f"{name}.h5"
     ident = limit_mod.identity(cfg, sha, settings)

@@ -144,15 +144,16 @@ def add_study_parsers(sub) -> None:
     rc = sub.add_parser(
         "reach", help="reachability maps of a config (N_T over a grid)",
         epilog="The config's [limit] section sets how the limit is solved and what it costs: "
-        "refine (0, the default: 2 for a 2D wake's maps, about 4x the solve on the wake's own "
-        "nodes; 1 in 3D, where 2 costs 16x), error_check (true: the same solve at half the "
-        "resolution gives each T* its measured error, about +25% in 2D), tolerance (0.25 "
-        "D/U: a T* with a larger error is reported as not converged), certify (true: the "
-        "optimal path to every reached target of a from_start map is flown through the "
-        "swimmers' plant; about as long as the solves in 2D), reinit_every (0: never "
-        "reinitialise the level set), forward (level_set, the default, or front: a 2D map "
-        "from a start by tracking the reached set's boundary, converged at its default refine "
-        "3 in about 10 s here, 15 s with its error check). docs/reachability.md gives the "
+        "forward (auto, the default, and front: a 2D map from a start by tracking the "
+        "reached set's boundary, converged at refine 3 in about 10 s here, 15 s with its "
+        "error check; level_set: the grid solve, which 3D maps and maps to a target always "
+        "use), refine (0, the default: 3 for the front, 2 for a 2D level set, about 4x the "
+        "solve on the wake's own nodes; 1 in 3D, where 2 costs 16x), error_check (true: the "
+        "same solve at half the resolution gives each T* its measured error, about +25% in "
+        "2D), tolerance (0.25 D/U: a T* with a larger error is reported as not converged), "
+        "certify (true: the optimal path to every reached target of a from_start map is flown "
+        "through the swimmers' plant; about as long as the solves in 2D), reinit_every (0: "
+        "never reinitialise the level set). docs/reachability.md gives the "
         "measurements.")
     rc.add_argument("config", help="reachability config, a TOML file whose scenarios are "
                     "a reach_grid (experiments/reach_start.toml, reach_target.toml)")
