@@ -54,9 +54,13 @@ def test_limit_classes_pruning_and_no_prune(tmp_path):
         pruned = res.status == CERTIFIED_UNREACHABLE
         assert pruned.any() and not pruned.all()
         np.testing.assert_array_equal(pruned, lim.certified_unreachable())
-        if mode == "from_start":  # a flown optimal path per reached row, none beats T*
-            cs = limit_mod.certificate_summary(lim)
-            assert cs["arrived"] >= 0.6 * cs["flown"] and cs["beat_t_star_beyond_error"] == 0
+        # a flown path per reached row (from the start the optimal path backtracked, to the
+        # target the time-optimal feedback), none before T* less its error once a flight
+        # that beat the solve has become T* (and its row is never called converged)
+        cs = limit_mod.certificate_summary(lim)
+        assert cs["arrived"] >= (0.6 if mode == "from_start" else 0.9) * cs["flown"]
+        assert cs["beat_t_star_beyond_error"] == 0 and cs["ratio_median"] < 1.05
+        assert not np.any(lim.converged()[lim.certificate_beat])
         assert not np.any(res.end_time[pruned] > 0)  # (NaN: never run)
         for by_dim in s["limit"].values():
             c = by_dim[2]

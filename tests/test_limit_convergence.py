@@ -1,5 +1,6 @@
 """The limit's measured error and its certificates: a start inside the success disk, flown
-optimal paths that replay, and a straining flow whose reachable set draws out filaments."""
+optimal paths that replay, the flown feedback to a target, and a straining flow whose
+reachable set draws out filaments."""
 
 import numpy as np
 import pytest
@@ -62,6 +63,52 @@ def test_certificates_are_flown_admissible_paths_that_replay(karman):
     again = cert.fly(field, start, targets, release, c.controls, c.n_steps, (0.9, 0.2),
                      RADIUS, DT)
     np.testing.assert_array_equal(again[arrived], c.nav_time[arrived])
+
+
+def test_a_map_to_a_target_is_certified_by_the_flown_feedback(karman):
+    """To a target, the time-optimal feedback on the backward solve's own time to go, flown
+    from every start at its release through the plant, arrives for most reachable starts,
+    close to T* in the median; its recorded controls lie inside the bounds and, replayed open
+    loop from each start, arrive at the stored time. Where a flight beats the backward T* by
+    more than its measured error (the backward solve smears the time to go's jumps and comes
+    out late, on this 0.1 D grid by up to 0.6 D/U), it is still no earlier than the
+    converged forward limit, the front from that start: the certificate is admissible and the
+    backward T* was wrong there."""
+    from taichinav.limit.api import solve
+    from taichinav.limit.certificates_feedback import certify_to_target
+
+    wake, field, lim = karman
+    target, t_max = np.array([6.0, 1.0]), 12.0
+    rng = np.random.default_rng(1)
+    starts = np.c_[rng.uniform(0.5, 9.5, 60), rng.uniform(-3.0, 3.0, 60)]
+    rel = rng.choice([0.4, 1.7], 60)
+    ttg = lim.to_target(target, 0.4, 1.7, t_max, RADIUS, keep_until=1.7 + t_max)
+    t_star = ttg.at(starts, rel)
+    coarse = Limit(field, (0.9, 0.2), companion(lim.settings))
+    err = t_star_error(t_star, coarse.to_target(target, 0.4, 1.7, t_max, RADIUS).at(
+        starts, rel), t_max)
+    c = certify_to_target(ttg, field, starts, rel, (0.9, 0.2), RADIUS, t_max, DT,
+                          t_star=t_star)
+    flown = np.isfinite(t_star) & (t_star > 0)
+    assert flown.sum() >= 30
+    arrived = flown & np.isfinite(c.nav_time)
+    assert arrived.sum() >= 0.8 * flown.sum(), (arrived.sum(), flown.sum())
+    assert np.median(c.nav_time[arrived] / t_star[arrived]) < 1.05
+    assert np.all(np.isinf(c.nav_time[~np.isfinite(t_star)]))  # not flown
+    beat = np.flatnonzero(arrived & (c.nav_time < t_star - err - DT))
+    assert len(beat) >= 3  # the backward solve is late at 0.1 D (docs/reachability.md)
+    front = LimitSettings(forward="front", refine=2, error_check=False, certify=False)
+    for i in beat[:3]:
+        m = solve(field, start=starts[i], release=float(rel[i]), bounds=(0.9, 0.2),
+                  max_time=t_max, radius=RADIUS, settings=front)
+        assert c.nav_time[i] >= m.at(target[None])[0] - 0.02, i
+    assert np.all(np.abs(c.controls) <= np.array([0.9, 0.2]) + 1e-6)
+    again = cert.fly(field, starts, np.broadcast_to(target, starts.shape), rel, c.controls,
+                     c.n_steps, (0.9, 0.2), RADIUS, DT, extra_steps=0)
+    np.testing.assert_allclose(again[arrived], c.nav_time[arrived], atol=1e-6)
+    with pytest.raises(ValueError, match="kept to"):
+        certify_to_target(lim.to_target(target, 0.4, 1.7, t_max, RADIUS), field, starts, rel,
+                          (0.9, 0.2), RADIUS, t_max, DT)
 
 
 def test_a_straining_flow_converges_to_a_much_finer_solve():

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import ExperimentConfig
+from ..limit import solve_rows
 from ..limit import tstar as limit_mod
 from ..navigation.scenarios import build as build_scenarios
 from ..navigation.scenarios import grid_points
@@ -70,7 +71,7 @@ def reach_study(study) -> None:
         study.figures.append(plots_limit.certificate_maps(
             gx, gy, maps, sc.anchor, study.out / f"limit_certificates_phase{g}.png", phase=g,
             n_phases=len(cert_maps), max_time=study.cfg.swimmer.max_time,
-            tolerance=study.cfg.limit.tolerance))
+            tolerance=study.cfg.limit.tolerance, mode=sc.mode))
     _map_summaries(study, maps_by_phase, gx, gy, "reach", "", "N_T")
     _map_summaries(study, limit_only, gx, gy, "limit_only", "limit_", "T*")
     for g, maps in limit_maps.items():
@@ -124,10 +125,10 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None 
     settings = cfg.limit.settings(dim, mode=cfg.scenarios.mode)
     name = name or f"limit_{dim}d"
     path = study.out / f"{name}.h5"
-    ident = limit_mod.identity(cfg, sha, settings)
+    ident = solve_rows.identity(cfg, sha, settings)
     lim = limit_mod.cached(path, ident)
     if lim is None:
-        lim = limit_mod.compute(cfg, sc, _device_field(wake, cfg.wake.dtype), wake, sha,
+        lim = solve_rows.compute(cfg, sc, _device_field(wake, cfg.wake.dtype), wake, sha,
                                 settings, progress=study.progress)
         study.out.mkdir(parents=True, exist_ok=True)
         limit_mod.write_limit(path, lim)

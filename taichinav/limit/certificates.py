@@ -180,10 +180,11 @@ _RIM = 24  # controls on the rim of the box of bounds the wall guard chooses fro
 def fly(field, start, targets, release: float, controls, n_steps, bounds, radius: float,
         dt: float, integrator: str = "rk4", extra_steps: int = 40, path=None,
         record: bool = False):
-    """Fly each control sequence from `start` released at wake time `release` through the
-    swimmers' plant (each control clipped to the bounds, as every controller's is); after
-    its last step the last control is held for up to extra_steps more. Returns (n,) arrival
-    times (D/U, inf where the swimmer did not come within `radius`).
+    """Fly each control sequence from `start` ((dim,) or per row (n, dim)) released at wake
+    time `release` (a scalar; per row (n,) without a path) through the swimmers' plant
+    (each control clipped to the bounds, as every controller's is); after its last step the
+    last control is held for up to extra_steps more. Returns (n,) arrival times (D/U, inf
+    where the swimmer did not come within `radius`).
 
     path : (n, n_steps + 1, dim) D, the backtracked positions: the flight then follows them,
         each step aiming at the path's next point (the control that carries the swimmer
@@ -202,8 +203,9 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
     sw = _swarm(field, n, dt, integrator)
     bounds = [float(b) for b in np.asarray(bounds, float)[:dim]]
     sw.set_params([1.0] * dim, [0.0] * dim, bounds, [0.0] * dim, 1.0, radius, 0.0)
-    starts = np.broadcast_to(np.asarray(start, np.float32)[:dim], (n, dim)).copy()
-    sw.reset(starts, targets.astype(np.float32), np.full(n, release, np.float32),
+    starts = np.broadcast_to(np.asarray(start, np.float32)[..., :dim], (n, dim)).copy()
+    sw.reset(starts, targets.astype(np.float32),
+             np.broadcast_to(np.asarray(release, np.float32), (n,)).copy(),
              np.arange(n, dtype=np.int32), n)
     sw.check_start()
     n_steps = np.asarray(n_steps)

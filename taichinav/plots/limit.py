@@ -108,11 +108,12 @@ def nav_time_against_limit(runs: dict, path, title: str = "") -> Path:
 
 
 def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
-                     n_phases: int = 1, max_time: float = 40.0, tolerance: float = 0.25) -> Path:
+                     n_phases: int = 1, max_time: float = 40.0, tolerance: float = 0.25,
+                     mode: str = "from_start") -> Path:
     """Per wake (rows): T*'s measured error (pink beyond the tolerance: not converged), and
-    N_cert - T*, how much later the flown optimal path arrives than the limit (red crosses:
-    a flight that beat the solved T*, which then takes the flight's time; grey: no flight
-    arrived).
+    N_cert - T*, how much later the flown certificate arrives than the limit (from a start
+    the optimal path, to a target the time-optimal feedback; red crosses: a flight that beat
+    the solved T*, which then takes the flight's time; grey: no flight arrived).
 
     maps : {dim: {"t_star", "error", "certificate": (nx, ny) D/U, "beat": (nx, ny) bool}}."""
     dims = sorted(maps)
@@ -146,7 +147,9 @@ def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
         if beat.any():
             ax.plot(X[beat], Y[beat], "x", color="r", ms=3, mew=0.8)
         share = 100 * arrived.sum() / max(flown.sum(), 1)
-        ax.set_title(f"{dim}D: flown optimal paths arrive for {share:.0f}% of the reachable\n"
+        flown_what = ("flown optimal paths" if mode == "from_start"
+                      else "flights of the time-optimal feedback")
+        ax.set_title(f"{dim}D: {flown_what} arrive for {share:.0f}% of the reachable\n"
                      f"({beat.sum()} beat the solved T*, red; grey: none arrived)", fontsize=9)
         for ax in row:
             _reach_axes(ax, anchor)
