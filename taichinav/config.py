@@ -352,14 +352,20 @@ class ExperimentConfig:
         size (random numbers are keyed by scenario row, not batch), the output path, the
         name and the [study] section (a study passes what its variants change through the
         other sections, so extending a sweep keeps its finished files), and the dimension of
-        a wake named by one file (the file fixes it; its hash is checked apart). Two configs
-        with the same identity make the same results file, so one may resume the other's
-        (with smaller batches on a machine that may stop, larger on a GPU)."""
+        a wake named by one file (the file fixes it; its hash is checked apart), and the
+        [limit] keys no swimmer reads: all of them unless the controller descends the time
+        to go, and always `forward` (maps from a start only; a map's limit has a file and an
+        identity of its own). Two configs with the same identity make the same results file,
+        so one may resume the other's (with smaller batches on a machine that may stop,
+        larger on a GPU)."""
         wake = self.wake
         if wake.source == "file" and "{dim}" not in wake.path:
             wake = dataclasses.replace(wake, dim=WakeConfig.dim)
+        c = self.controller
+        limit = (dataclasses.replace(self.limit, forward=LimitConfig.forward)
+                 if c.kind == "time_optimal" or c.terminal == "time_to_go" else LimitConfig())
         return dataclasses.replace(
-            self, name=ExperimentConfig.name, wake=wake, study=StudyConfig(),
+            self, name=ExperimentConfig.name, wake=wake, study=StudyConfig(), limit=limit,
             run=dataclasses.replace(self.run, batch_size=RunConfig.batch_size,
                                     output=RunConfig.output))
 

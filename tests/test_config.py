@@ -74,10 +74,18 @@ def test_results_identity_ignores_only_what_cannot_change_a_result():
                  base.replace(name="b", study={"kind": "horizon", "horizons": (1, 3)}),
                  base.replace(wake={"dim": 3})):  # one named file fixes its own dimension
         assert same_results_config(stored, same)
-    # anything that reaches the swimmers does not
+    # the [limit] section reaches no MPPI swimmer: a changed default (forward was
+    # "level_set") or a finer map keeps the file
+    old_limit = stored.replace('forward = "auto"', 'forward = "level_set"')
+    assert old_limit != stored and same_results_config(old_limit, base)
+    assert same_results_config(stored, base.replace(limit={"refine": 2}))
+    # anything that reaches the swimmers does not, the time to go's accuracy included
     for other in (base.replace(run={"seed": 1}), base.replace(controller={"horizon": 11}),
                   base.replace(scenarios={"count": 61}), base.replace(wake={"path": "v.h5"})):
         assert not same_results_config(stored, other)
+    ttg = base.replace(controller={"terminal": "time_to_go"})
+    assert not same_results_config(ttg.to_toml(), ttg.replace(limit={"refine": 2}))
+    assert same_results_config(ttg.to_toml(), ttg.replace(limit={"forward": "level_set"}))
     # with "{dim}" in the path the dimension picks the file, so it is part of the identity
     per_dim = base.replace(wake={"path": "w{dim}.h5"})
     assert not same_results_config(per_dim.to_toml(), per_dim.replace(wake={"dim": 3}))
