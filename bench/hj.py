@@ -4,6 +4,7 @@
     python bench/hj.py --converge     # the 2D map at refine 1 and 2 against refine 4
     python bench/hj.py --front        # the front-tracking map at refine 1 to 4 against 8
     python bench/hj.py --converge-backward   # the 2D time to go at refine 0.5, 1 against 2
+    python bench/hj.py --backward-front 100  # the 2D time to go against forward fronts
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
@@ -200,6 +201,77 @@ def backward_convergence_case(wake, label, max_time, threads, arch, refines=(0.5
         solve, refines, max_time, threads, arch, target=list(CASE_TARGET[:2]))
 
 
+def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed=0):
+    """The 2D time to go to the case target for one departure at phase 0, at refine 1 (what
+    the controllers fly) and 2 (a to_target map's default), and refine 2 with its flown
+    certificates (the time-optimal feedback; T* takes a flight's time where it beats T*
+    minus the measured error, as a map does; "min": the earlier of the two everywhere),
+    against the converged forward limit: the
+    front at refine 3 from each of n_starts starts drawn from the reach_start grid's nodes
+    that either backward solve reaches."""
+    import time
+
+    from taichinav.limit.certificates_feedback import certify_to_target
+    from taichinav.limit.front import front_solver
+    from taichinav.limit.hj import Limit
+    from taichinav.limit.settings import LimitSettings, t_star_error
+    from taichinav.navigation.field import to_device
+    from taichinav.navigation.scenarios import phase_origin
+
+    field = to_device(wake)
+    t0 = phase_origin(wake)
+    target, r = np.asarray(CASE_TARGET[:2]), 1 / 3
+    X, Y = np.meshgrid(np.linspace(-2, 12, 200), np.linspace(-4, 4, 100), indexing="ij")
+    nodes = np.c_[X.ravel(), Y.ravel()]
+    t, walls = {}, {}
+    for k in (1, 2):
+        lim = Limit(field, (0.9, 0.2), LimitSettings(refine=k))
+        ttg = lim.to_target(target, t0, t0, max_time, r,
+                            keep_until=t0 + max_time if k == 2 else None)
+        t[k], walls[k] = ttg.at(nodes, t0), ttg.wall_seconds
+    err = t_star_error(t[2], t[1], max_time)
+    w = time.perf_counter()
+    cert = certify_to_target(ttg, field, nodes, np.full(len(nodes), t0), (0.9, 0.2), r,
+                             max_time, t_star=np.where(t[2] <= max_time, t[2], np.inf))
+    walls["certificates"] = time.perf_counter() - w
+    beat = np.isfinite(cert.nav_time) & (cert.nav_time < t[2] - err)
+    t["certified"] = np.where(beat, cert.nav_time, t[2])
+    t["min"] = np.fmin(t[2], cert.nav_time)  # never later than an achieved arrival
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(np.flatnonzero(np.isfinite(t[1]) | np.isfinite(t[2])), n_starts,
+                      replace=False)
+    fs = front_solver(field, (0.9, 0.2), LimitSettings(forward="front", refine=3), r)
+    ref = np.full(n_starts, np.inf)
+    w = time.perf_counter()
+    for j, i in enumerate(pick):
+        fa = fs.from_start(nodes[i], t0, max_time, target[None], (r,))
+        ref[j] = fa.t_star[0][0]
+    walls["fronts"] = time.perf_counter() - w
+    ref = np.where(ref <= max_time, ref, np.inf)
+    cases = []
+    for k in (1, 2, "certified", "min"):
+        tk = np.where(t[k][pick] <= max_time, t[k][pick], np.inf)
+        both = np.isfinite(tk) & np.isfinite(ref)
+        d = (tk - ref)[both]
+        cases.append({"solve": k, "within_0.25": float((np.abs(d) <= 0.25).mean()),
+                      "off_by_1": float((np.abs(d) > 1).mean()),
+                      "later_by_0.25": int((d > 0.25).sum()),
+                      "earlier_by_0.25": int((d < -0.25).sum()),
+                      "median_minus_front": float(np.median(d)),
+                      "reachable_agree": float((np.isfinite(tk) == np.isfinite(ref)).mean()),
+                      "wall_seconds": walls.get(k)})
+    reach2 = t[2] <= max_time
+    return {"what": "HJ backward time to go (2D) against the forward front from sampled "
+            "starts", "wake": label, "target": list(CASE_TARGET[:2]), "starts": n_starts,
+            "seed": seed, "max_time": max_time, "arch": arch, "threads": threads,
+            "cpu": cpu_model(), "cases": cases,
+            "certificates": {"flown": int(reach2.sum()),
+                             "arrived": int((reach2 & np.isfinite(cert.nav_time)).sum()),
+                             "beat_t_star_beyond_error": int(beat.sum()),
+                             "wall_seconds": walls["certificates"]},
+            "fronts_wall_seconds": walls["fronts"]}
+
+
 def _signed(t, ref):
     """How many targets both reach t puts later, and earlier, than ref by over 0.25 D/U."""
     both = np.isfinite(t) & np.isfinite(ref)
@@ -301,6 +373,9 @@ def main(argv=None):
     p.add_argument("--front", action="store_true",
                    help="only the front-tracking 2D map: refine 1, 1.5, 2, 3 and 4 against "
                    "refine 8 (which takes minutes), and the level set against it")
+    p.add_argument("--backward-front", type=int, default=0, metavar="N",
+                   help="only the 2D backward time to go (refine 1, 2, and 2 with its flown "
+                   "certificates) against the forward front from N sampled starts (minutes)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)
     from taichinav.backend import runtime
@@ -316,6 +391,13 @@ def main(argv=None):
         print(json.dumps(r), flush=True)
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.with_name("hj_front.json").write_text(json.dumps(r, indent=1))
+        return
+    if a.backward_front:
+        wake2, label2 = _wake(2, not a.no_generate)
+        r = backward_front_case(wake2, label2, max_time, a.threads, arch, a.backward_front)
+        print(json.dumps(r), flush=True)
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.with_name("hj_backward_front.json").write_text(json.dumps(r, indent=1))
         return
     if a.converge_backward:
         wake2, label2 = _wake(2, not a.no_generate)
