@@ -221,7 +221,12 @@ def main(argv=None) -> int:
         "--out", str(out), "--quiet")
     take(out / "reach_start-1phases" / "limit_certificates_phase0.png",
          "limit_certificates_2d.png")
-    # the same map by the level set ([limit] forward = "level_set", 3 min)
+    # the map to the case target (3 phases), its measured error and the flown feedback
+    cli("reach", "experiments/reach_target.toml", "--limit-only", "--dims", d, "--out",
+        str(out), "--quiet")
+    take(out / "reach_target" / "limit_certificates_phase0.png",
+         "limit_certificates_to_target.png")
+    # the same map from the start by the level set ([limit] forward = "level_set", 3 min)
     cli("reach", "experiments/reach_start_level_set.toml", "--limit-only", "--dims", "2",
         "--phases", "1", "--out", str(out), "--quiet")
     take(out / "reach_start_level_set-1phases" / "limit_certificates_phase0.png",

@@ -95,3 +95,24 @@ def test_limit_only_map_is_the_limit_file(tmp_path):
         assert 0 < reach.mean() < 1
     assert (tmp_path / "reach" / "limit_only_phase1.png").exists()
     assert (tmp_path / "reach" / "limit_only_phases.png").exists()
+
+
+def test_t_star_is_never_later_than_a_flown_arrival():
+    """A certificate is an admissible path: T* takes its time wherever it arrives earlier
+    (within max_time); one that beats T* by more than the measured error marks the row, whose
+    error becomes the gap (never converged); applying the rule again changes nothing."""
+    lim = limit_mod.LimitResult(
+        t_star=np.array([5.0, 5.0, 5.0, 41.0, np.inf]), group=np.zeros(5, np.int32),
+        mode="to_target", anchor=np.zeros(2), max_time=40.0, margin=4.5, solve_horizon=44.5,
+        identity="{}", attrs={"tolerance": 0.25},
+        t_star_error=np.array([0.1, 1.0, 0.1, 0.1, 0.0]))
+    lim.certificate_time = np.array([4.0, 4.5, 6.0, 39.0, np.inf])
+    lim.take_certificates()
+    np.testing.assert_array_equal(lim.t_star, [4.0, 4.5, 5.0, 39.0, np.inf])
+    np.testing.assert_array_equal(lim.certificate_beat, [True, False, False, True, False])
+    np.testing.assert_allclose(lim.t_star_error, [1.0, 1.0, 0.1, 2.0, 0.0])
+    assert not lim.converged()[[0, 1, 3]].any() and lim.converged()[2]
+    before = (lim.t_star.copy(), lim.t_star_error.copy(), lim.certificate_beat.copy())
+    lim.take_certificates()
+    for a, b in zip(before, (lim.t_star, lim.t_star_error, lim.certificate_beat)):
+        np.testing.assert_array_equal(a, b)

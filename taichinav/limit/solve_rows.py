@@ -133,17 +133,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
             out.certificate_steps[rows] = c.n_steps
         out.attrs["certificate_dt"] = float(cfg.swimmer.dt)
         out.attrs["certificate_integrator"] = str(cfg.swimmer.integrator)
-        # a flown path that arrives before T* minus its error shows the solve late there
-        # (a filament both resolutions lost): T* is then the certificate's, an achieved time,
-        # and the error at least the gap; such rows are never reported as converged
-        with np.errstate(invalid="ignore"):
-            beat = ((out.certificate_time <= max_time) & np.isfinite(out.t_star)
-                    & (out.certificate_time < out.t_star - out.t_star_error))
-        out.certificate_beat = beat
-        gap = out.t_star[beat] - out.certificate_time[beat]
-        out.t_star[beat] = out.certificate_time[beat]
-        out.t_star_error = np.asarray(out.t_star_error, float).copy()
-        out.t_star_error[beat] = np.maximum(gap, out.tolerance * 1.000001)
+        out.take_certificates()  # T* never later than a flown arrival
     return out
 
 

@@ -78,6 +78,25 @@ class LimitResult:
                                  if "grid_spacing" in self.attrs and "bounds" in self.attrs
                                  else np.full(len(self.t_star), float(self.margin)))
 
+    def take_certificates(self) -> None:
+        """T* is never later than a flown arrival within max_time (an admissible path):
+        where a certificate arrives earlier, T* takes its time. Where it beats T* by more
+        than the measured error (the solve late there beyond what its check saw),
+        certificate_beat marks the row, its error becomes at least the gap and it is never
+        called converged. Idempotent (read_limit applies it to every file)."""
+        if self.certificate_time is None:
+            return
+        c = np.asarray(self.certificate_time, float)
+        err = np.asarray(self.t_star_error, float).copy()
+        with np.errstate(invalid="ignore"):
+            earlier = (c <= self.max_time) & (c < self.t_star)
+            beat = earlier & np.isfinite(self.t_star) & (c < self.t_star - err)
+        err[beat] = np.maximum(self.t_star[beat] - c[beat], self.tolerance * 1.000001)
+        self.t_star = np.where(earlier, c, self.t_star)
+        self.t_star_error = err
+        self.certificate_beat = beat | (np.asarray(self.certificate_beat, bool)
+                                        if self.certificate_beat is not None else False)
+
     def margin_at(self, t) -> np.ndarray:
         """The heuristic error (D/U) of arrival times t (settings.error_margin)."""
         return error_margin(self.attrs["grid_spacing"], self.attrs["bounds"], np.asarray(t))
@@ -259,12 +278,14 @@ def read_limit(path, controls: bool = False) -> LimitResult:
             opt["certificate_beat"] = f["certificate_beat"][()].astype(bool)
         if controls and "certificate_controls" in f:
             opt["certificate_controls"] = f["certificate_controls"][()]
-        return LimitResult(t_star=f["t_star"][()], group=f["group"][()], **opt,
-                           mode=str(attrs.pop("mode")), anchor=np.asarray(attrs.pop("anchor")),
-                           max_time=float(attrs.pop("max_time")),
-                           margin=float(attrs.pop("margin")),
-                           solve_horizon=float(attrs.pop("solve_horizon")),
-                           identity=str(attrs.pop("identity")), attrs=attrs)
+        lim = LimitResult(t_star=f["t_star"][()], group=f["group"][()], **opt,
+                          mode=str(attrs.pop("mode")), anchor=np.asarray(attrs.pop("anchor")),
+                          max_time=float(attrs.pop("max_time")),
+                          margin=float(attrs.pop("margin")),
+                          solve_horizon=float(attrs.pop("solve_horizon")),
+                          identity=str(attrs.pop("identity")), attrs=attrs)
+    lim.take_certificates()  # a file written before the rule took only the beating flights
+    return lim
 
 
 def cached(path, ident: str) -> LimitResult | None:

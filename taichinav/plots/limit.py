@@ -148,7 +148,7 @@ def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
             ax.plot(X[beat], Y[beat], "x", color="r", ms=3, mew=0.8)
         share = 100 * arrived.sum() / max(flown.sum(), 1)
         flown_what = ("flown optimal paths" if mode == "from_start"
-                      else "flights of the time-optimal feedback")
+                      else "time-optimal feedback flights")
         ax.set_title(f"{dim}D: {flown_what} arrive for {share:.0f}% of the reachable\n"
                      f"({beat.sum()} beat the solved T*, red; grey: none arrived)", fontsize=9)
         for ax in row:
