@@ -258,7 +258,8 @@ class LimitConfig:
     whose measured error exceeds it is reported as not converged; scheme: "weno5" or
     "upwind1"; error_check: solve again at half the resolution to measure each T*'s error
     (about +25% in 2D, +6% in 3D);
-    certify: fly the optimal path to every reached target of a map from a start;
+    certify: fly a certificate for every reached row of a map (from a start the optimal path
+    backtracked, to a target the time-optimal feedback): T* is never later than a flight;
     reinit_every: steps between reinitialisations of the forward level set (0: never);
     forward: how a map from a start is solved: "auto" (the default: "front" in 2D, the only
     solve that converges there, and "level_set" in 3D, which has no front), "level_set" or

@@ -133,6 +133,12 @@ def test_the_limit_in_a_uniform_stream_matches_the_closed_form():
                           settings=level_set)
     assert back.t_star.shape == fwd.t_star.shape
     assert abs(back.at([(1.0, 0.0)])[0] - exact) <= tol
+    # to a target, the time-optimal feedback flown from the start: within a plant step of T*
+    c = back.certify([(1.0, 0.0)])
+    assert exact - 1e-6 <= c.nav_time[0] <= exact + 0.05 + 1e-6
+    window = tn.solve_limit(wake, target=(1.0 + d, 0.0), release=(0.0, 0.3), bounds=bounds,
+                            max_time=5.0, radius=r, settings=level_set)
+    assert len(window.release) == 4 and window.t_star.shape[0] == 4  # 0, 0.1, 0.2, 0.3
     with pytest.raises(ValueError, match="one of start"):
         tn.solve_limit(wake)
 

@@ -151,8 +151,9 @@ def add_study_parsers(sub) -> None:
         "solve on the wake's own nodes; 1 in 3D, where 2 costs 16x), error_check (true: the "
         "same solve at half the resolution gives each T* its measured error, about +25% in "
         "2D), tolerance (0.25 D/U: a T* with a larger error is reported as not converged), "
-        "certify (true: the optimal path to every reached target of a from_start map is flown "
-        "through the swimmers' plant; about as long as the solves in 2D), reinit_every (0: "
+        "certify (true: a certificate per reached row is flown through the swimmers' plant, "
+        "from a start the optimal path, to a target the time-optimal feedback; T* is never "
+        "later than a flight), reinit_every (0: "
         "never reinitialise the level set). docs/reachability.md gives the "
         "measurements.")
     rc.add_argument("config", help="reachability config, a TOML file whose scenarios are "

@@ -91,12 +91,24 @@ class LimitMap:
         """Bool grid like t_star: the measured error is within settings.tolerance."""
         return self.error <= self.settings.tolerance
 
-    def certify(self, targets):
-        """Fly the optimal path to each of (n, dim) targets (a forward map solved with
-        settings.certify): a taichinav.limit.certificates.Certificates, whose nav_time is an
-        achieved arrival (D/U), an upper bound on T*, and whose controls replay."""
+    def certify(self, points, release: float | None = None):
+        """Fly a certificate to each of (n, dim) points (solved with settings.certify): from a
+        start the optimal path to each target; to a target the time-optimal feedback on this
+        map's time to go from each start, leaving at `release` (default the first release
+        time). A taichinav.limit.certificates.Certificates, whose nav_time is an achieved
+        arrival (D/U), an upper bound on T*, and whose controls replay."""
         from .certificates import certify
 
+        if self.mode == "to_target":
+            from .certificates_feedback import certify_to_target
+
+            if not self.settings.certify:
+                raise ValueError("certificates need a map solved with settings.certify")
+            pts = np.atleast_2d(np.asarray(points, float))
+            rel = float(self.release[0] if release is None else release)
+            return certify_to_target(self.raw, self.field_, pts, np.full(len(pts), rel),
+                                     self.bounds, self.radius, self.max_time)
+        targets = points
         if isinstance(self.raw, FrontMap):
             return self.raw.certify(np.atleast_2d(np.asarray(targets, float)), self.field_)
         if self.mode != "from_start" or getattr(self.raw, "history", None) is None:
@@ -230,11 +242,13 @@ def solve(field, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
         else:
             anchor = np.asarray(target, float)[:dim]
             lo, hi = float(rel.min()), float(rel.max())
+            keep = hi + float(max_time) if settings.certify and k == 0 else None  # flights
             maps.append(sv.to_target(anchor, lo, hi, float(max_time), float(radius),
-                                     progress=progress))
+                                     keep_until=keep, progress=progress))
             mode = "to_target"
     if mode == "to_target":
-        rel = np.asarray(maps[0].s, float) if rel.max() > rel.min() else rel[:1]
+        s = np.asarray(maps[0].s, float)  # kept beyond the window for the flights
+        rel = s[s <= rel.max() + 1e-9] if rel.max() > rel.min() else rel[:1]
     return LimitMap(mode=mode, anchor=anchor, release=rel, axes=axes, bounds=bounds,
                     radius=float(radius), max_time=float(max_time), settings=settings,
                     raw=maps[0], coarse=maps[1] if len(maps) > 1 else None, field_=field)
