@@ -137,7 +137,8 @@ def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
         ax = row[1]
         flown = reach & (ts > 0)
         arrived = flown & np.isfinite(cert)
-        gap = np.where(arrived, cert - ts, np.nan)
+        with np.errstate(invalid="ignore"):  # inf - inf where neither arrives
+            gap = np.where(arrived, cert - ts, np.nan)
         ax.pcolormesh(gx, gy, np.where(flown & ~arrived, 1.0, np.nan).T,
                       cmap=ListedColormap(["0.55"]), shading="nearest")
         top = max(1.0, float(np.nanpercentile(gap, 95))) if arrived.any() else 1.0
