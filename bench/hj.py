@@ -248,6 +248,16 @@ def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed
         ref[j] = fa.t_star[0][0]
     walls["fronts"] = time.perf_counter() - w
     ref = np.where(ref <= max_time, ref, np.inf)
+    # where the certified time to go is earlier than the front: the front again, twice finer
+    # (which one is wrong there)
+    fine = front_solver(field, (0.9, 0.2), LimitSettings(forward="front", refine=6), r)
+    with np.errstate(invalid="ignore"):
+        early = np.flatnonzero(t["min"][pick] < ref - 0.25)
+    early_rows = [{"start": nodes[pick[j]].round(3).tolist(), "level_set_2": float(t[2][pick[j]]),
+                   "level_set_1": float(t[1][pick[j]]), "flight": float(cert.nav_time[pick[j]]),
+                   "front_3": float(ref[j]),
+                   "front_6": float(fine.from_start(nodes[pick[j]], t0, max_time, target[None],
+                                                    (r,)).t_star[0][0])} for j in early]
     cases = []
     for k in (1, 2, "certified", "min"):
         tk = np.where(t[k][pick] <= max_time, t[k][pick], np.inf)
@@ -269,7 +279,7 @@ def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed
                              "arrived": int((reach2 & np.isfinite(cert.nav_time)).sum()),
                              "beat_t_star_beyond_error": int(beat.sum()),
                              "wall_seconds": walls["certificates"]},
-            "fronts_wall_seconds": walls["fronts"]}
+            "fronts_wall_seconds": walls["fronts"], "earlier_than_the_front": early_rows}
 
 
 def _signed(t, ref):
