@@ -234,7 +234,8 @@ def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed
     cert = certify_to_target(ttg, field, nodes, np.full(len(nodes), t0), (0.9, 0.2), r,
                              max_time, t_star=np.where(t[2] <= max_time, t[2], np.inf))
     walls["certificates"] = time.perf_counter() - w
-    beat = np.isfinite(cert.nav_time) & (cert.nav_time < t[2] - err)
+    with np.errstate(invalid="ignore"):  # inf - inf where neither solve reaches
+        beat = np.isfinite(cert.nav_time) & (cert.nav_time < t[2] - err)
     t["certified"] = np.where(beat, cert.nav_time, t[2])
     t["min"] = np.fmin(t[2], cert.nav_time)  # never later than an achieved arrival
     rng = np.random.default_rng(seed)

@@ -15,10 +15,10 @@ every target):
 Intervals. The limit has no sampling: its interval is its measured error
 (LimitResult.t_star_error: the same solve at half the resolution, at least the gap where a
 flown certificate beat it), each node counted one way only where its arrival time is certain
-that way, and no controller seed moves it. The planner's is a bootstrap over blocks of BLOCK x BLOCK nodes (neighbouring
-starts share their fate: on the default quick grid a block is 1.4 x 1.6 D, about one vortex
-across), and its maps are rerun at every controller seed of the study (the limit's are not:
-they do not depend on it).
+that way, and no controller seed moves it. The planner's is a bootstrap over blocks of
+BLOCK x BLOCK nodes (neighbouring starts share their fate: on the default quick grid a block
+is 1.4 x 1.6 D, about one vortex across), and its maps are rerun at every controller seed of
+the study (the limit's are not: they do not depend on it).
 """
 
 from __future__ import annotations
