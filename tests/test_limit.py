@@ -100,19 +100,47 @@ def test_limit_only_map_is_the_limit_file(tmp_path):
 def test_t_star_is_never_later_than_a_flown_arrival():
     """A certificate is an admissible path: T* takes its time wherever it arrives earlier
     (within max_time); one that beats T* by more than the measured error marks the row, whose
-    error becomes the gap (never converged); applying the rule again changes nothing."""
+    error becomes the gap (never converged); a later one (from a start: a backtracked path)
+    changes nothing; applying the rule again changes nothing."""
     lim = limit_mod.LimitResult(
         t_star=np.array([5.0, 5.0, 5.0, 41.0, np.inf]), group=np.zeros(5, np.int32),
-        mode="to_target", anchor=np.zeros(2), max_time=40.0, margin=4.5, solve_horizon=44.5,
+        mode="from_start", anchor=np.zeros(2), max_time=40.0, margin=4.5, solve_horizon=44.5,
         identity="{}", attrs={"tolerance": 0.25},
         t_star_error=np.array([0.1, 1.0, 0.1, 0.1, 0.0]))
     lim.certificate_time = np.array([4.0, 4.5, 6.0, 39.0, np.inf])
     lim.take_certificates()
     np.testing.assert_array_equal(lim.t_star, [4.0, 4.5, 5.0, 39.0, np.inf])
     np.testing.assert_array_equal(lim.certificate_beat, [True, False, False, True, False])
+    assert not lim.certificate_late.any()
     np.testing.assert_allclose(lim.t_star_error, [1.0, 1.0, 0.1, 2.0, 0.0])
     assert not lim.converged()[[0, 1, 3]].any() and lim.converged()[2]
     before = (lim.t_star.copy(), lim.t_star_error.copy(), lim.certificate_beat.copy())
     lim.take_certificates()
     for a, b in zip(before, (lim.t_star, lim.t_star_error, lim.certificate_beat)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_feedback_flight_brackets_the_time_to_go():
+    """To a target the feedback's flight bounds T* from above: one later than T* widens its
+    error to the gap; one later beyond the error and the tolerance marks the row late and T*
+    takes the achieved time (within max_time or past it, then not certified unreachable);
+    one that never arrives leaves T* with an infinite error; idempotent."""
+    lim = limit_mod.LimitResult(
+        t_star=np.array([5.0, 5.0, 5.0, 5.0, 39.0, 41.0, np.inf]),
+        group=np.zeros(7, np.int32), mode="to_target", anchor=np.zeros(2), max_time=40.0,
+        margin=4.5, solve_horizon=44.5, identity="{}", attrs={"tolerance": 0.25},
+        t_star_error=np.array([0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.0]))
+    lim.certificate_time = np.array([4.0, 5.2, 6.0, np.inf, 41.0, np.inf, np.inf])
+    lim.take_certificates()
+    np.testing.assert_array_equal(lim.t_star, [4.0, 5.0, 6.0, 5.0, 41.0, 41.0, np.inf])
+    np.testing.assert_allclose(lim.t_star_error, [1.0, 0.2, 1.0, np.inf, 2.0, 0.1, 0.0])
+    np.testing.assert_array_equal(lim.certificate_late,
+                                  [False, False, True, True, True, False, False])
+    np.testing.assert_array_equal(lim.converged(), [False, True, False, False, False, True,
+                                                    True])
+    np.testing.assert_array_equal(lim.certified_unreachable(),
+                                  [False, False, False, False, False, True, True])
+    before = (lim.t_star.copy(), lim.t_star_error.copy(), lim.certificate_late.copy())
+    lim.take_certificates()
+    for a, b in zip(before, (lim.t_star, lim.t_star_error, lim.certificate_late)):
         np.testing.assert_array_equal(a, b)

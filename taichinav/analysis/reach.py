@@ -35,13 +35,13 @@ def reach_study(study) -> None:
         if lim is not None and lim.certificate_time is not None:
             for g in np.unique(lim.group):
                 rows = np.flatnonzero(lim.group == g)  # rows are grid-ordered per phase
-                beat = (lim.certificate_beat[rows] if lim.certificate_beat is not None
-                        else np.zeros(len(rows), bool))
+                beat, late = ((flag[rows] if flag is not None else np.zeros(len(rows), bool))
+                              for flag in (lim.certificate_beat, lim.certificate_late))
                 cert_maps.setdefault(int(g), {})[d] = {
                     "t_star": lim.t_star[rows].reshape(shape),
                     "error": np.asarray(lim.t_star_error)[rows].reshape(shape),
                     "certificate": lim.certificate_time[rows].reshape(shape),
-                    "beat": beat.reshape(shape)}
+                    "beat": beat.reshape(shape), "late": late.reshape(shape)}
         if study.limit_only:
             for g in np.unique(lim.group):
                 rows = np.flatnonzero(lim.group == g)  # rows are grid-ordered per phase

@@ -53,7 +53,10 @@ class LimitResult:
     certificate_controls : (N, n_steps, dim) float32 or None, U: its controls, one per
         plant step of certificate_dt from the release; certificate_steps (N,) how many;
         certificate_beat (N,) bool: the flight beat the solved T* by more than its error (T*
-        is then the flight's)
+        is then the flight's); certificate_late (N,) bool, to a target: the feedback's flight
+        arrived later than the solved T* by more than its error and the tolerance, or not at
+        all (the backward solve is early there, where the optimal path grazes the target
+        disk: docs/reachability.md); T* is then the flight's and its error the gap
     """
 
     t_star: np.ndarray
@@ -70,6 +73,7 @@ class LimitResult:
     certificate_controls: np.ndarray = None
     certificate_steps: np.ndarray = None
     certificate_beat: np.ndarray = None
+    certificate_late: np.ndarray = None
 
     def __post_init__(self):
         if self.t_star_error is None:  # a file from before the error check: the heuristic
@@ -83,19 +87,40 @@ class LimitResult:
         where a certificate arrives earlier, T* takes its time. Where it beats T* by more
         than the measured error (the solve late there beyond what its check saw),
         certificate_beat marks the row, its error becomes at least the gap and it is never
-        called converged. Idempotent (read_limit applies it to every file)."""
+        called converged.
+
+        To a target the flight is the time-optimal feedback on the map's own time to go,
+        which realises that time to go wherever it is right; its arrival is the other side of
+        a bracket. Where it comes later than T*, T*'s error becomes at least the gap. Where
+        the gap exceeds the error and the tolerance (or the flight never arrives),
+        certificate_late marks the row and T* takes the flight's time (an achieved arrival;
+        a flight that never arrives leaves T* and an infinite error): the backward solve is
+        early there, where the optimal path passes within a grid cell or two of the target
+        disk before it arrives, a jump in the time to go that every grid smears (measured
+        against the converged forward front: docs/reachability.md). Idempotent (read_limit
+        applies it to every file)."""
         if self.certificate_time is None:
             return
         c = np.asarray(self.certificate_time, float)
+        t = np.asarray(self.t_star, float).copy()
         err = np.asarray(self.t_star_error, float).copy()
         with np.errstate(invalid="ignore"):
-            earlier = (c <= self.max_time) & (c < self.t_star)
-            beat = earlier & np.isfinite(self.t_star) & (c < self.t_star - err)
-        err[beat] = np.maximum(self.t_star[beat] - c[beat], self.tolerance * 1.000001)
-        self.t_star = np.where(earlier, c, self.t_star)
+            earlier = (c <= self.max_time) & (c < t)
+            beat = earlier & np.isfinite(t) & (c < t - err)
+            late = np.zeros(len(t), bool)
+            if self.mode == "to_target":
+                flown = t <= self.max_time
+                gap = np.where(flown & (c > t), c - t, 0.0)  # inf where the flight missed
+                late = flown & (gap > np.maximum(err, self.tolerance))
+                err = np.maximum(err, gap)
+                t = np.where(late & np.isfinite(c), c, t)
+        err[beat] = np.maximum(t[beat] - c[beat], self.tolerance * 1.000001)
+        self.t_star = np.where(earlier, c, t)
         self.t_star_error = err
         self.certificate_beat = beat | (np.asarray(self.certificate_beat, bool)
                                         if self.certificate_beat is not None else False)
+        self.certificate_late = late | (np.asarray(self.certificate_late, bool)
+                                        if self.certificate_late is not None else False)
 
     def margin_at(self, t) -> np.ndarray:
         """The heuristic error (D/U) of arrival times t (settings.error_margin)."""
@@ -128,6 +153,8 @@ def certificate_summary(lim: LimitResult) -> dict:
     out = summarise(lim.certificate_time, t, lim.t_star_error, (t <= lim.max_time) & (t > 0))
     out["before_solved_t_star"] = (int(np.sum(lim.certificate_beat))
                                    if lim.certificate_beat is not None else 0)
+    out["after_solved_t_star"] = (int(np.sum(lim.certificate_late))
+                                  if lim.certificate_late is not None else 0)
     return out
 
 
@@ -231,8 +258,10 @@ def write_limit(path, lim: LimitResult) -> Path:
         if lim.certificate_time is not None:
             f.create_dataset("certificate_time", data=lim.certificate_time)
             f.create_dataset("certificate_steps", data=lim.certificate_steps)
-            f.create_dataset("certificate_beat", data=np.asarray(lim.certificate_beat,
-                                                                 np.uint8))
+            for name in ("certificate_beat", "certificate_late"):
+                flag = getattr(lim, name)
+                f.create_dataset(name, data=np.asarray(
+                    flag if flag is not None else np.zeros(len(lim.t_star)), np.uint8))
             f.create_dataset("certificate_controls", data=lim.certificate_controls,
                              compression="gzip", shuffle=True,
                              chunks=(min(len(lim.t_star), 256),
@@ -240,7 +269,8 @@ def write_limit(path, lim: LimitResult) -> Path:
         dimscales.dimension(f, "swimmer", len(lim.t_star))  # the rows of the results file
         names = ["t_star", "t_star_error", "group"]
         if lim.certificate_time is not None:
-            names += ["certificate_time", "certificate_steps", "certificate_beat"]
+            names += ["certificate_time", "certificate_steps", "certificate_beat",
+                      "certificate_late"]
             dimscales.dimension(f, "step", lim.certificate_controls.shape[1])
             dimscales.axis_labels(f, lim.certificate_controls.shape[2])
             dimscales.label(f, "certificate_controls", ("swimmer", "step", "axis"))
@@ -274,8 +304,9 @@ def read_limit(path, controls: bool = False) -> LimitResult:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         opt = {k: f[k][()] for k in ("t_star_error", "certificate_time", "certificate_steps")
                if k in f}
-        if "certificate_beat" in f:
-            opt["certificate_beat"] = f["certificate_beat"][()].astype(bool)
+        for name in ("certificate_beat", "certificate_late"):
+            if name in f:
+                opt[name] = f[name][()].astype(bool)
         if controls and "certificate_controls" in f:
             opt["certificate_controls"] = f["certificate_controls"][()]
         lim = LimitResult(t_star=f["t_star"][()], group=f["group"][()], **opt,

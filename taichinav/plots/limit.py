@@ -113,9 +113,12 @@ def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
     """Per wake (rows): T*'s measured error (pink beyond the tolerance: not converged), and
     N_cert - T*, how much later the flown certificate arrives than the limit (from a start
     the optimal path, to a target the time-optimal feedback; red crosses: a flight that beat
-    the solved T*, which then takes the flight's time; grey: no flight arrived).
+    the solved T*, which then takes the flight's time; blue dots, to a target: a flight later
+    than the solved T* beyond its error, which then takes the flight's time too; grey: no
+    flight arrived).
 
-    maps : {dim: {"t_star", "error", "certificate": (nx, ny) D/U, "beat": (nx, ny) bool}}."""
+    maps : {dim: {"t_star", "error", "certificate": (nx, ny) D/U, "beat" and optionally
+    "late": (nx, ny) bool}}."""
     dims = sorted(maps)
     fig, axes = plt.subplots(len(dims), 2, figsize=(11, 3.7 * len(dims)), squeeze=False,
                              layout="constrained")
@@ -145,13 +148,18 @@ def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
         im = ax.pcolormesh(gx, gy, gap.T, cmap="magma_r", vmin=0.0, vmax=top,
                            shading="nearest")
         fig.colorbar(im, ax=ax, label="N_cert - T*, D/U")
+        late = m.get("late", np.zeros_like(beat))
         if beat.any():
             ax.plot(X[beat], Y[beat], "x", color="r", ms=3, mew=0.8)
+        if late.any():
+            ax.plot(X[late], Y[late], ".", color="tab:blue", ms=2.5)
         share = 100 * arrived.sum() / max(flown.sum(), 1)
         flown_what = ("flown optimal paths" if mode == "from_start"
                       else "time-optimal feedback flights")
+        later = f", {late.sum()} later beyond its error, blue" if late.any() else ""
         ax.set_title(f"{dim}D: {flown_what} arrive for {share:.0f}% of the reachable\n"
-                     f"({beat.sum()} beat the solved T*, red; grey: none arrived)", fontsize=9)
+                     f"({beat.sum()} beat the solved T*, red{later}; grey: none arrived)",
+                     fontsize=9)
         for ax in row:
             _reach_axes(ax, anchor)
     return _save(fig, path)
