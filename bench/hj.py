@@ -204,17 +204,22 @@ def backward_convergence_case(wake, label, max_time, threads, arch, refines=(0.5
 def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed=0):
     """The 2D time to go to the case target for one departure at phase 0, at refine 1 (what
     the controllers fly) and 2 (a to_target map's default), and refine 2 with its flown
-    certificates (the time-optimal feedback; T* takes a flight's time where it beats T*
-    minus the measured error, as a map does; "min": the earlier of the two everywhere),
-    against the converged forward limit: the
-    front at refine 3 from each of n_starts starts drawn from the reach_start grid's nodes
-    that either backward solve reaches."""
+    certificates under the map's rule (LimitResult.take_certificates: the time-optimal
+    feedback's flight brackets T*), against the converged forward limit: the front at
+    refine 3 from each of n_starts starts drawn from the reach_start grid's nodes that either
+    backward solve reaches. Per case: the share within 0.25 D/U of the front, the rows later
+    and earlier by more, the share called converged and how many of those are off by more
+    than 0.25 D/U, and the share whose stated error covers the front's time. Where the
+    refine 2 solve is earlier than the front by more than 0.25 D/U, the forward level set
+    from that start at refine 1 (the same scheme forward) and the feedback flight's closest
+    pass to the target disk before it arrives (a grazing pass: docs/reachability.md)."""
     import time
 
     from taichinav.limit.certificates_feedback import certify_to_target
     from taichinav.limit.front import front_solver
     from taichinav.limit.hj import Limit
     from taichinav.limit.settings import LimitSettings, t_star_error
+    from taichinav.limit.tstar import LimitResult
     from taichinav.navigation.field import to_device
     from taichinav.navigation.scenarios import phase_origin
 
@@ -229,15 +234,17 @@ def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed
         ttg = lim.to_target(target, t0, t0, max_time, r,
                             keep_until=t0 + max_time if k == 2 else None)
         t[k], walls[k] = ttg.at(nodes, t0), ttg.wall_seconds
-    err = t_star_error(t[2], t[1], max_time)
+    err = {1: np.zeros(len(nodes)), 2: t_star_error(t[2], t[1], max_time)}
     w = time.perf_counter()
     cert = certify_to_target(ttg, field, nodes, np.full(len(nodes), t0), (0.9, 0.2), r,
                              max_time, t_star=np.where(t[2] <= max_time, t[2], np.inf))
     walls["certificates"] = time.perf_counter() - w
-    with np.errstate(invalid="ignore"):  # inf - inf where neither solve reaches
-        beat = np.isfinite(cert.nav_time) & (cert.nav_time < t[2] - err)
-    t["certified"] = np.where(beat, cert.nav_time, t[2])
-    t["min"] = np.fmin(t[2], cert.nav_time)  # never later than an achieved arrival
+    lr = LimitResult(t_star=t[2].copy(), group=np.zeros(len(nodes), np.int32),
+                     mode="to_target", anchor=target, max_time=max_time, margin=0.0,
+                     solve_horizon=max_time, identity="{}", attrs={"tolerance": 0.25},
+                     t_star_error=err[2].copy(), certificate_time=cert.nav_time)
+    lr.take_certificates()
+    t["map"], err["map"] = lr.t_star, lr.t_star_error
     rng = np.random.default_rng(seed)
     pick = rng.choice(np.flatnonzero(np.isfinite(t[1]) | np.isfinite(t[2])), n_starts,
                       replace=False)
@@ -249,38 +256,97 @@ def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed
         ref[j] = fa.t_star[0][0]
     walls["fronts"] = time.perf_counter() - w
     ref = np.where(ref <= max_time, ref, np.inf)
-    # where the certified time to go is earlier than the front: the front again, twice finer
-    # (which one is wrong there)
-    fine = front_solver(field, (0.9, 0.2), LimitSettings(forward="front", refine=6), r)
+    # where the backward solve is earlier than the front: the same scheme forward from the
+    # start, and how close the flight passed the target disk before it arrived
+    fwd = Limit(field, (0.9, 0.2), LimitSettings(refine=1, error_check=False))
     with np.errstate(invalid="ignore"):
-        early = np.flatnonzero(t["min"][pick] < ref - 0.25)
+        early = np.flatnonzero(t[2][pick] < ref - 0.25)
+    passes = _closest_passes(field, ttg, nodes[pick], t0, (0.9, 0.2), r, max_time)
     early_rows = [{"start": nodes[pick[j]].round(3).tolist(), "level_set_2": float(t[2][pick[j]]),
                    "level_set_1": float(t[1][pick[j]]), "flight": float(cert.nav_time[pick[j]]),
                    "front_3": float(ref[j]),
-                   "front_6": float(fine.from_start(nodes[pick[j]], t0, max_time, target[None],
-                                                    (r,)).t_star[0][0])} for j in early]
+                   "forward_level_set_1": float(fwd.from_start(nodes[pick[j]], t0, max_time, r)
+                                                .at(target[None])[0]),
+                   "closest_pass": float(passes[j])} for j in early]
     cases = []
-    for k in (1, 2, "certified", "min"):
+    for k in (1, 2, "map"):
         tk = np.where(t[k][pick] <= max_time, t[k][pick], np.inf)
+        ek = np.asarray(err[k], float)[pick]
         both = np.isfinite(tk) & np.isfinite(ref)
-        d = (tk - ref)[both]
+        with np.errstate(invalid="ignore"):
+            d = (tk - ref)[both]
+        conv = (ek <= 0.25)[both] if k != 1 else np.zeros(both.sum(), bool)
         cases.append({"solve": k, "within_0.25": float((np.abs(d) <= 0.25).mean()),
                       "off_by_1": float((np.abs(d) > 1).mean()),
                       "later_by_0.25": int((d > 0.25).sum()),
                       "earlier_by_0.25": int((d < -0.25).sum()),
                       "median_minus_front": float(np.median(d)),
+                      "converged": float(conv.mean()) if k != 1 else None,
+                      "converged_off_by_0.25": int((conv & (np.abs(d) > 0.25)).sum()),
+                      "error_covers_front": (float((np.abs(d) <= ek[both] + 0.05).mean())
+                                             if k != 1 else None),
                       "reachable_agree": float((np.isfinite(tk) == np.isfinite(ref)).mean()),
                       "wall_seconds": walls.get(k)})
     reach2 = t[2] <= max_time
+    fin = np.isfinite(passes)
+    with np.errstate(invalid="ignore"):
+        ok = np.abs(t[2][pick] - ref) <= 0.1
     return {"what": "HJ backward time to go (2D) against the forward front from sampled "
             "starts", "wake": label, "target": list(CASE_TARGET[:2]), "starts": n_starts,
             "seed": seed, "max_time": max_time, "arch": arch, "threads": threads,
             "cpu": cpu_model(), "cases": cases,
             "certificates": {"flown": int(reach2.sum()),
                              "arrived": int((reach2 & np.isfinite(cert.nav_time)).sum()),
-                             "beat_t_star_beyond_error": int(beat.sum()),
+                             "beat_t_star_beyond_error": int(lr.certificate_beat.sum()),
+                             "later_beyond_error": int(lr.certificate_late.sum()),
                              "wall_seconds": walls["certificates"]},
-            "fronts_wall_seconds": walls["fronts"], "earlier_than_the_front": early_rows}
+            "fronts_wall_seconds": walls["fronts"],
+            "closest_pass_within_0.1": {
+                "early_rows": [int((passes[early] < 0.1).sum()), len(early)],
+                "rows_within_0.1_of_the_front": [int((passes[ok & fin] < 0.1).sum()),
+                                                 int(ok.sum())]},
+            "earlier_than_the_front": early_rows}
+
+
+def _closest_passes(field, ttg, starts, t0, bounds, radius, max_time, dt=0.05):
+    """The time-optimal feedback flown on ttg from each start (host RK4, for the record of its
+    path): the closest pass to the target disk (D outside it) at a local minimum of the
+    distance before the flight enters it; inf where none."""
+    from taichinav.limit.maps import interpolate
+
+    eta, h = np.asarray(bounds, float), np.asarray(ttg.spacing, float)
+    ds = ttg.s[1] - ttg.s[0]
+    target = np.asarray(ttg.target, float)
+    n = len(starts)
+    x = np.asarray(starts, float).copy()
+    vel, flags = np.zeros((n, 2), np.float32), np.zeros(n, np.int32)
+    dist = [np.hypot(*(x - target).T) - radius]
+    inside = dist[0] <= 0
+
+    def v(p, s):
+        field.probe(p.astype(np.float32), np.full(n, s, np.float32), vel, flags)
+        return vel.astype(float)
+
+    def tau(p, s):
+        return interpolate(ttg.tau, ttg.s[0], ds, ttg.origin, ttg.spacing, p, np.full(n, s))
+
+    for k in range(int(max_time / dt)):
+        s = t0 + k * dt
+        g = np.stack([tau(x + h[i] * e, s) - tau(x - h[i] * e, s)
+                      for i, e in enumerate(np.eye(2))], 1)
+        u = np.where(inside[:, None], 0.0, -eta * np.sign(g))
+        k1 = v(x, s) + u
+        k2 = v(x + dt / 2 * k1, s + dt / 2) + u
+        k3 = v(x + dt / 2 * k2, s + dt / 2) + u
+        k4 = v(x + dt * k3, s + dt) + u
+        x = np.where(inside[:, None], x, x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+        dist.append(np.where(inside, -1.0, np.hypot(*(x - target).T) - radius))
+        inside |= dist[-1] <= 0
+        if inside.all():
+            break
+    d = np.stack(dist)  # (steps, n)
+    mins = (d[1:-1] <= d[:-2]) & (d[1:-1] < d[2:]) & (d[1:-1] > 0)
+    return np.where(mins.any(0), np.where(mins, d[1:-1], np.inf).min(0), np.inf)
 
 
 def _signed(t, ref):
@@ -386,7 +452,9 @@ def main(argv=None):
                    "refine 8 (which takes minutes), and the level set against it")
     p.add_argument("--backward-front", type=int, default=0, metavar="N",
                    help="only the 2D backward time to go (refine 1, 2, and 2 with its flown "
-                   "certificates) against the forward front from N sampled starts (minutes)")
+                   "certificates, the map's rule) against the forward front from N sampled "
+                   "starts (minutes)")
+    p.add_argument("--seed", type=int, default=0, help="--backward-front's sample (default 0)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)
     from taichinav.backend import runtime
@@ -405,7 +473,8 @@ def main(argv=None):
         return
     if a.backward_front:
         wake2, label2 = _wake(2, not a.no_generate)
-        r = backward_front_case(wake2, label2, max_time, a.threads, arch, a.backward_front)
+        r = backward_front_case(wake2, label2, max_time, a.threads, arch, a.backward_front,
+                                 a.seed)
         print(json.dumps(r), flush=True)
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.with_name("hj_backward_front.json").write_text(json.dumps(r, indent=1))

@@ -156,9 +156,9 @@ def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
         share = 100 * arrived.sum() / max(flown.sum(), 1)
         flown_what = ("flown optimal paths" if mode == "from_start"
                       else "time-optimal feedback flights")
-        later = f", {late.sum()} later beyond its error, blue" if late.any() else ""
+        later = f"; blue: {late.sum()} later beyond its error" if late.any() else ""
         ax.set_title(f"{dim}D: {flown_what} arrive for {share:.0f}% of the reachable\n"
-                     f"({beat.sum()} beat the solved T*, red{later}; grey: none arrived)",
+                     f"(red: {beat.sum()} beat the solved T*{later};\ngrey: none arrived)",
                      fontsize=9)
         for ax in row:
             _reach_axes(ax, anchor)
