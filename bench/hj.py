@@ -203,7 +203,8 @@ def backward_convergence_case(wake, label, max_time, threads, arch, refines=(0.5
 
 def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed=0):
     """The 2D time to go to the case target for one departure at phase 0, at refine 1 (what
-    the controllers fly) and 2 (a to_target map's default), and refine 2 with its flown
+    the controllers fly), the time-optimal feedback flown on it (the time_optimal
+    controller's arrivals), at refine 2 (a to_target map's default), and refine 2 with its flown
     certificates under the map's rule (LimitResult.take_certificates: the time-optimal
     feedback's flight brackets T*), against the converged forward limit: the front at
     refine 3 from each of n_starts starts drawn from the reach_start grid's nodes that either
@@ -231,10 +232,14 @@ def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed
     t, walls = {}, {}
     for k in (1, 2):
         lim = Limit(field, (0.9, 0.2), LimitSettings(refine=k))
-        ttg = lim.to_target(target, t0, t0, max_time, r,
-                            keep_until=t0 + max_time if k == 2 else None)
+        ttg = lim.to_target(target, t0, t0, max_time, r, keep_until=t0 + max_time)
         t[k], walls[k] = ttg.at(nodes, t0), ttg.wall_seconds
-    err = {1: np.zeros(len(nodes)), 2: t_star_error(t[2], t[1], max_time)}
+        if k == 1:  # the time_optimal controller's own flights, on the controllers' tau
+            t["flights_1"] = certify_to_target(
+                ttg, field, nodes, np.full(len(nodes), t0), (0.9, 0.2), r, max_time,
+                t_star=np.where(t[1] <= max_time, t[1], np.inf)).nav_time
+    err = {1: np.zeros(len(nodes)), 2: t_star_error(t[2], t[1], max_time),
+           "flights_1": np.zeros(len(nodes))}
     w = time.perf_counter()
     cert = certify_to_target(ttg, field, nodes, np.full(len(nodes), t0), (0.9, 0.2), r,
                              max_time, t_star=np.where(t[2] <= max_time, t[2], np.inf))
@@ -269,22 +274,23 @@ def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed
                                                 .at(target[None])[0]),
                    "closest_pass": float(passes[j])} for j in early]
     cases = []
-    for k in (1, 2, "map"):
+    for k in (1, "flights_1", 2, "map"):
         tk = np.where(t[k][pick] <= max_time, t[k][pick], np.inf)
         ek = np.asarray(err[k], float)[pick]
         both = np.isfinite(tk) & np.isfinite(ref)
         with np.errstate(invalid="ignore"):
             d = (tk - ref)[both]
-        conv = (ek <= 0.25)[both] if k != 1 else np.zeros(both.sum(), bool)
+        solve = k in (2, "map")  # the others state no error
+        conv = (ek <= 0.25)[both] if solve else np.zeros(both.sum(), bool)
         cases.append({"solve": k, "within_0.25": float((np.abs(d) <= 0.25).mean()),
                       "off_by_1": float((np.abs(d) > 1).mean()),
                       "later_by_0.25": int((d > 0.25).sum()),
                       "earlier_by_0.25": int((d < -0.25).sum()),
                       "median_minus_front": float(np.median(d)),
-                      "converged": float(conv.mean()) if k != 1 else None,
+                      "converged": float(conv.mean()) if solve else None,
                       "converged_off_by_0.25": int((conv & (np.abs(d) > 0.25)).sum()),
                       "error_covers_front": (float((np.abs(d) <= ek[both] + 0.05).mean())
-                                             if k != 1 else None),
+                                             if solve else None),
                       "reachable_agree": float((np.isfinite(tk) == np.isfinite(ref)).mean()),
                       "wall_seconds": walls.get(k)})
     reach2 = t[2] <= max_time
