@@ -199,7 +199,11 @@ def test_an_address_without_a_cluster_is_one_sentence_within_the_timeout(cfg, tm
 
 
 def test_the_connect_timeout_and_the_address(monkeypatch):
-    from taichinav.navigation.cluster import CONNECT_TIMEOUT_S, _host_port, connect_timeout_s
+    from taichinav.navigation.cluster_connect import (
+        CONNECT_TIMEOUT_S,
+        _host_port,
+        connect_timeout_s,
+    )
 
     monkeypatch.delenv("TAICHINAV_RAY_TIMEOUT", raising=False)
     assert connect_timeout_s() == CONNECT_TIMEOUT_S == 30.0
