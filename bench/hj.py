@@ -4,7 +4,7 @@
     python bench/hj.py --converge     # the 2D map at refine 1 and 2 against refine 4
     python bench/hj.py --front        # the front-tracking map at refine 1 to 4 against 8
     python bench/hj.py --converge-backward   # the 2D time to go at refine 0.5, 1 against 2
-    python bench/hj.py --backward-front 100  # the 2D time to go against forward fronts
+    python bench/hj.py --backward-front 300  # the 2D time to go (and its flights) against fronts
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
