@@ -24,11 +24,10 @@ import taichi as ti
 
 from .chunked import Chunked
 from .hj_flux import godunov, weno5
+from .hj_tiles import HALO, TILE, ActiveTiles, offsets
 from .hj_upkeep import ForwardUpkeep
 
 GHOST = 3  # ghost layers for the 7-point WENO stencil
-TILE = 8  # nodes per tile edge of the activity mask
-HALO = 9  # nodes one TVD-RK3 step can carry a change: 3 stages x the stencil's reach of 3
 
 WENO5 = 0
 UPWIND1 = 1
@@ -36,7 +35,7 @@ SCHEMES = {"weno5": WENO5, "upwind1": UPWIND1}
 
 
 @ti.data_oriented
-class LevelSet(ForwardUpkeep):
+class LevelSet(ActiveTiles, ForwardUpkeep):
     """One HJ grid on a GridField: the value arrays and the kernels of both problems.
 
     Compile-time: the grid (shape, origin, spacing, periodic span), the scheme, the bounds
@@ -87,7 +86,7 @@ class LevelSet(ForwardUpkeep):
         self.tile = tuple(n if self.periodic[d] else TILE for d, n in enumerate(self.shape))
         self.tiles = tuple(-(-n // t) for n, t in zip(self.shape, self.tile))
         ring = tuple(0 if self.periodic[d] else -(-HALO // TILE) for d in range(self.dim))
-        self.ring_offsets = [o for o in _offsets(ring)]
+        self.ring_offsets = offsets(ring)
         self.tile_state = ti.field(ti.u8, self.tiles)
         self.active = ti.field(ti.u8, self.tiles)
         n_tiles = 1
@@ -181,21 +180,6 @@ class LevelSet(ForwardUpkeep):
                 if f[self.padded(I + k * e)] != c or f[self.padded(I - k * e)] != c:
                     same = 0
         return same
-
-    @ti.func
-    def active_node(self, k, m):
-        """Node m (row-major within the tile) of the k-th active tile, and 1 if it lies in
-        the grid (an edge tile overhangs it)."""
-        T = self.active_list[k]
-        I = T
-        inside = 1
-        r = m
-        for d in ti.static(range(self.dim - 1, -1, -1)):
-            I[d] = T[d] * self.tile[d] + r % self.tile[d]
-            r = r // self.tile[d]
-            if I[d] >= self.shape[d]:
-                inside = 0
-        return I, inside
 
     @ti.func
     def rate(self, f: ti.template(), I, t: ti.f32, i0, i1, w) -> ti.f32:
@@ -302,54 +286,6 @@ class LevelSet(ForwardUpkeep):
 
     # ---- marching -------------------------------------------------------------------
     @ti.kernel
-    def mark_active(self, cap: ti.f32):
-        """The tiles a step must visit, from phi at the step's start (see tile_state), and
-        their list (in no set order: each node's update is its own)."""
-        self.n_active[None] = 0
-        for T in ti.grouped(self.tile_state):
-            n = 0
-            n_plus = 0
-            n_minus = 0
-            for L in ti.grouped(ti.ndrange(*self.tile)):
-                I = T * ti.Vector(self.tile) + L
-                inside = 1
-                for d in ti.static(range(self.dim)):
-                    if I[d] >= self.shape[d]:
-                        inside = 0
-                if inside:
-                    v = self.phi[self.padded(I)]
-                    n += 1
-                    if v == cap:
-                        n_plus += 1
-                    elif v == -cap:
-                        n_minus += 1
-            state = 0
-            if n_plus == n:
-                state = 1
-            elif n_minus == n:
-                state = 2
-            self.tile_state[T] = ti.cast(state, ti.u8)
-        for T in ti.grouped(self.active):
-            s0 = self.tile_state[T]
-            act = 0
-            if s0 == 0:
-                act = 1
-            for o in ti.static(self.ring_offsets):
-                U = T + ti.Vector(o)
-                s = ti.cast(1, ti.u8)  # outside the grid: the ghosts, at +cap
-                inside = 1
-                for d in ti.static(range(self.dim)):
-                    if U[d] < 0 or U[d] >= self.tiles[d]:
-                        inside = 0
-                if inside:
-                    s = self.tile_state[U]
-                if s != s0:
-                    act = 1
-            self.active[T] = ti.cast(act, ti.u8)
-            if act:
-                self.active_list[ti.atomic_add(self.n_active[None], 1)] = T
-
-    @ti.kernel
     def stage(self, src: ti.template(), dst: ti.template(), t: ti.f32, dt: ti.f32,
               a: ti.f32, b: ti.f32, cap: ti.f32):
         """dst = a phi + b (src + dt rate(src, t)) on the active tiles' interior; body nodes
@@ -424,11 +360,3 @@ class LevelSet(ForwardUpkeep):
             if self.arrival[I] == ti.math.inf and self.blocked[I] == 0:
                 c += 1
         return c
-
-
-def _offsets(ring):
-    """Every integer offset within +-ring[d] on each axis (the tile neighbourhood)."""
-    out = [()]
-    for r in ring:
-        out = [o + (k,) for o in out for k in range(-r, r + 1)]
-    return out

@@ -14,8 +14,8 @@ from ..limit import solve_rows
 from ..limit import tstar as limit_mod
 from ..navigation.scenarios import build as build_scenarios
 from ..navigation.scenarios import grid_points
-from ..plots import figures as plots
 from ..plots import limit as plots_limit
+from ..plots import reach as plots
 from . import metrics as analysis
 
 QUICK_GRID = (40, 20)  # the --quick grid (studies.QUICK)

@@ -8,7 +8,8 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from ..limit.tstar import CLASS_NAMES
-from .figures import _reach_axes, _save, plt
+from .figures import _save, plt
+from .reach import reach_axes
 
 CLASS_COLORS = ("white", "tab:green", "tab:orange", "0.35")  # running, reached, missed, out
 
@@ -56,7 +57,7 @@ def limit_maps(gx, gy, maps: dict, anchor, path, mode: str = "to_target",
         med = f"median {np.nanmedian(ratio):.2f}" if ok.any() else "none reached"
         ax.set_title(f"{dim}D: MPC's time over the limit's ({med})", fontsize=9)
         for ax in row:
-            _reach_axes(ax, anchor)
+            reach_axes(ax, anchor)
     return _save(fig, path)
 
 
@@ -161,5 +162,5 @@ def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
                      f"(red: {beat.sum()} beat the solved T*{later};\ngrey: none arrived)",
                      fontsize=9)
         for ax in row:
-            _reach_axes(ax, anchor)
+            reach_axes(ax, anchor)
     return _save(fig, path)

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+FORMAT = "taichinav.wake"  # the file attribute "format"
+VERSION = 1  # and "version"
 AXES = ("x", "y", "z")
 
 
