@@ -6,6 +6,7 @@ import pytest
 from taichinav import config
 from taichinav.config import ConfigError
 from taichinav.limit.hj import Limit
+from taichinav.limit.settings import LimitSettings
 from taichinav.navigation.field import to_device
 from taichinav.navigation.results import read_results
 from taichinav.navigation.run_loop import load_wake_cached, run_experiment
@@ -24,20 +25,21 @@ def wake_file(tmp_path_factory):
     return p
 
 
-def cfg_for(wake, **controller):
+def cfg_for(wake, limit=None, phases=2, **controller):
     starts = [[x, y, 1.0] for x in (2.0, 3.5, 5.0, 6.5, 8.0) for y in (-2.5, -1.2)]
     return config.from_dict({
         "name": "t", "wake": {"source": "file", "path": str(wake)},
         "swimmer": {"max_time": 14.0},
         "controller": {"samples": 64, **controller},
         "scenarios": {"kind": "list", "starts": starts, "targets": [TARGET] * len(starts),
-                      "phases": 2},
+                      "phases": phases},
+        **({"limit": limit} if limit else {}),
     })
 
 
-def run(tmp_path, wake, name, **controller):
+def run(tmp_path, wake, name, limit=None, phases=2, **controller):
     out = tmp_path / f"{name}.h5"
-    cfg = cfg_for(wake, **controller)
+    cfg = cfg_for(wake, limit, phases, **controller)
     run_experiment(cfg, out, progress=False, wake=wake)
     return read_results(out)
 
@@ -64,6 +66,22 @@ def test_time_optimal_feedback_attains_the_limit(tmp_path, wake_file):
     ctrl = res.control[ok][..., :2]
     ctrl = ctrl[np.isfinite(ctrl).all(-1)]
     assert np.allclose(np.abs(ctrl), [0.9, 0.2], atol=1e-6)
+
+
+def test_the_controllers_time_to_go_on_a_finer_grid(tmp_path, wake_file):
+    """[limit] refine puts the time to go the controllers descend on a finer grid than the
+    wake's: the feedback then flies on that solve, and each row stores its T*."""
+    res = run(tmp_path, wake_file, "to2", limit={"refine": 2}, phases=1, kind="time_optimal")
+    wake, _ = load_wake_cached(wake_file)
+    lim = Limit(to_device(wake, "float32"), (0.9, 0.2), LimitSettings(refine=2))
+    rel = res.release_time
+    t_star = lim.to_target(np.array(TARGET[:2]), rel.min(), rel.max(), 14.0,
+                           1 / 3).at(res.start, rel)
+    np.testing.assert_allclose(res.t_star, t_star, rtol=1e-6)
+    ok = (res.status == 1) & np.isfinite(t_star)
+    assert ok.sum() >= 4
+    assert np.all(res.nav_time[ok] >= t_star[ok] - lim.margin_at(t_star[ok]))
+    assert np.median(res.nav_time[ok] / t_star[ok]) < 1.03
 
 
 def test_mppi_with_the_time_to_go_beats_myopic_mppi(tmp_path, wake_file):

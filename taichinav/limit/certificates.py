@@ -34,6 +34,8 @@ class Certificates:
     controls : (n, n_steps, dim) float32, U: the control of each plant step (zero padded)
     n_steps : (n,) int, plant steps of each sequence
     start_gap : (n,) D, how far the backtracked path starts from the start (the start disk)
+    path : (n, n_steps_max + 1, dim) D, the flown positions at every plant step (NaN after
+        a flight's end), where the flights were asked to keep them; else None
     """
 
     nav_time: np.ndarray
@@ -41,6 +43,7 @@ class Certificates:
     n_steps: np.ndarray
     start_gap: np.ndarray
     dt: float
+    path: np.ndarray | None = None
 
     def summary(self, t_star, t_star_error) -> dict:
         """How the certificates compare with T* (summarise), every reached target flown."""

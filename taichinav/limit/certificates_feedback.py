@@ -47,12 +47,12 @@ def _swarm(field, tau_field, n_steps: int, dt: float, integrator: str):
 
 def certify_to_target(ttg, field, starts, releases, bounds, radius: float, duration: float,
                       dt: float = 0.05, integrator: str = "rk4", t_star=None,
-                      progress: bool = False) -> Certificates:
+                      progress: bool = False, keep_paths: bool = False) -> Certificates:
     """Fly the time-optimal feedback on `ttg` (a TimeToGoMap whose slices cover every release
     plus `duration`) from (n, dim) starts released at (n,) wake times to its target, for up
     to `duration` D/U; rows whose t_star is not finite are not flown. Returns Certificates
     (nav_time inf where the flight did not arrive; start_gap 0: each flight leaves from its
-    start)."""
+    start; with keep_paths, path: every flight's positions, n x (steps + 1) x dim floats)."""
     from tqdm import tqdm
 
     from ..kernels import swarm as ksw
@@ -73,6 +73,7 @@ def certify_to_target(ttg, field, starts, releases, bounds, radius: float, durat
     nav = np.full(n, np.inf)
     controls = np.zeros((n, n_steps, dim), np.float32)
     steps = np.zeros(n, np.int32)
+    path = np.full((n, n_steps + 1, dim), np.nan, np.float32) if keep_paths else None
     target = np.broadcast_to(np.asarray(ttg.target, np.float32)[:dim], (BATCH, dim)).copy()
     bar = tqdm(total=len(fly_rows), desc="certificates (feedback)", unit="start",
                disable=not progress, leave=False)
@@ -95,7 +96,9 @@ def certify_to_target(ttg, field, starts, releases, bounds, radius: float, durat
         steps[rows] = np.where(arrived, np.round(nav[rows] / dt), 0).astype(np.int32)
         u[np.arange(n_steps)[None, :] >= steps[rows][:, None]] = 0.0
         controls[rows] = u
+        if keep_paths:
+            path[rows] = sw.trajectory.to_numpy()[:m]
         bar.update(m)
     bar.close()
     return Certificates(nav_time=nav, controls=controls, n_steps=steps,
-                        start_gap=np.zeros(n), dt=float(dt))
+                        start_gap=np.zeros(n), dt=float(dt), path=path)

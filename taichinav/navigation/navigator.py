@@ -63,7 +63,7 @@ def _device_field(wake: Wake, dtype: str):
 
 
 _TIME_TO_GO_CACHE: dict = {}  # the last backward solve (one target's tau, tens of MB)
-_TIME_TO_GO_FIELDS: dict = {}  # the device copies of tau, one per (field, slice count)
+_TIME_TO_GO_FIELDS: dict = {}  # the device copies of tau, one per (field, grid, slice count)
 
 
 class Navigator:
@@ -101,11 +101,14 @@ class Navigator:
             self.limit = limit_for(self.field, c.bounds[:self.dim],
                                    cfg.limit.settings(self.dim, maps=False))
             probe = self._solve_time_to_go(np.zeros(self.dim), dry=True)
-            key = (id(self.field), probe)  # fields are never freed: one per field and size
+            # tau lies on the limit's grid (finer than the wake's with [limit] refine); fields
+            # are never freed: one per field, grid and size
+            lim = self.limit
+            key = (id(self.field), lim.shape, lim.spacing, probe)
             if key not in _TIME_TO_GO_FIELDS:
                 _TIME_TO_GO_FIELDS[key] = TimeToGo(
-                    self.dim, self.field.grid_shape, self.field.origin, self.field.spacing,
-                    probe, span_periodic=self.field.span_periodic)
+                    self.dim, lim.shape, lim.origin, lim.spacing, probe,
+                    span_periodic=self.field.span_periodic)
             self.time_to_go = _TIME_TO_GO_FIELDS[key]
         self.swarm = ksw.Swarm(self.field, self.batch, horizon=c.horizon, samples=c.samples,
                                dt=cfg.swimmer.dt, integrator=cfg.swimmer.integrator,
@@ -149,7 +152,7 @@ class Navigator:
         c = self.cfg
         key = (id(self.field), tuple(np.round(np.asarray(target, float)[:self.dim], 6)),
                self.window, c.swimmer.max_time, c.swimmer.success_radius,
-               tuple(c.controller.bounds[:self.dim]))
+               tuple(c.controller.bounds[:self.dim]), self.limit.settings)
         ttg = _TIME_TO_GO_CACHE.get(key)
         if ttg is None:
             ttg = self._solve_time_to_go(target, progress=progress)
