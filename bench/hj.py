@@ -266,7 +266,10 @@ def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed
     fwd = Limit(field, (0.9, 0.2), LimitSettings(refine=1, error_check=False))
     with np.errstate(invalid="ignore"):
         early = np.flatnonzero(t[2][pick] < ref - 0.25)
-    passes = _closest_passes(field, ttg, nodes[pick], t0, (0.9, 0.2), r, max_time)
+    flown = certify_to_target(ttg, field, nodes[pick], np.full(n_starts, t0), (0.9, 0.2), r,
+                              max_time, t_star=np.where(t[2][pick] <= max_time, 0.0, np.inf),
+                              keep_paths=True)
+    passes = closest_passes(flown.path, target, r)
     early_rows = [{"start": nodes[pick[j]].round(3).tolist(), "level_set_2": float(t[2][pick[j]]),
                    "level_set_1": float(t[1][pick[j]]), "flight": float(cert.nav_time[pick[j]]),
                    "front_3": float(ref[j]),
@@ -314,43 +317,15 @@ def backward_front_case(wake, label, max_time, threads, arch, n_starts=100, seed
             "earlier_than_the_front": early_rows}
 
 
-def _closest_passes(field, ttg, starts, t0, bounds, radius, max_time, dt=0.05):
-    """The time-optimal feedback flown on ttg from each start (host RK4, for the record of its
-    path): the closest pass to the target disk (D outside it) at a local minimum of the
-    distance before the flight enters it; inf where none."""
-    from taichinav.limit.maps import interpolate
-
-    eta, h = np.asarray(bounds, float), np.asarray(ttg.spacing, float)
-    ds = ttg.s[1] - ttg.s[0]
-    target = np.asarray(ttg.target, float)
-    n = len(starts)
-    x = np.asarray(starts, float).copy()
-    vel, flags = np.zeros((n, 2), np.float32), np.zeros(n, np.int32)
-    dist = [np.hypot(*(x - target).T) - radius]
-    inside = dist[0] <= 0
-
-    def v(p, s):
-        field.probe(p.astype(np.float32), np.full(n, s, np.float32), vel, flags)
-        return vel.astype(float)
-
-    def tau(p, s):
-        return interpolate(ttg.tau, ttg.s[0], ds, ttg.origin, ttg.spacing, p, np.full(n, s))
-
-    for k in range(int(max_time / dt)):
-        s = t0 + k * dt
-        g = np.stack([tau(x + h[i] * e, s) - tau(x - h[i] * e, s)
-                      for i, e in enumerate(np.eye(2))], 1)
-        u = np.where(inside[:, None], 0.0, -eta * np.sign(g))
-        k1 = v(x, s) + u
-        k2 = v(x + dt / 2 * k1, s + dt / 2) + u
-        k3 = v(x + dt / 2 * k2, s + dt / 2) + u
-        k4 = v(x + dt * k3, s + dt) + u
-        x = np.where(inside[:, None], x, x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
-        dist.append(np.where(inside, -1.0, np.hypot(*(x - target).T) - radius))
-        inside |= dist[-1] <= 0
-        if inside.all():
-            break
-    d = np.stack(dist)  # (steps, n)
+def closest_passes(path, target, radius):
+    """Each flown path's ((n, steps + 1, dim) D, NaN after its end) closest pass to the
+    target disk (D outside it) at a local minimum of the distance before it enters the disk;
+    inf where none."""
+    d = np.hypot(*(np.asarray(path, float)[..., :2] - np.asarray(target)[:2]).transpose(2, 1, 0))
+    d = d - radius  # (steps + 1, n)
+    d = np.where(np.isnan(d), -1.0, d)
+    inside = np.maximum.accumulate(d <= 0, axis=0)  # from the first entry on
+    d = np.where(inside, -1.0, d)
     mins = (d[1:-1] <= d[:-2]) & (d[1:-1] < d[2:]) & (d[1:-1] > 0)
     return np.where(mins.any(0), np.where(mins, d[1:-1], np.inf).min(0), np.inf)
 

@@ -3,14 +3,16 @@
 The 3D limit is the level set on the 3D wake's own 0.1 D grid (refine 1); a solve twice
 finer costs 16 times as much on the whole field (about half an hour here). This solves a
 window of the default 3D wake around the case start (x 1..12, y -4..1, the whole span) at
-refine 0.5, 1 and 2 from the case start (4.34, -2.65, 1.0) released at phase 0, to
---max-time D/U, and the whole field at refine 1 beside them (to show the window changes
-nothing inside it; not when the window is the whole field). On the window's nodes at least
---margin D from its cut sides, each coarser solve against refine 2: the shares of the targets
-both reach within 0.25 D/U and off by more than 1 D/U, reachable-or-not agreement, and the
-wall times. Prints the JSON and writes results/limit_3d_check_<max time>/summary.json.
+refine 0.5, 1 and 2 (and --reference, if finer) from the case start (4.34, -2.65, 1.0)
+released at phase 0, to --max-time D/U, and the whole field at refine 1 beside them (to show
+the window changes nothing inside it; not when the window is the whole field). On the
+window's nodes at least --margin D from its cut sides, each coarser solve against the
+reference: the shares of the targets both reach within 0.25 D/U and off by more than 1 D/U,
+reachable-or-not agreement, and the wall times. Prints the JSON and writes
+results/limit_3d_check_<max time>[_ref<reference>]/summary.json.
 
     python experiments/limit_3d_check.py                   # 8 D/U, about 5 minutes here
+    python experiments/limit_3d_check.py --reference 4     # against refine 4: about an hour
     python experiments/limit_3d_check.py --max-time 20 --window -2 12 -4 4   # whole field
 """
 
@@ -62,6 +64,9 @@ def main(argv=None):
                    metavar=("X0", "X1", "Y0", "Y1"),
                    help="the window, D (default 1 12 -4 1; the field's own sides "
                         "-2 12 -4 4 solve the whole field, once per refinement)")
+    p.add_argument("--reference", type=int, default=2, choices=(2, 4),
+                   help="the refinement the others are measured against (2; 4 costs about 16 "
+                        "times as much)")
     a = p.parse_args(argv)
     init("cpu")
     from taichinav.limit.hj import Limit
@@ -87,6 +92,8 @@ def main(argv=None):
     t, wall = {}, {}
     solves = [("window, refine 0.5", sub, 0.5), ("window, refine 1", sub, 1),
               ("window, refine 2", sub, 2)]
+    if a.reference > 2:
+        solves.append((f"window, refine {a.reference}", sub, a.reference))
     if not whole:
         solves.insert(0, ("whole field, refine 1", wake, 1))
     for name, w, refine in solves:
@@ -97,18 +104,21 @@ def main(argv=None):
         wall[name] = time.perf_counter() - c
         t[name] = am.at(targets)
         print(f"{name}: {wall[name]:.1f} s", flush=True)
-    ref = t["window, refine 2"]
-    out = {"what": "3D forward limit (level set): coarser solves against refine 2 on a window",
+    ref_name = f"window, refine {a.reference}"
+    ref = t[ref_name]
+    out = {"what": f"3D forward limit (level set): coarser solves against refine "
+                   f"{a.reference} on a window",
            "wake": str(wake.path), "start": START, "release": release, "window": box,
            "margin": a.margin, "max_time": a.max_time, "targets": len(targets),
            "wall_seconds": wall, "cpu": cpu_model(),
-           "against_refine_2": {k: against(v, ref, a.max_time) for k, v in t.items()
-                                if k != "window, refine 2"},
+           f"against_refine_{a.reference}": {k: against(v, ref, a.max_time)
+                                             for k, v in t.items() if k != ref_name},
            }
     if not whole:
         out["window_against_whole_field_at_refine_1"] = against(
             t["window, refine 1"], t["whole field, refine 1"], a.max_time)
-    dest = Path("results") / f"limit_3d_check_{a.max_time:g}"
+    tag = "" if a.reference == 2 else f"_ref{a.reference}"
+    dest = Path("results") / f"limit_3d_check_{a.max_time:g}{tag}"
     dest.mkdir(parents=True, exist_ok=True)
     (dest / "summary.json").write_text(json.dumps(out, indent=1))
     print(json.dumps(out, indent=1))
