@@ -25,21 +25,20 @@ def wake_file(tmp_path_factory):
     return p
 
 
-def cfg_for(wake, limit=None, phases=2, **controller):
+def cfg_for(wake, **controller):
     starts = [[x, y, 1.0] for x in (2.0, 3.5, 5.0, 6.5, 8.0) for y in (-2.5, -1.2)]
     return config.from_dict({
         "name": "t", "wake": {"source": "file", "path": str(wake)},
         "swimmer": {"max_time": 14.0},
         "controller": {"samples": 64, **controller},
         "scenarios": {"kind": "list", "starts": starts, "targets": [TARGET] * len(starts),
-                      "phases": phases},
-        **({"limit": limit} if limit else {}),
+                      "phases": 2},
     })
 
 
-def run(tmp_path, wake, name, limit=None, phases=2, **controller):
+def run(tmp_path, wake, name, **controller):
     out = tmp_path / f"{name}.h5"
-    cfg = cfg_for(wake, limit, phases, **controller)
+    cfg = cfg_for(wake, **controller)
     run_experiment(cfg, out, progress=False, wake=wake)
     return read_results(out)
 
@@ -68,14 +67,26 @@ def test_time_optimal_feedback_attains_the_limit(tmp_path, wake_file):
     assert np.allclose(np.abs(ctrl), [0.9, 0.2], atol=1e-6)
 
 
-def test_the_controllers_time_to_go_on_a_finer_grid(tmp_path, wake_file):
+def test_the_controllers_time_to_go_on_a_finer_grid(tmp_path):
     """[limit] refine puts the time to go the controllers descend on a finer grid than the
     wake's: the feedback then flies on that solve, and each row stores its T*."""
-    res = run(tmp_path, wake_file, "to2", limit={"refine": 2}, phases=1, kind="time_optimal")
-    wake, _ = load_wake_cached(wake_file)
+    wake_path = tmp_path / "coarse.h5"  # small and coarse: the refined solve stays cheap
+    write_wake(wake_path, analytic.karman(extent=((1, 8), (-2.5, 2)), spacing=0.1))
+    starts = [[x, y] for x in (3.0, 4.0, 6.5) for y in (-1.5, -0.5)]
+    cfg = config.from_dict({
+        "name": "t", "wake": {"source": "file", "path": str(wake_path)},
+        "swimmer": {"max_time": 8.0}, "controller": {"kind": "time_optimal"},
+        "scenarios": {"kind": "list", "starts": starts, "targets": [TARGET[:2]] * len(starts),
+                      "phases": 1},
+        "limit": {"refine": 2},
+    })
+    run_experiment(cfg, tmp_path / "to2.h5", progress=False, wake=wake_path)
+    res = read_results(tmp_path / "to2.h5")
+    wake, _ = load_wake_cached(wake_path)
     lim = Limit(to_device(wake, "float32"), (0.9, 0.2), LimitSettings(refine=2))
+    assert lim.shape == (141, 91)  # twice the wake's 71 x 46 nodes a side
     rel = res.release_time
-    t_star = lim.to_target(np.array(TARGET[:2]), rel.min(), rel.max(), 14.0,
+    t_star = lim.to_target(np.array(TARGET[:2]), rel.min(), rel.max(), 8.0,
                            1 / 3).at(res.start, rel)
     np.testing.assert_allclose(res.t_star, t_star, rtol=1e-6)
     ok = (res.status == 1) & np.isfinite(t_star)
