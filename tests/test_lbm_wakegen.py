@@ -207,7 +207,7 @@ def test_a_kill_stops_generation_as_ctrl_c_does():
     import signal
     import time
 
-    from taichinav.wake.lbm_run import sigterm_as_interrupt
+    from taichinav.wake.lbm_work import sigterm_as_interrupt
 
     before = signal.getsignal(signal.SIGTERM)
     with pytest.raises(KeyboardInterrupt):

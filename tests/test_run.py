@@ -173,8 +173,8 @@ def test_bad_config_exits_2_with_one_sentence(tmp_path):
 
 
 def test_reach_phases_flag(tmp_path):
-    from taichinav.api import _with_phases  # what reach --phases (tn.reach(phases=)) does
     from taichinav.config import ConfigError, load
+    from taichinav.studies_api import _with_phases  # what reach --phases (tn.reach(phases=)) does
 
     cfg = load(Path(__file__).parents[1] / "experiments" / "reach_start.toml")
     one = _with_phases(cfg, 1)

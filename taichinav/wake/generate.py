@@ -23,14 +23,8 @@ from pathlib import Path
 from ..paths import data_dir
 from .lattice import estimate, format_estimate
 from .lbm_config import CS, GenerateConfig, cost, default_config
-from .lbm_run import (
-    CHECKPOINT_VERSION,
-    InstabilityError,
-    checkpoint_path,
-    generate,
-    running_strouhal,
-    work_dir,
-)
+from .lbm_run import CHECKPOINT_VERSION, InstabilityError, generate, running_strouhal
+from .lbm_work import checkpoint_path, work_dir
 
 __all__ = [
     "CHECKPOINT_VERSION", "CS", "GenerateConfig", "InstabilityError", "add_generate_arguments",

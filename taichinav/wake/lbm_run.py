@@ -7,13 +7,10 @@ The run loop alone owns time, output cadence, checkpoints and health checks; the
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import shutil
-import signal
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -24,26 +21,15 @@ from .diagnostics import force_diagnostics, near_wake_spanwise
 from .file import Wake, WakeWriter
 from .lattice import _KERNEL_CACHE, _initial_velocity, _solver, check_state, load_state
 from .lbm_config import CS, GenerateConfig
+from .lbm_work import (
+    _atomic_savez,
+    _lock_output,
+    checkpoint_path,
+    sigterm_as_interrupt,
+    work_dir,
+)
 
 CHECKPOINT_VERSION = 1
-
-
-@contextlib.contextmanager
-def sigterm_as_interrupt():
-    """SIGTERM (kill, a scheduler's stop) ends the run as Ctrl-C does: with a checkpoint.
-    A job started in the background has SIGINT ignored, so SIGTERM is how it is stopped."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
 
 
 class InstabilityError(RuntimeError):
@@ -73,25 +59,6 @@ def _source_text(cfg: GenerateConfig, arch: str) -> str:
             f"{cfg.absorb:g}), slip lateral walls at y=+-{cfg.y_half:g}, lattice x in "
             f"[{cfg.x_min:g}, {cfg.x_max:g}], spin-up "
             f"{cfg.spinup:g} D/U, arch {arch}")
-
-
-def _atomic_savez(path: Path, **arrays) -> None:
-    tmp = path.with_name(path.name + ".tmp.npz")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def work_dir(out: Path) -> Path:
-    """Where a run keeps its checkpoint and the partial record: ``<out>.work/``."""
-    return out.with_name(out.name + ".work")
-
-
-def checkpoint_path(out: Path) -> Path:
-    """The resumable state of an unfinished run of ``out``."""
-    return work_dir(out) / "checkpoint.npz"
 
 
 # ------------------------------------------------------------------------ run
@@ -378,21 +345,6 @@ def generate(cfg: GenerateConfig, out: str | os.PathLike, resume: bool = False,
                                 stop_at, t0, initial_state)
     finally:
         lock.close()
-
-
-def _lock_output(out: Path):
-    """An exclusive lock on <out>.lock: two processes never share one checkpoint."""
-    import fcntl
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    f = open(out.with_name(out.name + ".lock"), "w")  # noqa: SIM115 - held until done
-    try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        f.close()
-        raise ValueError(f"another process is generating {out}; wait for it to finish "
-                         "(it writes the file atomically)") from None
-    return f
 
 
 def _generate_locked(cfg, out, resume, progress, checkpoint_every, keep_work, stop_at, t0,
