@@ -5,6 +5,7 @@
     python bench/hj.py --front        # the front-tracking map at refine 1 to 4 against 8
     python bench/hj.py --converge-backward   # the 2D time to go at refine 0.5, 1 against 2
     python bench/hj.py --backward-front 300  # the 2D time to go (and its flights) against fronts
+    python bench/hj.py --wall         # the default front with its wall at the mask's 1/4, 1/2, 3/4
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
@@ -411,6 +412,67 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 1.5, 2, 3, 4, 8
     return out
 
 
+def wall_case(wake, label, max_time, threads, arch, levels=(0.25, 0.5, 0.75)):
+    """The default 2D map (the front at refine 3 from the case start at phase 0, the
+    reach_start grid, 40 D/U) with the body's wall at three levels of its bilinear mask: the
+    swimmers' nearest-node body lies between the 1/4 and 3/4 contours, so a front walled at
+    3/4 admits every place a swimmer can be (a lower bound on the plant's T*), and one at
+    1/4 only places no swimmer's body test refuses. Per level: the reachable targets, T*
+    against the default wall (1/2), and the flown certificates (the flights keep the mask
+    below certificates.GUARD whatever the front's wall)."""
+    from taichinav.limit.certificates import certify_front
+    from taichinav.limit.front import front_solver
+    from taichinav.limit.settings import LimitSettings
+    from taichinav.navigation.field import to_device
+    from taichinav.navigation.scenarios import phase_origin
+
+    field = to_device(wake)
+    t0 = phase_origin(wake)
+    X, Y = np.meshgrid(np.linspace(-2, 12, 200), np.linspace(-4, 4, 100), indexing="ij")
+    targets = np.c_[X.ravel(), Y.ravel()]
+    start, radius, dt = np.asarray(CASE_START[:2]), 1 / 3, 0.05
+    radii = (radius, 0.7 * radius, 0.4 * radius)
+    t, cert, walls = {}, {}, {}
+    for level in levels:
+        fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=3), radius, level)
+        fs.from_start(start, t0, 0.2, targets[:10], radii)  # compile
+        fa = fs.from_start(start, t0, max_time, targets, radii, keep_every=dt)
+        t[level] = np.where(fa.t_star[0] <= max_time, fa.t_star[0], np.inf)
+        walls[level] = fa.wall_seconds
+        cert[level] = certify_front(fs, fa, field, targets, (0.9, 0.2), radius, dt,
+                                    t_star=t[level]).nav_time
+    ref = t[0.5] if 0.5 in t else t[levels[len(levels) // 2]]
+    cases = []
+    for level in levels:
+        tl = t[level]
+        both = np.isfinite(tl) & np.isfinite(ref)
+        d = tl[both] - ref[both]
+        gain, lose = np.isfinite(tl) & ~np.isfinite(ref), ~np.isfinite(tl) & np.isfinite(ref)
+        reach = np.isfinite(tl) & (tl > 0)
+        c = {"wall_level": level, "wall_seconds": walls[level],
+             "reachable": int(np.isfinite(tl).sum()),
+             "vs_half_within_0.25": float((np.abs(d) <= 0.25).mean()),
+             "vs_half_above_1": float((np.abs(d) > 1).mean()),
+             "earlier_than_half_by_0.25": int((d < -0.25).sum()),
+             "later_than_half_by_0.25": int((d > 0.25).sum()),
+             "only_this_reaches": int(gain.sum()), "only_half_reaches": int(lose.sum()),
+             "certified_share": float(np.isfinite(cert[level][reach]).mean()),
+             "certificates_before_t_star_by_0.25": int((cert[level] < tl - 0.25).sum())}
+        for name, m in (("only_this_reaches", gain), ("only_half_reaches", lose)):
+            if m.any():
+                c[name + "_median_xy"] = np.median(targets[m], 0).round(2).tolist()
+        cases.append(c)
+    # what bounds what: a flight is admissible in every wall's problem, so none may beat the
+    # front walled at 3/4 (it admits the most)
+    lowest = t[max(levels)]
+    flown = np.fmin.reduce([cert[k] for k in levels])
+    return {"what": "the default 2D front with the body's wall at several mask levels",
+            "wake": label, "targets": len(targets), "max_time": max_time, "refine": 3,
+            "arch": arch, "threads": threads, "cpu": cpu_model(), "cases": cases,
+            "any_certificate_before_the_widest_wall_by_0.25":
+                int((flown < lowest - 0.25).sum())}
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -435,6 +497,8 @@ def main(argv=None):
                    help="only the 2D backward time to go (refine 1, 2, and 2 with its flown "
                    "certificates, the map's rule) against the forward front from N sampled "
                    "starts (minutes)")
+    p.add_argument("--wall", action="store_true",
+                   help="the default front with the body's wall at the mask's 1/4, 1/2, 3/4")
     p.add_argument("--seed", type=int, default=0, help="--backward-front's sample (default 0)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)
@@ -445,35 +509,20 @@ def main(argv=None):
     results = []
     from taichinav.paths import data_dir
 
-    if a.front:
-        wake2, label2 = _wake(2, not a.no_generate)
-        r = front_case(wake2, label2, max_time, a.threads, arch)
-        print(json.dumps(r), flush=True)
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.with_name("hj_front.json").write_text(json.dumps(r, indent=1))
-        return
-    if a.backward_front:
-        wake2, label2 = _wake(2, not a.no_generate)
-        r = backward_front_case(wake2, label2, max_time, a.threads, arch, a.backward_front,
-                                 a.seed)
-        print(json.dumps(r), flush=True)
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.with_name("hj_backward_front.json").write_text(json.dumps(r, indent=1))
-        return
-    if a.converge_backward:
-        wake2, label2 = _wake(2, not a.no_generate)
-        r = backward_convergence_case(wake2, label2, max_time, a.threads, arch)
-        print(json.dumps(r), flush=True)
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.with_name("hj_converge_backward.json").write_text(json.dumps(r, indent=1))
-        return
-    if a.converge:
-        wake2, label2 = _wake(2, not a.no_generate)
-        r = convergence_case(wake2, label2, max_time, a.threads, arch)
-        print(json.dumps(r), flush=True)
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.with_name("hj_converge.json").write_text(json.dumps(r, indent=1))
-        return
+    single = [(a.front, "hj_front.json", front_case),
+              (a.backward_front, "hj_backward_front.json",
+               lambda *c: backward_front_case(*c, a.backward_front, a.seed)),
+              (a.converge_backward, "hj_converge_backward.json", backward_convergence_case),
+              (a.converge, "hj_converge.json", convergence_case),
+              (a.wall, "hj_wall.json", wall_case)]
+    for asked, name, case in single:  # the 2D studies of one case each
+        if asked:
+            wake2, label2 = _wake(2, not a.no_generate)
+            r = case(wake2, label2, max_time, a.threads, arch)
+            print(json.dumps(r), flush=True)
+            a.out.parent.mkdir(parents=True, exist_ok=True)
+            a.out.with_name(name).write_text(json.dumps(r, indent=1))
+            return
     if not a.no_generate or (data_dir() / "wakes" / "cylinder2d_re300.h5").exists():
         wake2, label2 = _wake(2, not a.no_generate)
         r, lim, am, t0 = forward_case(2, wake2, label2, max_time, a.threads, arch, a.repeat)

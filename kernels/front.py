@@ -19,6 +19,8 @@ import taichi as ti
 
 from .front_births import FrontBirths
 
+WALL_LEVEL = 0.5  # the front's wall by default: the body's bilinear mask at this level
+
 
 @ti.func
 def control(p, eta, delta: ti.f32):
@@ -72,6 +74,9 @@ class FrontKernels(FrontBirths):
     def __init__(self, field):
         assert field.dim == 2, "the front solver is 2D"
         self.field = field
+        # the mask level of the wall (data, not compiled in: bench/hj.py --wall moves it)
+        self.wall_level = ti.field(ti.f32, shape=())
+        self.wall_level[None] = WALL_LEVEL
 
     @ti.func
     def _rhs(self, x, p, t: ti.f32, eta, delta: ti.f32, wall, side: ti.f32):
@@ -100,8 +105,9 @@ class FrontKernels(FrontBirths):
 
     @ti.func
     def in_body(self, x) -> ti.i32:
-        """1 inside the body: where its bilinear mask exceeds 1/2, a smooth wall within half
-        a grid step of the swimmers' nearest-node test, along which a point can slide."""
+        """1 inside the body: where its bilinear mask exceeds wall_level (1/2 by default), a
+        smooth wall within half a grid step of the swimmers' nearest-node test, along which
+        a point can slide."""
         hit = 0
         if ti.static(self.field.has_body):
             inside = 1
@@ -109,25 +115,26 @@ class FrontKernels(FrontBirths):
                 if (x[d] < self.field.body_box[d][0] - self.field.spacing[d]
                         or x[d] > self.field.body_box[d][1] + self.field.spacing[d]):
                     inside = 0
-            if inside and self.solid(x) > 0.5:
+            if inside and self.solid(x) > self.wall_level[None]:
                 hit = 1
         return hit
 
     @ti.func
     def onto_wall(self, x, fallback):
-        """x moved along the wall normal onto the wall (just outside the mask's 1/2
+        """x moved along the wall normal onto the wall (just outside the mask's wall_level
         contour, by bisection within a grid step either side); x itself where no wall lies
         within that step."""
         n = self.wall_normal(x)
         if n.dot(n) == 0.0:
             n = fallback
         step = self.field.spacing[0]
-        lo, hi = -step, step  # inside (mask > 1/2) at lo, outside at hi
+        lo, hi = -step, step  # inside (mask > level) at lo, outside at hi
         out = x
-        if self.solid(x + lo * n) > 0.5 and self.solid(x + hi * n) <= 0.5:
+        level = self.wall_level[None]
+        if self.solid(x + lo * n) > level and self.solid(x + hi * n) <= level:
             for _ in range(16):
                 mid = 0.5 * (lo + hi)
-                if self.solid(x + mid * n) > 0.5:
+                if self.solid(x + mid * n) > level:
                     lo = mid
                 else:
                     hi = mid

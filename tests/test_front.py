@@ -109,9 +109,9 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     wall at the box's speed along it (eta / max(|cos phi|, |sin phi|) with eta on both
     axes): after 1.2 D/U its angle matches the quadrature of R dphi/dt = s(phi) to 1%, and
     it stays on the wall (the mask's bilinear half contour, within a tenth of a grid step)
-    instead of drifting off it by a step's sagitta each step."""
+    instead of drifting off it by a step's sagitta each step; on a wall moved to the mask's
+    1/4 contour (FrontKernels.wall_level), on that one."""
     from taichinav.limit.front import FrontSolver
-    from taichinav.limit.front_result import DELTA
     from taichinav.wake.file import Wake
 
     h, radius, eta = 0.02, 0.5, 0.5
@@ -131,6 +131,14 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
         return ((m[0, 0] * (1 - fx) + m[1, 0] * fx) * (1 - fy)
                 + (m[0, 1] * (1 - fx) + m[1, 1] * fx) * fy)
 
+    for level in (0.5, 0.25):  # the default wall, and one a quarter step further out
+        kern.wall_level[None] = level
+        _slide_along(kern, mask, level, radius, eta, dt, n_steps)
+
+
+def _slide_along(kern, mask, level, radius, eta, dt, n_steps):
+    from taichinav.limit.front_result import DELTA
+
     # off the bottom, sliding +x; all the steps in one launch, kept along the way
     xs = np.zeros((1, n_steps + 1, 2), np.float32)
     ps = np.zeros((1, n_steps + 1, 2), np.float32)
@@ -142,7 +150,7 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     assert np.all(sides[0] == 1)
     assert alive[0] == 1 and slide[0] == 1
     phi = [np.arctan2(v[1], v[0]) for v in xs[0, 1:]]
-    gaps = [abs(mask(v.astype(float)) - 0.5) for v in xs[0, 1:]]
+    gaps = [abs(mask(v.astype(float)) - level) for v in xs[0, 1:]]
     assert max(gaps[1:]) < 0.1  # the mask climbs 1 a grid step: a tenth of a step
     # the extremal that leaves the wall there swims along it, away from the body
     tang = np.array([-xs[0, -1, 1], xs[0, -1, 0]]) / np.hypot(*xs[0, -1])

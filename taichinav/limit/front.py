@@ -47,10 +47,12 @@ class FrontSolver(FrontUpkeep):
     of radii.
 
     bounds : (2,) eta, U; spacing : D, the largest gap between neighbouring points;
-    dt : D/U, the RK4 step of the extremals
+    dt : D/U, the RK4 step of the extremals; wall_level : the body's wall, the level of its
+    bilinear mask (1/2: within half a grid step of the swimmers' nearest-node body, which
+    lies between the levels 1/4 and 3/4; bench/hj.py --wall measures what it moves)
     """
 
-    def __init__(self, field, bounds, spacing: float, dt: float):
+    def __init__(self, field, bounds, spacing: float, dt: float, wall_level: float = 0.5):
         if field.dim != 2:
             raise ValueError("front tracking is 2D; a 3D limit uses the level set")
         self.field = field
@@ -59,6 +61,9 @@ class FrontSolver(FrontUpkeep):
             raise ValueError("the time-optimal limit needs positive bounds on every axis")
         self.spacing = float(spacing)
         self.dt = float(dt)
+        self.wall_level = float(wall_level)
+        if not 0.0 < self.wall_level < 1.0:
+            raise ValueError(f"the wall's mask level must lie in (0, 1), got {wall_level}")
         self.substeps = SUBSTEPS
         self._kernels = None
         self._targets: dict = {}
@@ -106,6 +111,7 @@ class FrontSolver(FrontUpkeep):
         targets = np.ascontiguousarray(np.asarray(targets, float)[:, :2], np.float32)
         radii = tuple(float(r) for r in radii)
         kern, tgt = self.kernels(), self.targets(len(targets), len(radii))
+        kern.wall_level[None] = self.wall_level
         _bin_targets(tgt, targets, radii)
         start = np.asarray(start, float)[:2]
         th = (np.arange(INITIAL_POINTS) + 0.5) * (2 * np.pi / INITIAL_POINTS)
@@ -190,19 +196,21 @@ class FrontSolver(FrontUpkeep):
 _SOLVERS: dict = {}
 
 
-def front_solver(field, bounds, settings, radius: float) -> FrontSolver:
-    """The process's FrontSolver on this field for these bounds, settings and success radius:
-    points hj.FRONT_SPACING radii / settings.refine apart, stepped by hj.FRONT_CFL such gaps
-    at the fastest speed anywhere (max |v| + |eta|)."""
+def front_solver(field, bounds, settings, radius: float, wall_level: float = 0.5
+                 ) -> FrontSolver:
+    """The process's FrontSolver on this field for these bounds, settings, success radius and
+    wall: points hj.FRONT_SPACING radii / settings.refine apart, stepped by hj.FRONT_CFL such
+    gaps at the fastest speed anywhere (max |v| + |eta|)."""
     from .settings import FRONT_CFL, FRONT_SPACING
 
     k = float(settings.refine)
-    key = (id(field), tuple(float(b) for b in bounds[:2]), k, float(radius))
+    key = (id(field), tuple(float(b) for b in bounds[:2]), k, float(radius), float(wall_level))
     if key not in _SOLVERS:
         spacing = FRONT_SPACING * float(radius) / k
         speed = float(np.sqrt((np.asarray(field.max_speed(), float) ** 2).sum())
                       + np.hypot(*bounds[:2]))
-        _SOLVERS[key] = FrontSolver(field, bounds, spacing, FRONT_CFL * spacing / speed)
+        _SOLVERS[key] = FrontSolver(field, bounds, spacing, FRONT_CFL * spacing / speed,
+                                    wall_level)
     return _SOLVERS[key]
 
 
