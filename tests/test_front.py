@@ -239,3 +239,34 @@ def test_the_inner_layers_of_a_fold_are_found_at_any_separation():
     # a point on the wall is never an inner layer
     slide[k + 5] = 1
     assert not sheets_ahead(x, p, link, slide, np.array([k + 5]), gap)[0]
+
+
+def test_a_smaller_body_never_delays_an_arrival():
+    """The front walled on the body mask's 3/4, 1/2 and 1/4 contours (a body a quarter grid
+    step smaller, the default, a quarter step larger) round the street's cylinder from a start
+    beside its upstream face: every target the larger body lets a swimmer reach, the smaller
+    one does too, never later (to 0.02 D/U), and the wall does move some arrivals; a map's
+    measured error covers what it moves (LimitMap.walls)."""
+    from taichinav.limit.api import solve
+
+    wake = analytic.karman(extent=((-2.0, 5.0), (-2.5, 2.5)), spacing=0.1)
+    field = to_device(wake)
+    start = np.array([-0.75, -0.45])
+    X, Y = np.meshgrid(np.linspace(-1.0, 3.0, 33), np.linspace(-1.5, 1.5, 25), indexing="ij")
+    targets = np.c_[X.ravel(), Y.ravel()]
+    t = {}
+    for level in (0.75, 0.5, 0.25):
+        fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=3), RADIUS, level)
+        t[level] = fs.from_start(start, 0.0, 6.0, targets, (RADIUS,)).t_star[0]
+    for small, large in ((0.75, 0.5), (0.5, 0.25)):
+        assert np.all(np.isfinite(t[small]) | ~np.isfinite(t[large]))
+        both = np.isfinite(t[large])
+        assert np.all(t[small][both] <= t[large][both] + 0.02)
+    both = np.isfinite(t[0.25])
+    assert (t[0.25][both] - t[0.75][both]).max() > 0.5  # the wall matters here
+    lm = solve(field, start=start, bounds=(0.9, 0.2), max_time=6.0, radius=RADIUS,
+               settings=LimitSettings(refine=2, forward="front", certify=False))
+    assert len(lm.walls) == 2
+    gap = np.abs(lm.t_star - lm._on_grid(lm.walls[1]))
+    finite = np.isfinite(gap)
+    assert np.all(lm.error[finite] >= gap[finite] - 1e-9)

@@ -14,7 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .hj import limit_for
-from .settings import LimitSettings, companion, error_margin, t_star_error
+from .settings import (
+    WALL_LEVELS,
+    LimitSettings,
+    companion,
+    error_margin,
+    t_star_error,
+    wall_companion,
+)
 
 
 @dataclass
@@ -32,6 +39,8 @@ class LimitMap:
     bounds : (dim,) swimming bounds eta, U; radius : success radius, D; max_time : D/U
     raw : the solver's map (maps.ArrivalMap or maps.TimeToGoMap), for its own methods
     coarse : the error check's map at half the resolution (settings.error_check), or None
+    walls : a front's maps with the body's wall on its mask's settings.WALL_LEVELS contours
+        (settings.wall_check), or ()
     """
 
     mode: str
@@ -44,6 +53,7 @@ class LimitMap:
     settings: LimitSettings
     raw: object = field(repr=False)
     coarse: object = field(default=None, repr=False)
+    walls: tuple = field(default=(), repr=False)
     field_: object = field(default=None, repr=False)
     _t_star: np.ndarray | None = field(default=None, repr=False)
 
@@ -77,12 +87,15 @@ class LimitMap:
     def error(self) -> np.ndarray:
         """The measured error of each T*, D/U, like t_star: |T*(h) - T*(2h)|, the same solve
         at half the resolution (settings.t_star_error; 0 where both are out of reach, inf where
-        only one is). Without settings.error_check, the heuristic stated error instead
+        only one is), widened for a front to its differences from the walls' maps (walls).
+        Without settings.error_check, the heuristic stated error instead
         (settings.error_margin: two grid cells at the slowest bound plus 10% of T*; NaN where T* is
         inf)."""
         t = self.t_star
-        if self.coarse is not None:
-            return t_star_error(t, self._on_grid(self.coarse), self.max_time)
+        gaps = [t_star_error(t, self._on_grid(m), self.max_time)
+                for m in ([self.coarse] if self.coarse is not None else []) + list(self.walls)]
+        if gaps:
+            return np.maximum.reduce(gaps)
         h = [float(a[1] - a[0]) for a in self.axes]
         return np.where(np.isfinite(t), error_margin(h, self.bounds, np.where(
             np.isfinite(t), t, 0.0)), np.nan)
@@ -246,9 +259,18 @@ def solve(field, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
             maps.append(sv.to_target(anchor, lo, hi, float(max_time), float(radius),
                                      keep_until=keep, progress=progress))
             mode = "to_target"
+    walls = ()
+    if front and settings.error_check and settings.wall_check and field.has_body:
+        from .front import front_solver
+
+        st = wall_companion(settings)
+        walls = tuple(FrontMap(front_solver(field, bounds, st, float(radius), level), anchor,
+                               float(rel[0]), float(max_time), float(radius), progress)
+                      for level in WALL_LEVELS)
     if mode == "to_target":
         s = np.asarray(maps[0].s, float)  # kept beyond the window for the flights
         rel = s[s <= rel.max() + 1e-9] if rel.max() > rel.min() else rel[:1]
     return LimitMap(mode=mode, anchor=anchor, release=rel, axes=axes, bounds=bounds,
                     radius=float(radius), max_time=float(max_time), settings=settings,
-                    raw=maps[0], coarse=maps[1] if len(maps) > 1 else None, field_=field)
+                    raw=maps[0], coarse=maps[1] if len(maps) > 1 else None, walls=walls,
+                    field_=field)

@@ -72,9 +72,12 @@ class FrontSolver(FrontUpkeep):
         """The front's kernels on this field (compiled once)."""
         from ..kernels.front import FrontKernels
 
-        if self._kernels is None:
-            self._kernels = FrontKernels(self.field)
-            _warm_up_front(self._kernels, self.substeps)
+        if self._kernels is None:  # one set per field: the wall's level is data
+            key = id(self.field)
+            if key not in _KERNELS:
+                _KERNELS[key] = FrontKernels(self.field)
+                _warm_up_front(_KERNELS[key], self.substeps)
+            self._kernels = _KERNELS[key]
         return self._kernels
 
     def targets(self, n_targets: int, n_layers: int):
@@ -194,6 +197,7 @@ class FrontSolver(FrontUpkeep):
             history=hist if keep_every else None, parent=np.asarray(self._parent, np.int64))
 
 _SOLVERS: dict = {}
+_KERNELS: dict = {}
 
 
 def front_solver(field, bounds, settings, radius: float, wall_level: float = 0.5

@@ -40,6 +40,10 @@ class LimitSettings:
         FRONT_SPACING success radii / refine apart, stepped by FRONT_CFL such gaps at the
         fastest speed; no grid to lose a filament). 3D maps and the backward time to go
         always use the level set.
+    wall_check : a front's error also covers where the body's grid leaves T* open: the same
+        front (wall_companion) with its wall on the body mask's WALL_LEVELS
+        contours, each T*'s error widened to its differences from both (2D fronts with an
+        error check)
     """
 
     scheme: str = "weno5"
@@ -55,6 +59,7 @@ class LimitSettings:
     tolerance: float = 0.25
     certify: bool = True
     forward: str = "level_set"
+    wall_check: bool = True
 
     def __post_init__(self):
         if self.scheme not in ("weno5", "upwind1"):
@@ -100,7 +105,22 @@ def companion(settings: LimitSettings) -> LimitSettings:
     if settings.refine < 1:
         raise ValueError("an error check needs refine >= 1 (its companion solves at refine / 2)")
     return replace(settings, refine=settings.refine / 2 if settings.refine > 1 else 0.5,
-                   error_check=False, certify=False)
+                   error_check=False, certify=False, wall_check=False)
+
+
+def wall_companion(settings: LimitSettings) -> LimitSettings:
+    """The settings of a wall check's solves (wall_check): the map's own resolution (a
+    coarser front walled near the solid nodes loses its wall points), no checks of their
+    own, no certificates."""
+    from dataclasses import replace
+
+    return replace(settings, error_check=False, certify=False, wall_check=False)
+
+
+# The swimmers' nearest-node body lies between these contours of its bilinear mask: a front
+# walled at 3/4 admits every place a swimmer can be, one at 1/4 only places no body test
+# refuses (the front's own wall is the 1/2 contour; docs/reachability.md, the wall).
+WALL_LEVELS = (0.25, 0.75)
 
 
 def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
@@ -124,7 +144,8 @@ def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
 # departures emitted inside them, the ends of a pruned run joined. 6: certificates flown
 # aiming at the path's next point, guarded off the body (limit.certificates.fly). 7: the
 # front's layers just behind another sheet refined coarsely (limit.front_upkeep.COARSE).
-SOLVER_REVISION = 7
+# 8: a front's error covers its wall (LimitSettings.wall_check).
+SOLVER_REVISION = 8
 
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:

@@ -14,7 +14,15 @@ import numpy as np
 
 from ..provenance import code_version
 from .hj import limit_for
-from .settings import SOLVER_REVISION, LimitSettings, companion, error_margin, t_star_error
+from .settings import (
+    SOLVER_REVISION,
+    WALL_LEVELS,
+    LimitSettings,
+    companion,
+    error_margin,
+    t_star_error,
+    wall_companion,
+)
 from .tstar import LimitError, LimitResult
 
 
@@ -109,6 +117,14 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
         results.append(np.where(t_star <= horizon, t_star, np.inf))
     t_star = results[0]
     err = (t_star_error(results[0], results[1], max_time) if len(results) > 1 else None)
+    walled = front and settings.error_check and settings.wall_check and field.has_body
+    if walled:  # the same front walled on either side of the plant's body: T* open there
+        for level in WALL_LEVELS:
+            t_wall = np.full(sc.n, np.inf)
+            walls += _front_solves(cfg, sc, field, wall_companion(settings), bounds, radius,
+                                   horizon, t_wall, None, progress, wall_level=level)
+            gap = t_star_error(t_star, np.where(t_wall <= horizon, t_wall, np.inf), max_time)
+            err = np.maximum(err, gap)
     out = LimitResult(
         t_star=t_star, group=np.asarray(sc.group, np.int32), mode=mode,
         anchor=np.asarray(cfg.scenarios.anchor, float), max_time=max_time, margin=margin,
@@ -116,7 +132,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
         attrs={"wall_seconds": walls, "scheme": settings.scheme, "cfl": settings.cfl,
                "forward": "front" if front else "level_set",
                "refine": float(settings.refine), "tolerance": float(settings.tolerance),
-               "error_check": bool(settings.error_check),
+               "error_check": bool(settings.error_check), "wall_check": bool(walled),
                "bounds": list(bounds), "success_radius": radius,
                "taichinav_version": code_version(), "wake_sha256": wake_sha,
                "grid_spacing": list(wake.spacing),
@@ -137,14 +153,15 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
     return out
 
 
-def _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star, cert, progress):
+def _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star, cert, progress,
+                  wall_level: float = 0.5):
     """A from_start map by front tracking (taichinav.limit.front), one solve per release,
-    into t_star; with `cert` a list, each release's certificates are appended to it.
-    Returns the solves' wall time (s)."""
+    into t_star, the body's wall on its mask's `wall_level` contour; with `cert` a list,
+    each release's certificates are appended to it. Returns the solves' wall time (s)."""
     from .certificates import certify_front
     from .front import front_solver
 
-    fs = front_solver(field, bounds, st, radius)
+    fs = front_solver(field, bounds, st, radius, wall_level)
     start = np.asarray(sc.start[0], float)
     if not np.allclose(sc.start, start):
         raise LimitError("a from_start limit needs every row to share one start")
