@@ -266,11 +266,11 @@ class LimitConfig:
     "front" (the reached set's boundary tracked as a curve of extremals: no grid to lose
     filaments; 2D only, a 3D map is a level set whatever this says; docs/reachability.md).
     Maps to a target and the controllers' time to go are always level sets.
-    wall_check: a 2D front's error also covers its wall: the front solved again at the error
-    check's resolution with the body's wall a quarter grid step out and in (the mask's 1/4
-    and 3/4 contours, between which the swimmers' body lies); about twice a front map's
-    solve, and the rows reached along the wall are then stated as not converged where the
-    wall moves them by more than the tolerance.
+    wall_check: a 2D front's error also covers its wall: the front solved twice more with the
+    body's wall a quarter grid step out and in (the mask's 1/4 and 3/4 contours, between which
+    the swimmers' body lies); about twice a front map's solve, and the rows reached along the
+    wall are then stated as not converged where the wall moves them by more than the
+    tolerance.
     """
 
     refine: int = 0
