@@ -67,13 +67,13 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
         # a swimmer cannot outlive the record (it leaves the field there): neither can a path
         horizon = min(horizon, float(wake.t[-1]) - rel.max())
     solves = [settings] + ([companion(settings)] if settings.error_check else [])
-    results, walls = [], 0.0
+    results, seconds = [], 0.0
     cert = []  # (rows, Certificates) per release
     front = mode == "from_start" and dim == 2 and settings.forward == "front"
     for k, st in enumerate(solves):
         t_star = np.full(sc.n, np.inf)
         if front:
-            walls += _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star,
+            seconds += _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star,
                                    cert if (st.certify and k == 0) else None, progress)
             results.append(np.where(t_star <= horizon, t_star, np.inf))
             continue
@@ -88,7 +88,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
                                 progress=progress)
             starts = np.asarray(sc.start, float)
             t_star = ttg.at(starts, rel)
-            walls += ttg.wall_seconds
+            seconds += ttg.wall_seconds
             if keep:
                 within = np.where(t_star <= horizon, t_star, np.inf)
                 cert.append((np.arange(sc.n), certify_to_target(
@@ -107,7 +107,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
                                     history_interval=dt if keep else None)
                 targets = np.asarray(sc.target, float)[rows]
                 t_star[rows] = am.at(targets)
-                walls += am.wall_seconds
+                seconds += am.wall_seconds
                 if keep:
                     within = np.where(t_star[rows] <= horizon, t_star[rows], np.inf)
                     c = certify(am, field, targets, bounds, radius, dt,
@@ -121,15 +121,16 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
     if walled:  # the same front walled on either side of the plant's body: T* open there
         for level in WALL_LEVELS:
             t_wall = np.full(sc.n, np.inf)
-            walls += _front_solves(cfg, sc, field, wall_companion(settings), bounds, radius,
-                                   horizon, t_wall, None, progress, wall_level=level)
+            seconds += _front_solves(cfg, sc, field, wall_companion(settings), bounds,
+                                     radius, horizon, t_wall, None, progress,
+                                     wall_level=level)
             gap = t_star_error(t_star, np.where(t_wall <= horizon, t_wall, np.inf), max_time)
             err = np.maximum(err, gap)
     out = LimitResult(
         t_star=t_star, group=np.asarray(sc.group, np.int32), mode=mode,
         anchor=np.asarray(cfg.scenarios.anchor, float), max_time=max_time, margin=margin,
         solve_horizon=horizon, identity=identity(cfg, wake_sha, settings),
-        attrs={"wall_seconds": walls, "scheme": settings.scheme, "cfl": settings.cfl,
+        attrs={"wall_seconds": seconds, "scheme": settings.scheme, "cfl": settings.cfl,
                "forward": "front" if front else "level_set",
                "refine": float(settings.refine), "tolerance": float(settings.tolerance),
                "error_check": bool(settings.error_check), "wall_check": bool(walled),
