@@ -74,7 +74,7 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
         t_star = np.full(sc.n, np.inf)
         if front:
             seconds += _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star,
-                                   cert if (st.certify and k == 0) else None, progress)
+                                     cert if (st.certify and k == 0) else None, progress)
             results.append(np.where(t_star <= horizon, t_star, np.inf))
             continue
         lim = limit_for(field, bounds, st)
