@@ -466,11 +466,45 @@ def wall_case(wake, label, max_time, threads, arch, levels=(0.25, 0.5, 0.75)):
     # front walled at 3/4 (it admits the most)
     lowest = t[max(levels)]
     flown = np.fmin.reduce([cert[k] for k in levels])
+    _wall_figure(X, Y, t[min(levels)], t[max(levels)], max_time, start)
     return {"what": "the default 2D front with the body's wall at several mask levels",
             "wake": label, "targets": len(targets), "max_time": max_time, "refine": 3,
             "arch": arch, "threads": threads, "cpu": cpu_model(), "cases": cases,
             "any_certificate_before_the_widest_wall_by_0.25":
                 int((flown < lowest - 0.25).sum())}
+
+
+def _wall_figure(X, Y, t_in, t_out, max_time, start):
+    """bench/results/hj_wall.png: how far the wall's quarter grid step each way moves T* at
+    every target (T* walled at 1/4 less T* walled at 3/4), and where it moves reachability."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    gap = np.where(np.isfinite(t_in) & np.isfinite(t_out), t_in - t_out, np.nan)
+    only = np.isfinite(t_out) & ~np.isfinite(t_in)  # reachable only with the smaller body
+    fig, ax = plt.subplots(figsize=(8.5, 4.2), constrained_layout=True)
+    ext = (X.min(), X.max(), Y.min(), Y.max())
+    im = ax.imshow(gap.reshape(X.shape).T, origin="lower", extent=ext, cmap="magma_r",
+                   vmin=0.0, vmax=2.0, aspect="equal", interpolation="nearest")
+    ax.imshow(np.where(only, 1.0, np.nan).reshape(X.shape).T, origin="lower", extent=ext,
+              cmap=ListedColormap(["tab:blue"]), alpha=0.6, aspect="equal",
+              interpolation="nearest")
+    ax.add_patch(plt.Circle((0.0, 0.0), 0.5, color="0.6"))
+    ax.plot(*start, marker="*", ms=14, mfc="w", mec="k")
+    fig.colorbar(im, ax=ax, label="T*(wall at 1/4) - T*(wall at 3/4), D/U")
+    n_moved = int((gap > 0.25).sum())
+    ax.set_title(f"the body's wall a quarter grid step out and in: T* moves by more than "
+                 f"0.25 D/U at {n_moved} targets,\nreachability (within {max_time:g} D/U) at "
+                 f"{int(only.sum())} (blue)", fontsize=9)
+    ax.set_xlabel("x / D")
+    ax.set_ylabel("y / D")
+    out = Path(__file__).parent / "results" / "hj_wall.png"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
 
 
 def main(argv=None):
