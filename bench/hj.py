@@ -5,7 +5,7 @@
     python bench/hj.py --front        # the front-tracking map at refine 1 to 4 against 8
     python bench/hj.py --converge-backward   # the 2D time to go at refine 0.5, 1 against 2
     python bench/hj.py --backward-front 300  # the 2D time to go (and its flights) against fronts
-    python bench/hj.py --wall         # the default front with its wall at the mask's 1/4, 1/2, 3/4
+    python bench/hj.py --wall         # the default front with its wall h/4 out, on it, h/4 in
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
@@ -412,14 +412,12 @@ def front_case(wake, label, max_time, threads, arch, refines=(1, 1.5, 2, 3, 4, 8
     return out
 
 
-def wall_case(wake, label, max_time, threads, arch, levels=(0.25, 0.5, 0.75)):
+def wall_case(wake, label, max_time, threads, arch, shifts=(0.25, 0.0, -0.25)):
     """The default 2D map (the front at refine 3 from the case start at phase 0, the
-    reach_start grid, 40 D/U) with the body's wall at three levels of its bilinear mask: the
-    swimmers' nearest-node body lies between the 1/4 and 3/4 contours, so a front walled at
-    3/4 admits every place a swimmer can be (a lower bound on the plant's T*), and one at
-    1/4 only places no swimmer's body test refuses. Per level: the reachable targets, T*
-    against the default wall (1/2), and the flown certificates (the flights keep the mask
-    below certificates.GUARD whatever the front's wall)."""
+    reach_start grid, 40 D/U) with the body's wall moved by `shifts` of the wake's grid step
+    (positive: out, a larger body; 0: the swimmers' own wall, taichinav.wake.wall). Per
+    shift: the reachable targets, T* against the swimmers' wall, and the flown certificates
+    (the flights keep off the swimmers' wall whatever the front's)."""
     from taichinav.limit.certificates import certify_front
     from taichinav.limit.front import front_solver
     from taichinav.limit.settings import LimitSettings
@@ -433,15 +431,17 @@ def wall_case(wake, label, max_time, threads, arch, levels=(0.25, 0.5, 0.75)):
     start, radius, dt = np.asarray(CASE_START[:2]), 1 / 3, 0.05
     radii = (radius, 0.7 * radius, 0.4 * radius)
     t, cert, walls = {}, {}, {}
+    h = float(wake.spacing[0])
+    levels = shifts
     for level in levels:
-        fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=3), radius, level)
+        fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=3), radius, level * h)
         fs.from_start(start, t0, 0.2, targets[:10], radii)  # compile
         fa = fs.from_start(start, t0, max_time, targets, radii, keep_every=dt)
         t[level] = np.where(fa.t_star[0] <= max_time, fa.t_star[0], np.inf)
         walls[level] = fa.wall_seconds
         cert[level] = certify_front(fs, fa, field, targets, (0.9, 0.2), radius, dt,
                                     t_star=t[level]).nav_time
-    ref = t[0.5] if 0.5 in t else t[levels[len(levels) // 2]]
+    ref = t[0.0] if 0.0 in t else t[levels[len(levels) // 2]]
     cases = []
     for level in levels:
         tl = t[level]
@@ -449,25 +449,25 @@ def wall_case(wake, label, max_time, threads, arch, levels=(0.25, 0.5, 0.75)):
         d = tl[both] - ref[both]
         gain, lose = np.isfinite(tl) & ~np.isfinite(ref), ~np.isfinite(tl) & np.isfinite(ref)
         reach = np.isfinite(tl) & (tl > 0)
-        c = {"wall_level": level, "wall_seconds": walls[level],
+        c = {"wall_shift_grid_steps": level, "wall_seconds": walls[level],
              "reachable": int(np.isfinite(tl).sum()),
-             "vs_half_within_0.25": float((np.abs(d) <= 0.25).mean()),
-             "vs_half_above_1": float((np.abs(d) > 1).mean()),
-             "earlier_than_half_by_0.25": int((d < -0.25).sum()),
-             "later_than_half_by_0.25": int((d > 0.25).sum()),
-             "only_this_reaches": int(gain.sum()), "only_half_reaches": int(lose.sum()),
+             "vs_own_wall_within_0.25": float((np.abs(d) <= 0.25).mean()),
+             "vs_own_wall_above_1": float((np.abs(d) > 1).mean()),
+             "earlier_than_own_wall_by_0.25": int((d < -0.25).sum()),
+             "later_than_own_wall_by_0.25": int((d > 0.25).sum()),
+             "only_this_reaches": int(gain.sum()), "only_own_wall_reaches": int(lose.sum()),
              "certified_share": float(np.isfinite(cert[level][reach]).mean()),
              "certificates_before_t_star_by_0.25": int((cert[level] < tl - 0.25).sum())}
-        for name, m in (("only_this_reaches", gain), ("only_half_reaches", lose)):
+        for name, m in (("only_this_reaches", gain), ("only_own_wall_reaches", lose)):
             if m.any():
                 c[name + "_median_xy"] = np.median(targets[m], 0).round(2).tolist()
         cases.append(c)
-    # what bounds what: a flight is admissible in every wall's problem, so none may beat the
-    # front walled at 3/4 (it admits the most)
-    lowest = t[max(levels)]
+    # what bounds what: a flight keeps off the swimmers' wall, admissible for every smaller
+    # body, so none may beat the front walled furthest in (it admits the most)
+    lowest = t[min(levels)]
     flown = np.fmin.reduce([cert[k] for k in levels])
-    _wall_figure(X, Y, t[min(levels)], t[max(levels)], max_time, start)
-    return {"what": "the default 2D front with the body's wall at several mask levels",
+    _wall_figure(X, Y, t[max(levels)], t[min(levels)], max_time, start)
+    return {"what": "the default 2D front with the body's wall moved out and in",
             "wake": label, "targets": len(targets), "max_time": max_time, "refine": 3,
             "arch": arch, "threads": threads, "cpu": cpu_model(), "cases": cases,
             "any_certificate_before_the_widest_wall_by_0.25":
@@ -476,7 +476,7 @@ def wall_case(wake, label, max_time, threads, arch, levels=(0.25, 0.5, 0.75)):
 
 def _wall_figure(X, Y, t_in, t_out, max_time, start):
     """bench/results/hj_wall.png: how far the wall's quarter grid step each way moves T* at
-    every target (T* walled at 1/4 less T* walled at 3/4), and where it moves reachability."""
+    every target (T* with the wall out less T* with it in), and where it moves reachability."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -494,7 +494,7 @@ def _wall_figure(X, Y, t_in, t_out, max_time, start):
               interpolation="nearest")
     ax.add_patch(plt.Circle((0.0, 0.0), 0.5, color="0.6"))
     ax.plot(*start, marker="*", ms=14, mfc="w", mec="k")
-    fig.colorbar(im, ax=ax, label="T*(wall at 1/4) - T*(wall at 3/4), D/U")
+    fig.colorbar(im, ax=ax, label="T*(wall h/4 out) - T*(wall h/4 in), D/U")
     n_moved = int((gap > 0.25).sum())
     ax.set_title(f"the body's wall a quarter grid step out and in: T* moves by more than "
                  f"0.25 D/U at {n_moved} targets,\nreachability (within {max_time:g} D/U) at "
@@ -532,7 +532,7 @@ def main(argv=None):
                    "certificates, the map's rule) against the forward front from N sampled "
                    "starts (minutes)")
     p.add_argument("--wall", action="store_true",
-                   help="the default front with the body's wall at the mask's 1/4, 1/2, 3/4")
+                   help="the default front with the body's wall h/4 out, on it, h/4 in")
     p.add_argument("--seed", type=int, default=0, help="--backward-front's sample (default 0)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)

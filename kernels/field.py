@@ -17,7 +17,8 @@ OUT_TIME = 2
 
 @ti.data_oriented
 class GridField:
-    """Velocity snapshots (nt, nx, ny[, nz]) of dim-vectors and an optional solid mask.
+    """Velocity snapshots (nt, nx, ny[, nz]) of dim-vectors and an optional body: its solid
+    nodes and the signed distance to its wall at every node (taichinav.wake.wall).
 
     Geometry is compile-time (baked into the kernels that use this field): one GridField per
     wake, its kernels compiled once.
@@ -63,20 +64,28 @@ class GridField:
                              name="wake's velocity snapshots")
         self.velocity = self.store.chunks[0] if self.store.n_chunks == 1 else None
         self.solid = ti.field(ti.u8, shape=self.grid_shape)
+        # D, positive in the fluid: its interpolant's zero contour is the body's wall, for the
+        # plant (in_body) and the time-optimal front alike
+        self.wall = ti.field(ti.f32, shape=self.grid_shape)
         self.body_box = ((0.0, 0.0), (0.0, 0.0))  # x-y box around the solid nodes (load())
         self.has_body = False
 
-    def load(self, velocity, solid=None):
-        """Copy (nt, nx, ny[, nz], dim) velocity and (nx, ny[, nz]) solid arrays to the device."""
+    def load(self, velocity, solid=None, wall_distance=None):
+        """Copy (nt, nx, ny[, nz], dim) velocity, (nx, ny[, nz]) solid and wall-distance
+        arrays (taichinav.wake.wall.wall_distance; required with a solid) to the device."""
         import numpy as np
 
         self.store.from_numpy(velocity)
         if solid is None or not np.any(solid):
             self.solid.fill(0)
+            self.wall.fill(1e6)
             self.has_body = False
         else:
+            assert wall_distance is not None, "a body needs its wall distance"
             self.solid.from_numpy(np.ascontiguousarray(solid, dtype=np.uint8))
-            idx = np.nonzero(solid)
+            self.wall.from_numpy(np.ascontiguousarray(wall_distance, dtype=np.float32))
+            # the x-y box around every node within a step of the wall's inside
+            idx = np.nonzero((np.asarray(solid) != 0) | (np.asarray(wall_distance) < 0.0))
             box = []
             for d in range(2):
                 lo = self.origin[d] + (idx[d].min() - 1) * self.spacing[d]
@@ -278,10 +287,9 @@ class GridField:
         return v, gx, gy, flag
 
     @ti.func
-    def mask(self, p) -> ti.f32:
-        """The solid mask at p, interpolated as the velocity is (0 in the fluid, 1 inside):
-        how far inside a wall a point is, for the certificates' wall guard (in_body, the
-        plant's test, takes the nearest node)."""
+    def wall_distance(self, p) -> ti.f32:
+        """The signed distance to the body's wall at p (D, negative inside), interpolated as
+        the velocity is: the wall is its zero contour."""
         base, frac, _ = self.cell(p)
         value = 0.0
         for c in ti.static(ti.grouped(ti.ndrange(*([2] * self.dim)))):
@@ -291,29 +299,20 @@ class GridField:
                 w *= frac[d] * c[d] + (1.0 - frac[d]) * (1 - c[d])
                 if ti.static(d == 2 and self.span_periodic):
                     idx[d] = idx[d] % self.grid_shape[d]
-            value += w * ti.cast(self.solid[idx], ti.f32)
+            value += w * self.wall[idx]
         return value
 
     @ti.func
     def in_body(self, p) -> ti.i32:
-        """1 if the node nearest p is solid (p assumed inside the grid)."""
+        """1 if p lies inside the body's wall (its interpolated wall distance is negative)."""
         hit = 0
         if ti.static(self.has_body):
             inside = 1
             for d in ti.static(range(2)):  # cheap x-y box test first: most points are far
                 if p[d] < self.body_box[d][0] or p[d] > self.body_box[d][1]:
                     inside = 0
-            if inside:
-                idx = ti.Vector([0] * self.dim, ti.i32)
-                for d in ti.static(range(self.dim)):
-                    s = (p[d] - self.origin[d]) * self.inv_spacing[d]
-                    n = self.grid_shape[d]
-                    i = ti.cast(ti.floor(s + 0.5), ti.i32)  # (round() breaks autodiff)
-                    if ti.static(d == 2 and self.span_periodic):
-                        i = i % n
-                    i = ti.min(ti.max(i, 0), n - 1)
-                    idx[d] = i
-                hit = ti.cast(self.solid[idx], ti.i32)
+            if inside and self.wall_distance(p) < 0.0:
+                hit = 1
         return hit
 
     @ti.func
@@ -362,8 +361,8 @@ class GridField:
             flags[n] = f
 
     @ti.kernel
-    def probe_mask(self, pts: ti.types.ndarray(), out: ti.types.ndarray()):
-        """The interpolated solid mask (GridField.mask) at (n, dim) points."""
+    def probe_wall(self, pts: ti.types.ndarray(), out: ti.types.ndarray()):
+        """The interpolated wall distance (GridField.wall_distance) at (n, dim) points."""
         for n in range(pts.shape[0]):
             p = ti.Vector([pts[n, d] for d in ti.static(range(self.dim))], ti.f32)
-            out[n] = self.mask(p)
+            out[n] = self.wall_distance(p)

@@ -19,7 +19,7 @@ import taichi as ti
 
 from .front_births import FrontBirths
 
-WALL_LEVEL = 0.5  # the front's wall by default: the body's bilinear mask at this level
+WALL_OFFSET = 0.0  # D: the front's wall by default, the plant's own (wall distance 0)
 
 
 @ti.func
@@ -74,9 +74,10 @@ class FrontKernels(FrontBirths):
     def __init__(self, field):
         assert field.dim == 2, "the front solver is 2D"
         self.field = field
-        # the mask level of the wall (data, not compiled in: bench/hj.py --wall moves it)
-        self.wall_level = ti.field(ti.f32, shape=())
-        self.wall_level[None] = WALL_LEVEL
+        # the wall distance the front's wall lies at (data, not compiled in: the wall check
+        # and bench/hj.py --wall move it out or in)
+        self.wall_offset = ti.field(ti.f32, shape=())
+        self.wall_offset[None] = WALL_OFFSET
 
     @ti.func
     def _rhs(self, x, p, t: ti.f32, eta, delta: ti.f32, wall, side: ti.f32):
@@ -92,49 +93,37 @@ class FrontKernels(FrontBirths):
         return v + u, dp, flag
 
     @ti.func
-    def solid(self, x) -> ti.f32:
-        """The body's mask interpolated bilinearly at x (0 in the fluid, 1 inside)."""
-        base, frac, _ = self.field.cell(x)
-        i, j = base[0], base[1]
-        s00 = ti.cast(self.field.solid[i, j], ti.f32)
-        s10 = ti.cast(self.field.solid[i + 1, j], ti.f32)
-        s01 = ti.cast(self.field.solid[i, j + 1], ti.f32)
-        s11 = ti.cast(self.field.solid[i + 1, j + 1], ti.f32)
-        return ((s00 * (1 - frac[0]) + s10 * frac[0]) * (1 - frac[1])
-                + (s01 * (1 - frac[0]) + s11 * frac[0]) * frac[1])
+    def distance(self, x) -> ti.f32:
+        """How far x lies outside the front's wall (D): the body's interpolated wall
+        distance less wall_offset (the swimmers' plant ends a swimmer where the distance
+        itself is negative)."""
+        return self.field.wall_distance(x) - self.wall_offset[None]
 
     @ti.func
     def in_body(self, x) -> ti.i32:
-        """1 inside the body: where its bilinear mask exceeds wall_level (1/2 by default), a
-        smooth wall within half a grid step of the swimmers' nearest-node test, along which
-        a point can slide."""
+        """1 inside the front's wall, which at offset 0 is the plant's (GridField.in_body):
+        a smooth wall, along which a point can slide."""
         hit = 0
         if ti.static(self.field.has_body):
-            inside = 1
-            for d in ti.static(range(2)):
-                if (x[d] < self.field.body_box[d][0] - self.field.spacing[d]
-                        or x[d] > self.field.body_box[d][1] + self.field.spacing[d]):
-                    inside = 0
-            if inside and self.solid(x) > self.wall_level[None]:
+            if self.in_body_box(x) != 0 and self.distance(x) < 0.0:
                 hit = 1
         return hit
 
     @ti.func
     def onto_wall(self, x, fallback):
-        """x moved along the wall normal onto the wall (just outside the mask's wall_level
-        contour, by bisection within a grid step either side); x itself where no wall lies
-        within that step."""
+        """x moved along the wall normal onto the wall (just outside it, by bisection within
+        two grid steps either side, where wall_normal sees the wall); x itself where no wall
+        lies that near."""
         n = self.wall_normal(x)
         if n.dot(n) == 0.0:
             n = fallback
-        step = self.field.spacing[0]
-        lo, hi = -step, step  # inside (mask > level) at lo, outside at hi
+        step = 2.0 * self.field.spacing[0]
+        lo, hi = -step, step  # inside at lo, outside at hi
         out = x
-        level = self.wall_level[None]
-        if self.solid(x + lo * n) > level and self.solid(x + hi * n) <= level:
+        if self.distance(x + lo * n) < 0.0 and self.distance(x + hi * n) >= 0.0:
             for _ in range(16):
                 mid = 0.5 * (lo + hi)
-                if self.solid(x + mid * n) > level:
+                if self.distance(x + mid * n) < 0.0:
                     lo = mid
                 else:
                     hi = mid
@@ -143,19 +132,31 @@ class FrontKernels(FrontBirths):
 
     @ti.func
     def wall_normal(self, x):
-        """Unit normal out of the body near x (down the mask's gradient); 0 far from it."""
+        """Unit normal out of the body at x (up the wall distance's gradient) within two
+        grid steps of the wall; 0 farther off (a sliding point carried there is free)."""
         n = ti.Vector([0.0, 0.0], ti.f32)
         if ti.static(self.field.has_body):
-            for d in ti.static(range(2)):
-                e = ti.Vector([0.0, 0.0], ti.f32)
-                e[d] = self.field.spacing[d]
-                n[d] = self.solid(x - e) - self.solid(x + e)
-            norm = ti.sqrt(n.dot(n))
-            if norm > 1e-6:
-                n = n / norm
-            else:
-                n = ti.Vector([0.0, 0.0], ti.f32)
+            if self.in_body_box(x) != 0 and ti.abs(self.distance(x)) <= 2.0 * self.field.spacing[0]:
+                for d in ti.static(range(2)):
+                    e = ti.Vector([0.0, 0.0], ti.f32)
+                    e[d] = self.field.spacing[d]
+                    n[d] = self.distance(x + e) - self.distance(x - e)
+                norm = ti.sqrt(n.dot(n))
+                if norm > 1e-6:
+                    n = n / norm
+                else:
+                    n = ti.Vector([0.0, 0.0], ti.f32)
         return n
+
+    @ti.func
+    def in_body_box(self, x) -> ti.i32:
+        """1 within two grid steps of the body's x-y box."""
+        inside = 1
+        for d in ti.static(range(2)):
+            if (x[d] < self.field.body_box[d][0] - 2.0 * self.field.spacing[d]
+                    or x[d] > self.field.body_box[d][1] + 2.0 * self.field.spacing[d]):
+                inside = 0
+        return inside
 
     @ti.func
     def _rk4(self, x0, p0, t: ti.f32, dt: ti.f32, eta, delta: ti.f32, wall, side: ti.f32):

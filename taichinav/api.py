@@ -146,7 +146,7 @@ def wake_convergence(wakes) -> dict:
 
 def _wake_digest(wake: Wake) -> str:
     h = hashlib.sha256()
-    for a in (*wake.axes, wake.t, wake.velocity, wake.solid):
+    for a in (*wake.axes, wake.t, wake.velocity, wake.solid, wake.wall_distance):
         if a is not None:
             a = np.ascontiguousarray(a)
             h.update(str((a.dtype, a.shape)).encode())

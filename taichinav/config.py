@@ -266,11 +266,11 @@ class LimitConfig:
     "front" (the reached set's boundary tracked as a curve of extremals: no grid to lose
     filaments; 2D only, a 3D map is a level set whatever this says; docs/reachability.md).
     Maps to a target and the controllers' time to go are always level sets.
-    wall_check: a 2D front's error also covers its wall: the front solved twice more with the
-    body's wall a quarter grid step out and in (the mask's 1/4 and 3/4 contours, between which
-    the swimmers' body lies); about twice a front map's solve, and the rows reached along the
-    wall are then stated as not converged where the wall moves them by more than the
-    tolerance.
+    wall_check: a 2D front's error also covers how T* depends on the body's size: the front
+    solved twice more with the body's wall a quarter grid step out and in; about twice a
+    front map's solve. Off by default: the front and the swimmers share one wall, known below
+    the grid step (taichinav.wake.wall), so this measures the map's sensitivity to a wall the
+    wake does not resolve, not the limit's error.
     """
 
     refine: int = 0
@@ -280,7 +280,7 @@ class LimitConfig:
     certify: bool = True
     reinit_every: int = 0
     forward: str = "auto"
-    wall_check: bool = True
+    wall_check: bool = False
 
     def validate(self):
         _choice("limit.scheme", self.scheme, ("weno5", "upwind1"))
@@ -307,7 +307,7 @@ class LimitConfig:
                              tolerance=float(self.tolerance), error_check=bool(self.error_check),
                              certify=bool(self.certify), reinit_every=int(self.reinit_every),
                              forward="front" if front else "level_set",
-                             wall_check=bool(self.wall_check) or not front)
+                             wall_check=bool(self.wall_check) and front)
 
 
 @dataclass(frozen=True)

@@ -108,9 +108,9 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     """Pushed counterclockwise along a cylinder in still water, a wall point slides on the
     wall at the box's speed along it (eta / max(|cos phi|, |sin phi|) with eta on both
     axes): after 1.2 D/U its angle matches the quadrature of R dphi/dt = s(phi) to 1%, and
-    it stays on the wall (the mask's bilinear half contour, within a tenth of a grid step)
-    instead of drifting off it by a step's sagitta each step; on a wall moved to the mask's
-    1/4 contour (FrontKernels.wall_level), on that one."""
+    it stays on the wall (the cylinder itself, within a hundredth of a grid step) instead of
+    drifting off it by a step's sagitta each step; on a wall moved a quarter step out
+    (FrontKernels.wall_offset), on that one."""
     from taichinav.limit.front import FrontSolver
     from taichinav.wake.file import Wake
 
@@ -123,20 +123,15 @@ def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     dt, n_steps = 0.02, 60
     kern = FrontSolver(to_device(wake, "float32"), (eta, eta), 0.01, dt).kernels()
 
-    def mask(q):  # the kernels' wall: the bilinear mask, 1/2 on the wall
-        s = (q - ax[0]) / h
-        i, j = np.floor(s).astype(int)
-        fx, fy = s - (i, j)
-        m = solid[i:i + 2, j:j + 2].astype(float)
-        return ((m[0, 0] * (1 - fx) + m[1, 0] * fx) * (1 - fy)
-                + (m[0, 1] * (1 - fx) + m[1, 1] * fx) * fy)
+    def off_wall(q, offset):  # how far from the wall (in grid steps) a point lies
+        return abs(np.hypot(*q) - radius - offset) / h
 
-    for level in (0.5, 0.25):  # the default wall, and one a quarter step further out
-        kern.wall_level[None] = level
-        _slide_along(kern, mask, level, radius, eta, dt, n_steps)
+    for offset in (0.0, 0.25 * h):  # the swimmers' wall, and one a quarter step further out
+        kern.wall_offset[None] = offset
+        _slide_along(kern, lambda q, o=offset: off_wall(q, o), radius, eta, dt, n_steps)
 
 
-def _slide_along(kern, mask, level, radius, eta, dt, n_steps):
+def _slide_along(kern, off_wall, radius, eta, dt, n_steps):
     from taichinav.limit.front_result import DELTA
 
     # off the bottom, sliding +x; all the steps in one launch, kept along the way
@@ -150,8 +145,8 @@ def _slide_along(kern, mask, level, radius, eta, dt, n_steps):
     assert np.all(sides[0] == 1)
     assert alive[0] == 1 and slide[0] == 1
     phi = [np.arctan2(v[1], v[0]) for v in xs[0, 1:]]
-    gaps = [abs(mask(v.astype(float)) - level) for v in xs[0, 1:]]
-    assert max(gaps[1:]) < 0.1  # the mask climbs 1 a grid step: a tenth of a step
+    gaps = [off_wall(v.astype(float)) for v in xs[0, 1:]]
+    assert max(gaps[1:]) < 0.01
     # the extremal that leaves the wall there swims along it, away from the body
     tang = np.array([-xs[0, -1, 1], xs[0, -1, 0]]) / np.hypot(*xs[0, -1])
     assert np.hypot(*q[0]) > 0.99 and q[0] @ tang > 0
@@ -165,10 +160,10 @@ def _slide_along(kern, mask, level, radius, eta, dt, n_steps):
 
 @pytest.mark.parametrize("guarded", [True, False])
 def test_a_certificate_along_the_wall_is_flown_without_touching_it(guarded, monkeypatch):
-    """A path that slides along a cylinder's wall in still water (on the radius where the
-    body begins, as a front's wall points do) is flown around it to a target beyond: the
-    flight aims at the path's next point each step and its wall guard keeps it off the body,
-    so it arrives; the same flight without the guard touches the body and is lost."""
+    """A path that slides along a cylinder's wall in still water (as a front's backtracked
+    wall points do) is flown around it to a target beyond: the flight aims at the path's
+    next point each step and its wall guard keeps it off the body, so it arrives; the same
+    flight without the guard touches the body and is lost."""
     from taichinav.kernels import swarm as ksw
 
     from taichinav.wake.file import Wake
@@ -181,10 +176,11 @@ def test_a_certificate_along_the_wall_is_flown_without_touching_it(guarded, monk
                 velocity=np.zeros((2, len(ax), len(ax), 2), np.float32), solid=solid)
     field = to_device(wake, "float32")
     if not guarded:
-        monkeypatch.setattr(cert, "GUARD", 2.0)  # no mask value reaches it: no guard
-    # a quarter turn on the wall (a quarter node beyond the solid disk) from below the
-    # body to its right, at 0.4 D/U, from a start a node off it
-    wall = radius + 0.25 * h
+        monkeypatch.setattr(cert, "GUARD", -1e6)  # no wall distance is that low: no guard
+    # a quarter turn from below the body to its right, at 0.4 D/U, from a start a node off
+    # it, a hair inside the wall (a 40th of a grid step: a path interpolated between a
+    # front's stored wall points cuts inside a curved wall)
+    wall = radius - 0.025 * h
     n = int(np.ceil(0.5 * np.pi * wall / (0.4 * DT)))
     phi = np.linspace(-0.5 * np.pi, 0.0, n + 1)
     path = (wall * np.c_[np.cos(phi), np.sin(phi)])[None]
@@ -242,11 +238,11 @@ def test_the_inner_layers_of_a_fold_are_found_at_any_separation():
 
 
 def test_a_smaller_body_never_delays_an_arrival():
-    """The front walled on the body mask's 3/4, 1/2 and 1/4 contours (a body a quarter grid
-    step smaller, the default, a quarter step larger) round the street's cylinder from a start
+    """The front walled a quarter grid step in, on the swimmers' wall and a quarter step out
+    (a smaller body, the default, a larger one) round the street's cylinder from a start
     beside its upstream face: every target the larger body lets a swimmer reach, the smaller
-    one does too, never later (to 0.02 D/U), and the wall does move some arrivals; a map's
-    measured error covers what it moves (LimitMap.walls)."""
+    one does too, never later (to 0.05 D/U, a fifth of the tolerance), and the wall does
+    move some arrivals; a map's measured error covers what it moves (LimitMap.walls)."""
     from taichinav.limit.api import solve
 
     wake = analytic.karman(extent=((-2.0, 5.0), (-2.5, 2.5)), spacing=0.1)
@@ -255,17 +251,19 @@ def test_a_smaller_body_never_delays_an_arrival():
     X, Y = np.meshgrid(np.linspace(-1.0, 3.0, 33), np.linspace(-1.5, 1.5, 25), indexing="ij")
     targets = np.c_[X.ravel(), Y.ravel()]
     t = {}
-    for level in (0.75, 0.5, 0.25):
-        fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=3), RADIUS, level)
-        t[level] = fs.from_start(start, 0.0, 6.0, targets, (RADIUS,)).t_star[0]
-    for small, large in ((0.75, 0.5), (0.5, 0.25)):
+    h = wake.spacing[0]
+    for shift in (-0.25, 0.0, 0.25):
+        fs = front_solver(field, (0.9, 0.2), LimitSettings(refine=3), RADIUS, shift * h)
+        t[shift] = fs.from_start(start, 0.0, 6.0, targets, (RADIUS,)).t_star[0]
+    for small, large in ((-0.25, 0.0), (0.0, 0.25)):
         assert np.all(np.isfinite(t[small]) | ~np.isfinite(t[large]))
         both = np.isfinite(t[large])
-        assert np.all(t[small][both] <= t[large][both] + 0.02)
+        assert np.all(t[small][both] <= t[large][both] + 0.05)
     both = np.isfinite(t[0.25])
-    assert (t[0.25][both] - t[0.75][both]).max() > 0.5  # the wall matters here
+    assert (t[0.25][both] - t[-0.25][both]).max() > 0.5  # the wall matters here
     lm = solve(field, start=start, bounds=(0.9, 0.2), max_time=6.0, radius=RADIUS,
-               settings=LimitSettings(refine=2, forward="front", certify=False))
+               settings=LimitSettings(refine=2, forward="front", certify=False,
+                                      wall_check=True))
     assert len(lm.walls) == 2
     gap = np.abs(lm.t_star - lm._on_grid(lm.walls[1]))
     finite = np.isfinite(gap)

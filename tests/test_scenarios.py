@@ -48,7 +48,7 @@ def test_the_default_box_is_the_documented_one():
      "scenarios.starts[1] = [1e+09, 0] lies outside the wake's box (x in [-2, 12], "
      "y in [-4, 4]); every start and target must lie in the flow"),
     ({"kind": "list", "starts": [[2, -2]], "targets": [[0.1, 0.2]]},
-     "scenarios.targets[0] = [0.1, 0.2] lies inside the body (a solid node of the wake); "
+     "scenarios.targets[0] = [0.1, 0.2] lies inside the body; "
      "every start and target must lie in the flow"),
     ({"kind": "list", "starts": [[2, -2], [3, -4.5]], "targets": [[2, 2], [2, 2]]},
      "scenarios.starts[1] = [3, -4.5] lies outside the wake's box"),
@@ -59,7 +59,7 @@ def test_the_default_box_is_the_documented_one():
      "pair "),
     ({"x_range": [-0.4, 0.4], "start_y": [-0.4, -0.3], "count": 5},
      "scenarios.x_range and scenarios.start_y put the start of pair 0 at [0.0094573, "
-     "-0.357667], inside the body (a solid node of the wake)"),
+     "-0.357667], inside the body"),
     ({"kind": "reach_grid", "anchor": [0.0, 0.1]}, "scenarios.anchor = [0, 0.1] lies inside "
      "the body; move it into the flow"),
     ({"kind": "reach_grid", "mode": "from_start", "anchor": [13.0, 0.0]},

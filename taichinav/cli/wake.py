@@ -8,6 +8,7 @@ from pathlib import Path
 
 def _cmd_wake_info(args) -> int:
     from ..api import Wake
+    from ..wake.wall import wall_source
 
     w = Wake.open(args.file, load_velocity=False)
     print(f"{args.file}: {w.dim}D wake, Re = {w.reynolds:g}")
@@ -21,6 +22,7 @@ def _cmd_wake_info(args) -> int:
         print(f"  span periodic: {w.span_periodic}")
     solid = f"yes, {int(w.solid.sum())} solid nodes" if w.solid is not None else "no"
     print(f"  solid mask: {solid}")
+    print(f"  body's wall: {wall_source(w)}")
     print(f"  source: {w.source}")
     import h5py
 

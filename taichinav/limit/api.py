@@ -15,12 +15,12 @@ import numpy as np
 
 from .hj import limit_for
 from .settings import (
-    WALL_LEVELS,
     LimitSettings,
     companion,
     error_margin,
     t_star_error,
     wall_companion,
+    wall_offsets,
 )
 
 
@@ -39,7 +39,7 @@ class LimitMap:
     bounds : (dim,) swimming bounds eta, U; radius : success radius, D; max_time : D/U
     raw : the solver's map (maps.ArrivalMap or maps.TimeToGoMap), for its own methods
     coarse : the error check's map at half the resolution (settings.error_check), or None
-    walls : a front's maps with the body's wall on its mask's settings.WALL_LEVELS contours
+    walls : a front's maps with the body's wall settings.WALL_SHIFTS grid steps out and in
         (settings.wall_check), or ()
     """
 
@@ -264,9 +264,9 @@ def solve(field, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
         from .front import front_solver
 
         st = wall_companion(settings)
-        walls = tuple(FrontMap(front_solver(field, bounds, st, float(radius), level), anchor,
+        walls = tuple(FrontMap(front_solver(field, bounds, st, float(radius), offset), anchor,
                                float(rel[0]), float(max_time), float(radius), progress)
-                      for level in WALL_LEVELS)
+                      for offset in wall_offsets(field))
     if mode == "to_target":
         s = np.asarray(maps[0].s, float)  # kept beyond the window for the flights
         rel = s[s <= rel.max() + 1e-9] if rel.max() > rel.min() else rel[:1]

@@ -175,8 +175,8 @@ def backtrack(am, field, targets, bounds, dt: float, t_star=None, end=None):
     return controls, n_steps, gap, path
 
 
-GUARD = 0.2  # the body's mask a flight's next step may not reach: below 1/4, the least the
-# mask takes inside the plant's nearest-node body (at a convex corner of its staircase)
+GUARD = 0.1  # wake grid steps: how near the body's wall a flight's next step may come (one
+# step's guess, v(x) + u, misses the plant's RK4 step by a little)
 _RIM = 24  # controls on the rim of the box of bounds the wall guard chooses from
 
 
@@ -193,11 +193,11 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
         each step aiming at the path's next point (the control that carries the swimmer
         there in one step in the flow at the middle, clipped: deviations the wake's strain
         grows are taken back at once where the bounds allow), and after the path's end at
-        the target itself; a step that would bring the swimmer against the body (its mask
-        above GUARD) takes the admissible control nearest the wanted one that keeps it off
-        (a path that slides along the wall cannot be followed exactly, and touching the
-        body ends a swimmer). record=True also returns the controls actually applied (n,
-        total steps, dim), which replay open loop."""
+        the target itself; a step that would bring the swimmer against the body (within
+        GUARD grid steps of its wall) takes the admissible control nearest the wanted one
+        that keeps it off (a path that slides along the wall cannot be followed exactly,
+        and touching the body ends a swimmer). record=True also returns the controls
+        actually applied (n, total steps, dim), which replay open loop."""
     from ..kernels import swarm as ksw
 
     targets = np.asarray(targets, float)
@@ -256,8 +256,8 @@ def _velocity(field, x, t) -> np.ndarray:
 
 def _guard(field, x, u, t: float, dt: float, eta, reach: float):
     """Keep 2D swimmers at x off the body (in place on their controls u): where one step
-    of v(x) + u would reach the body's mask above GUARD, the control among u and the box's
-    rim nearest u whose step stays below it (u kept where none does). reach: D, the
+    of v(x) + u would come within GUARD grid steps of the body's wall, the control among u
+    and the box's rim nearest u whose step stays off it (u kept where none does). reach: D, the
     farthest a step goes (only swimmers that near the body's box are tested)."""
     box = np.asarray(field.body_box, float)
     near = np.flatnonzero((x[:, 0] > box[0, 0] - reach) & (x[:, 0] < box[0, 1] + reach)
@@ -265,16 +265,17 @@ def _guard(field, x, u, t: float, dt: float, eta, reach: float):
     if not len(near):
         return
     v = _velocity(field, x[near], t)
-    bad = _mask(field, x[near] + dt * (v + u[near])) > GUARD
+    guard = GUARD * float(field.spacing[0])
+    bad = _wall(field, x[near] + dt * (v + u[near])) < guard
     if not bad.any():
         return
     b, v = near[bad], v[bad]
     ang = np.linspace(0.0, 2 * np.pi, _RIM, endpoint=False)
     rim = np.clip(1.5 * np.stack([np.cos(ang), np.sin(ang)], 1), -1.0, 1.0) * eta
     cand = np.concatenate([u[b][:, None], np.broadcast_to(rim, (len(b),) + rim.shape)], 1)
-    lands = _mask(field, (x[b][:, None] + dt * (v[:, None] + cand)).reshape(-1, 2))
+    lands = _wall(field, (x[b][:, None] + dt * (v[:, None] + cand)).reshape(-1, 2))
     cost = (((cand - u[b][:, None]) ** 2).sum(2)
-            + 1e3 * (lands.reshape(cand.shape[:2]) > GUARD))
+            + 1e3 * (lands.reshape(cand.shape[:2]) < guard))
     u[b] = cand[np.arange(len(b)), cost.argmin(1)]
 
 
@@ -370,8 +371,8 @@ def certify_front(solver, fa, field, targets, bounds, radius: float, dt: float =
     return best.certificates()
 
 
-def _mask(field, x) -> np.ndarray:
-    """The plant's interpolated body mask at (n, 2) points (kernels.field.probe_mask)."""
+def _wall(field, x) -> np.ndarray:
+    """The plant's wall distance at (n, 2) points, D (kernels.field.probe_wall)."""
     out = np.zeros(len(x), np.float32)
-    field.probe_mask(np.ascontiguousarray(x, np.float32), out)
+    field.probe_wall(np.ascontiguousarray(x, np.float32), out)
     return out.astype(float)

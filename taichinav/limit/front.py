@@ -47,12 +47,12 @@ class FrontSolver(FrontUpkeep):
     of radii.
 
     bounds : (2,) eta, U; spacing : D, the largest gap between neighbouring points;
-    dt : D/U, the RK4 step of the extremals; wall_level : the body's wall, the level of its
-    bilinear mask (1/2: within half a grid step of the swimmers' nearest-node body, which
-    lies between the levels 1/4 and 3/4; bench/hj.py --wall measures what it moves)
+    dt : D/U, the RK4 step of the extremals; wall_offset : D, the wall distance the front's
+    wall lies at (0: the swimmers' own wall, taichinav.wake.wall; positive: a larger body;
+    the wall check and bench/hj.py --wall move it)
     """
 
-    def __init__(self, field, bounds, spacing: float, dt: float, wall_level: float = 0.5):
+    def __init__(self, field, bounds, spacing: float, dt: float, wall_offset: float = 0.0):
         if field.dim != 2:
             raise ValueError("front tracking is 2D; a 3D limit uses the level set")
         self.field = field
@@ -61,9 +61,10 @@ class FrontSolver(FrontUpkeep):
             raise ValueError("the time-optimal limit needs positive bounds on every axis")
         self.spacing = float(spacing)
         self.dt = float(dt)
-        self.wall_level = float(wall_level)
-        if not 0.0 < self.wall_level < 1.0:
-            raise ValueError(f"the wall's mask level must lie in (0, 1), got {wall_level}")
+        self.wall_offset = float(wall_offset)
+        if not abs(self.wall_offset) <= field.spacing[0]:
+            raise ValueError(f"the front's wall offset must lie within a grid step "
+                             f"({field.spacing[0]:g} D) of the body's wall, got {wall_offset}")
         self.substeps = SUBSTEPS
         self._kernels = None
         self._targets: dict = {}
@@ -114,7 +115,7 @@ class FrontSolver(FrontUpkeep):
         targets = np.ascontiguousarray(np.asarray(targets, float)[:, :2], np.float32)
         radii = tuple(float(r) for r in radii)
         kern, tgt = self.kernels(), self.targets(len(targets), len(radii))
-        kern.wall_level[None] = self.wall_level
+        kern.wall_offset[None] = self.wall_offset
         _bin_targets(tgt, targets, radii)
         start = np.asarray(start, float)[:2]
         th = (np.arange(INITIAL_POINTS) + 0.5) * (2 * np.pi / INITIAL_POINTS)
@@ -200,7 +201,7 @@ _SOLVERS: dict = {}
 _KERNELS: dict = {}
 
 
-def front_solver(field, bounds, settings, radius: float, wall_level: float = 0.5
+def front_solver(field, bounds, settings, radius: float, wall_offset: float = 0.0
                  ) -> FrontSolver:
     """The process's FrontSolver on this field for these bounds, settings, success radius and
     wall: points hj.FRONT_SPACING radii / settings.refine apart, stepped by hj.FRONT_CFL such
@@ -208,13 +209,13 @@ def front_solver(field, bounds, settings, radius: float, wall_level: float = 0.5
     from .settings import FRONT_CFL, FRONT_SPACING
 
     k = float(settings.refine)
-    key = (id(field), tuple(float(b) for b in bounds[:2]), k, float(radius), float(wall_level))
+    key = (id(field), tuple(float(b) for b in bounds[:2]), k, float(radius), float(wall_offset))
     if key not in _SOLVERS:
         spacing = FRONT_SPACING * float(radius) / k
         speed = float(np.sqrt((np.asarray(field.max_speed(), float) ** 2).sum())
                       + np.hypot(*bounds[:2]))
         _SOLVERS[key] = FrontSolver(field, bounds, spacing, FRONT_CFL * spacing / speed,
-                                    wall_level)
+                                    wall_offset)
     return _SOLVERS[key]
 
 

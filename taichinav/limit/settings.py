@@ -40,10 +40,11 @@ class LimitSettings:
         FRONT_SPACING success radii / refine apart, stepped by FRONT_CFL such gaps at the
         fastest speed; no grid to lose a filament). 3D maps and the backward time to go
         always use the level set.
-    wall_check : a front's error also covers where the body's grid leaves T* open: the same
-        front (wall_companion) with its wall on the body mask's WALL_LEVELS
-        contours, each T*'s error widened to its differences from both (2D fronts with an
-        error check)
+    wall_check : a front's error also covers how T* depends on the body's size: the same
+        front (wall_companion) with its wall WALL_SHIFTS grid steps out and in, each T*'s
+        error widened to its differences from both (2D fronts with an error check). Off by
+        default: the front and the swimmers share one wall (taichinav.wake.wall), so this
+        is the map's sensitivity to a wall the wake did not resolve, not the solver's error
     """
 
     scheme: str = "weno5"
@@ -59,7 +60,7 @@ class LimitSettings:
     tolerance: float = 0.25
     certify: bool = True
     forward: str = "level_set"
-    wall_check: bool = True
+    wall_check: bool = False
 
     def __post_init__(self):
         if self.scheme not in ("weno5", "upwind1"):
@@ -117,10 +118,14 @@ def wall_companion(settings: LimitSettings) -> LimitSettings:
     return replace(settings, error_check=False, certify=False, wall_check=False)
 
 
-# The swimmers' nearest-node body lies between these contours of its bilinear mask: a front
-# walled at 3/4 admits every place a swimmer can be, one at 1/4 only places no body test
-# refuses (the front's own wall is the 1/2 contour; docs/reachability.md, the wall).
-WALL_LEVELS = (0.25, 0.75)
+# The wall check's fronts: the body's wall this many of the wake's grid steps out (a larger
+# body) and in (docs/reachability.md, the wall).
+WALL_SHIFTS = (0.25, -0.25)
+
+
+def wall_offsets(field) -> tuple:
+    """The wall check's offsets of the front's wall (D) on this field: WALL_SHIFTS steps."""
+    return tuple(s * float(field.spacing[0]) for s in WALL_SHIFTS)
 
 
 def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
@@ -144,8 +149,9 @@ def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
 # departures emitted inside them, the ends of a pruned run joined. 6: certificates flown
 # aiming at the path's next point, guarded off the body (limit.certificates.fly). 7: the
 # front's layers just behind another sheet refined coarsely (limit.front_upkeep.COARSE).
-# 8: a front's error covers its wall (LimitSettings.wall_check).
-SOLVER_REVISION = 8
+# 8: a front's error covers its wall (LimitSettings.wall_check). 9: the front and the
+# swimmers share one wall below the grid step (taichinav.wake.wall), the wall check off.
+SOLVER_REVISION = 9
 
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:

@@ -16,12 +16,12 @@ from ..provenance import code_version
 from .hj import limit_for
 from .settings import (
     SOLVER_REVISION,
-    WALL_LEVELS,
     LimitSettings,
     companion,
     error_margin,
     t_star_error,
     wall_companion,
+    wall_offsets,
 )
 from .tstar import LimitError, LimitResult
 
@@ -118,12 +118,12 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
     t_star = results[0]
     err = (t_star_error(results[0], results[1], max_time) if len(results) > 1 else None)
     walled = front and settings.error_check and settings.wall_check and field.has_body
-    if walled:  # the same front walled on either side of the plant's body: T* open there
-        for level in WALL_LEVELS:
+    if walled:  # the same front with the body a little larger and smaller
+        for offset in wall_offsets(field):
             t_wall = np.full(sc.n, np.inf)
             seconds += _front_solves(cfg, sc, field, wall_companion(settings), bounds,
                                      radius, horizon, t_wall, None, progress,
-                                     wall_level=level)
+                                     wall_offset=offset)
             gap = t_star_error(t_star, np.where(t_wall <= horizon, t_wall, np.inf), max_time)
             err = np.maximum(err, gap)
     out = LimitResult(
@@ -155,14 +155,14 @@ def compute(cfg, sc, field, wake, wake_sha: str, settings: LimitSettings | None 
 
 
 def _front_solves(cfg, sc, field, st, bounds, radius, horizon, t_star, cert, progress,
-                  wall_level: float = 0.5):
+                  wall_offset: float = 0.0):
     """A from_start map by front tracking (taichinav.limit.front), one solve per release,
-    into t_star, the body's wall on its mask's `wall_level` contour; with `cert` a list,
+    into t_star, the front's wall at wall distance `wall_offset`; with `cert` a list,
     each release's certificates are appended to it. Returns the solves' wall time (s)."""
     from .certificates import certify_front
     from .front import front_solver
 
-    fs = front_solver(field, bounds, st, radius, wall_level)
+    fs = front_solver(field, bounds, st, radius, wall_offset)
     start = np.asarray(sc.start[0], float)
     if not np.allclose(sc.start, start):
         raise LimitError("a from_start limit needs every row to share one start")

@@ -6,13 +6,14 @@ import numpy as np
 
 from ..backend.device import device_dtype
 from ..wake.file import Wake
+from ..wake.wall import wall_distance
 
 __all__ = ["device_dtype", "time_window", "to_device"]
 
 
 def to_device(wake: Wake, dtype: str = "auto"):
     """Upload a wake's snapshots (float32, or float16 to halve memory; "auto": see
-    :func:`device_dtype`) and solid mask.
+    :func:`device_dtype`), solid mask and wall distance.
 
     Returns a GridField whose kernels sample it bi/trilinearly in space and linearly in time.
     """
@@ -37,7 +38,7 @@ def to_device(wake: Wake, dtype: str = "auto"):
         span_periodic=wake.span_periodic,
         dtype=ti.f16 if dtype == "float16" else ti.f32,
     )
-    f.load(np.asarray(wake.velocity), wake.solid)
+    f.load(np.asarray(wake.velocity), wake.solid, wall_distance(wake))
     return f
 
 

@@ -175,18 +175,15 @@ def outside_box(points: np.ndarray, wake: Wake) -> np.ndarray:
 
 
 def in_body(points: np.ndarray, wake: Wake) -> np.ndarray:
-    """(n,) bool: points (n, >= dim) whose nearest wake node is solid, as
-    kernels.field.GridField.in_body tests them (False everywhere without a solid mask)."""
-    pts = np.asarray(points, np.float32).astype(np.float64)
-    if wake.solid is None or not np.any(wake.solid) or len(pts) == 0:
+    """(n,) bool: points (n, >= dim) inside the body's wall, as
+    kernels.field.GridField.in_body tests them (False everywhere without a body)."""
+    from ..wake import wall
+
+    pts = np.asarray(points, np.float32)
+    distance = wall.wall_distance(wake)
+    if distance is None or len(pts) == 0:
         return np.zeros(len(pts), bool)
-    idx = []
-    for d, (ax, h) in enumerate(zip(wake.axes, wake.spacing)):
-        i = np.floor((np.nan_to_num(pts[:, d]) - float(ax[0])) / h + 0.5).astype(np.int64)
-        n = len(ax)
-        i = i % n if d == 2 and wake.span_periodic else np.clip(i, 0, n - 1)
-        idx.append(i)
-    return np.asarray(wake.solid)[tuple(idx)] != 0
+    return wall.interpolate(distance, wake.axes, pts[:, : wake.dim], wake.span_periodic) < 0.0
 
 
 def _box_text(wake: Wake) -> str:
@@ -224,7 +221,7 @@ def check_in_wake(cfg: ScenarioConfig, starts: np.ndarray, targets: np.ndarray,
             continue
         i = int(bad[0])
         where = ("outside the wake's box (" + _box_text(wake) + ")" if bad_box[i]
-                 else "inside the body (a solid node of the wake)")
+                 else "inside the body")
         if cfg.kind == "list":
             raise ConfigError(f"scenarios.{which}[{i}] = {_point_text(pts[i])} lies {where}; "
                               "every start and target must lie in the flow")

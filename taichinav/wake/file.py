@@ -45,6 +45,10 @@ class Wake:
         Provenance (solver, resolution, collision model, code version; or what was imported).
     solid : (nx, ny[, nz]) uint8 or None
         1 inside the body.
+    wall_distance : (nx, ny[, nz]) float32 or None, D
+        Signed distance to the body's surface, positive in the fluid: the wall below the grid
+        step (taichinav.wake.wall; None: the unit cylinder at the origin where the solid
+        mask is exactly its nodes, else the solid mask's staircase).
     diagnostics : dict of name -> 1D array
         Force history from a solver: "time", "cd", "cl" (and anything else, e.g. "cl_z").
     attrs : dict
@@ -68,6 +72,7 @@ class Wake:
     span_periodic: bool = False
     source: str = ""
     solid: np.ndarray | None = None
+    wall_distance: np.ndarray | None = None
     diagnostics: dict = field(default_factory=dict)
     attrs: dict = field(default_factory=dict)
     path: Path | None = field(default=None, compare=False, repr=False)
@@ -200,7 +205,7 @@ class Wake:
     def validate(self, name: str = "<memory>") -> None:
         """Raise WakeFormatError if this wake breaks schema v1."""
         validate_arrays(name, self.axes, self.t, self.velocity, self.solid,
-                        self.time_periodic, self.period)
+                        self.time_periodic, self.period, self.wall_distance)
 
 
 def read_wake(path: str | os.PathLike, load_velocity: bool = True,
@@ -250,11 +255,13 @@ def read_wake(path: str | os.PathLike, load_velocity: bool = True,
         period = f.attrs.get("period")
         period = float(period) if period is not None else None
         solid = np.asarray(f["solid"][()], dtype=np.uint8) if "solid" in f else None
+        wall = (np.asarray(f["wall_distance"][()], dtype=np.float32)
+                if "wall_distance" in f else None)
         placeholder = np.zeros((0,), dtype=ds.dtype)
         # Validate the shape without reading the data.
         shape_probe = np.lib.stride_tricks.as_strided(placeholder, shape=ds.shape,
                                                       strides=(0,) * len(ds.shape))
-        validate_arrays(name, axes, t, shape_probe, solid, time_periodic, period)
+        validate_arrays(name, axes, t, shape_probe, solid, time_periodic, period, wall)
         if load_velocity:
             velocity = ds[()]
             if check_values:
@@ -274,7 +281,8 @@ def read_wake(path: str | os.PathLike, load_velocity: bool = True,
                     time_periodic=time_periodic, period=period,
                     span_periodic=bool(f.attrs.get("span_periodic", False)),
                     source=src.decode() if isinstance(src, bytes) else str(src),
-                    solid=solid, diagnostics=diagnostics, attrs=attrs, path=path)
+                    solid=solid, wall_distance=wall, diagnostics=diagnostics, attrs=attrs,
+                    path=path)
 
 
 def file_sha256(path: str | os.PathLike, block: int = 1 << 22) -> str:

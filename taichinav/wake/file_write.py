@@ -44,8 +44,9 @@ def _name_dimensions(f: h5py.File, dim: int) -> None:
     dimscales.axis_labels(f, dim)
     grid = AXES[:dim]
     dimscales.label(f, "velocity", ("t", *grid, "axis"))
-    if "solid" in f:
-        dimscales.label(f, "solid", grid)
+    for name in ("solid", "wall_distance"):
+        if name in f:
+            dimscales.label(f, name, grid)
     dimscales.number(f, ("t", *grid, "axis"))
     g = f.get("diagnostics")
     if g is None:
@@ -80,6 +81,8 @@ def _write_header(f: h5py.File, wake: Wake) -> None:
     f.create_dataset("t", data=np.asarray(wake.t, dtype=np.float64))
     if wake.solid is not None:
         f.create_dataset("solid", data=np.asarray(wake.solid, dtype=np.uint8))
+    if wake.wall_distance is not None:
+        f.create_dataset("wall_distance", data=np.asarray(wake.wall_distance, np.float32))
     if wake.diagnostics:
         g = f.create_group("diagnostics")
         for k, v in wake.diagnostics.items():

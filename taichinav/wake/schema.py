@@ -35,7 +35,8 @@ def _check_axis(name: str, label: str, a: np.ndarray, min_len: int = 2) -> None:
                            f"to {d.max():.6g})")
 
 
-def validate_arrays(name, axes, t, velocity, solid, time_periodic, period) -> None:
+def validate_arrays(name, axes, t, velocity, solid, time_periodic, period,
+                    wall_distance=None) -> None:
     """Raise WakeFormatError where the arrays of a wake break schema v1."""
     dim = len(axes)
     for label, a in zip(AXES, axes):
@@ -51,6 +52,14 @@ def validate_arrays(name, axes, t, velocity, solid, time_periodic, period) -> No
     if solid is not None and tuple(solid.shape) != shape[1:-1]:
         raise format_error(name, "solid",
                            f"has shape {tuple(solid.shape)}, expected {shape[1:-1]}")
+    if wall_distance is not None:
+        if solid is None:
+            raise format_error(name, "wall_distance", "needs the dataset 'solid' beside it")
+        if tuple(wall_distance.shape) != shape[1:-1]:
+            raise format_error(name, "wall_distance", f"has shape {tuple(wall_distance.shape)}"
+                               f", expected {shape[1:-1]}")
+        if not np.all(np.isfinite(wall_distance)):
+            raise format_error(name, "wall_distance", "contains NaN or Inf")
     if time_periodic:
         if period is None or not np.isfinite(period) or period <= 0:
             raise format_error(name, "period",

@@ -1,0 +1,89 @@
+"""The body's wall below the grid step (taichinav.wake.wall): the swimmers' plant, the host's
+checks and the time-optimal front read one wall, the cylinder itself where it is known."""
+
+import numpy as np
+import pytest
+from taichinav.kernels.front import FrontKernels
+
+from taichinav.navigation import scenarios as scen
+from taichinav.navigation.field import to_device
+from taichinav.wake import wall
+from taichinav.wake.file import Wake
+from taichinav.wake.schema import WakeFormatError
+
+from .test_scenarios import default_box
+
+
+def _still(w: Wake, solid, wall_distance=None) -> Wake:
+    return Wake(x=w.x, y=w.y, t=np.array([0.0, 1.0]),
+                velocity=np.zeros((2, len(w.x), len(w.y), 2), np.float32), solid=solid,
+                wall_distance=wall_distance)
+
+
+def test_the_plant_the_host_and_the_front_share_the_cylinder_below_the_grid_step():
+    """On the default 2D wake's grid (0.05 D) the swimmers' body is the cylinder itself, not
+    its nodes' staircase: at points strewn within a grid step of r = 0.5 the plant's wall
+    distance is r - 0.5 to within 1e-3 D (a fiftieth of a step; the staircase is off by up to
+    half a step), and the plant, the host's check and the front at offset 0 all call a point
+    inside exactly where it lies inside the circle, outside a 1e-3 D band."""
+    box = default_box(2)
+    w = _still(box, box.solid)
+    assert wall.wall_source(w).startswith("the cylinder")
+    field = to_device(w, "float32")
+    rng = np.random.default_rng(0)
+    r = 0.5 + rng.uniform(-0.05, 0.05, 4000)
+    a = rng.uniform(0.0, 2 * np.pi, 4000)
+    pts = np.c_[r * np.cos(a), r * np.sin(a)].astype(np.float32)
+    d = np.zeros(len(pts), np.float32)
+    field.probe_wall(pts, d)
+    assert np.abs(d - (r - 0.5)).max() < 1e-3
+    clear = np.abs(r - 0.5) > 1e-3
+    inside = r < 0.5
+    host = scen.in_body(pts, w)
+    kern = FrontKernels(field)  # only its wall test compiles
+    front = np.zeros(len(pts), np.int32)
+    kern.in_body_at(pts, front, len(pts))
+    np.testing.assert_array_equal(host[clear], inside[clear])
+    np.testing.assert_array_equal(front[clear].astype(bool), inside[clear])
+    np.testing.assert_array_equal(host, (d < 0.0))  # the host interpolates as the plant does
+    # the staircase of the same nodes puts the wall up to half a step off the circle
+    stair = wall.staircase_distance(box.solid, box.spacing)
+    off = np.abs(wall.interpolate(stair, box.axes, pts) - (r - 0.5))
+    assert off.max() > 0.01
+
+
+def test_a_body_known_only_by_its_nodes_has_its_wall_halfway_between_them():
+    """A square of solid nodes (no cylinder, no wall_distance in the file): the wall lies
+    halfway between its solid and fluid nodes, the distance grows as the Euclidean distance
+    away from it, and the wake's own wall_distance, where given, is read instead."""
+    h = 0.1
+    ax = np.round(np.arange(-1.0, 1.0 + h / 2, h), 12)
+    X, Y = np.meshgrid(ax, ax, indexing="ij")
+    solid = ((np.abs(X) < 0.25) & (np.abs(Y) < 0.25)).astype(np.uint8)  # nodes |x| <= 0.2
+    w = _still(Wake(x=ax, y=ax, t=np.zeros(1), velocity=np.zeros((1, 1, 1, 2))), solid)
+    assert wall.wall_source(w).startswith("the solid mask")
+    d = wall.wall_distance(w)
+    i0 = int(np.argmin(np.abs(ax)))
+    # along y = 0: the wall at x = 0.25, halfway between the nodes at 0.2 and 0.3
+    along = wall.interpolate(d, w.axes, np.c_[np.linspace(0.0, 0.6, 61), np.zeros(61)])
+    np.testing.assert_allclose(along[25:], np.linspace(0.0, 0.6, 61)[25:] - 0.25, atol=1e-6)
+    assert d[i0, i0] < 0 and d[i0 + 5, i0] > 0
+    custom = np.full(solid.shape, 7.0, np.float32)
+    custom[solid != 0] = -1.0
+    assert wall.wall_distance(_still(w, solid, custom)) is not None
+    assert wall.wall_distance(_still(w, solid, custom))[0, 0] == 7.0
+
+
+def test_a_wall_distance_in_a_file_is_kept_and_checked(tmp_path):
+    """A wake's wall_distance is written and read back; one of the wrong shape, or without
+    a solid mask, is refused in one sentence naming the dataset."""
+    box = default_box(2)
+    w = _still(box, box.solid, wall.cylinder_distance(box.axes) + 0.01)
+    path = w.save(tmp_path / "w.h5")
+    back = Wake.open(path)
+    np.testing.assert_array_equal(back.wall_distance, w.wall_distance)
+    assert wall.wall_source(back) == "the file's wall_distance"
+    with pytest.raises(WakeFormatError, match="dataset 'wall_distance' has shape"):
+        _still(box, box.solid, np.zeros((3, 3), np.float32)).validate()
+    with pytest.raises(WakeFormatError, match="dataset 'wall_distance' needs"):
+        _still(box, None, np.zeros(box.solid.shape, np.float32)).validate()
