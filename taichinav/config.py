@@ -268,9 +268,9 @@ class LimitConfig:
     Maps to a target and the controllers' time to go are always level sets.
     wall_check: a 2D front's error also covers how T* depends on the body's size: the front
     solved twice more with the body's wall a quarter grid step out and in; about twice a
-    front map's solve. Off by default: the front and the swimmers share one wall, known below
-    the grid step (taichinav.wake.wall), so this measures the map's sensitivity to a wall the
-    wake does not resolve, not the limit's error.
+    front map's solve. The front and the swimmers share one wall, known below the grid step
+    (taichinav.wake.wall), but a path that crawls along it rides a boundary layer thinner
+    than the wake's grid step, and what it reaches is stated as not converged.
     """
 
     refine: int = 0
@@ -280,7 +280,7 @@ class LimitConfig:
     certify: bool = True
     reinit_every: int = 0
     forward: str = "auto"
-    wall_check: bool = False
+    wall_check: bool = True
 
     def validate(self):
         _choice("limit.scheme", self.scheme, ("weno5", "upwind1"))
@@ -307,7 +307,7 @@ class LimitConfig:
                              tolerance=float(self.tolerance), error_check=bool(self.error_check),
                              certify=bool(self.certify), reinit_every=int(self.reinit_every),
                              forward="front" if front else "level_set",
-                             wall_check=bool(self.wall_check) and front)
+                             wall_check=bool(self.wall_check) or not front)
 
 
 @dataclass(frozen=True)

@@ -175,8 +175,9 @@ def backtrack(am, field, targets, bounds, dt: float, t_star=None, end=None):
     return controls, n_steps, gap, path
 
 
-GUARD = 0.1  # wake grid steps: how near the body's wall a flight's next step may come (one
-# step's guess, v(x) + u, misses the plant's RK4 step by a little)
+GUARD = 0.02  # wake grid steps: how near the body's wall a flight's next step may come (the
+# guard steps as the plant does, in float64 against its float32)
+AIM_ITERATIONS = 2  # corrections of a flight's control by the plant's own step
 _RIM = 24  # controls on the rim of the box of bounds the wall guard chooses from
 
 
@@ -229,9 +230,13 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
             aim = np.where((k < n_steps)[:, None], path[rows, np.minimum(k + 1, last + 1)],
                            targets)
             t = release + (k + 0.5) * dt
+            t0 = t - 0.5 * dt
             u = np.clip((aim - x) / dt - _velocity(field, 0.5 * (x + aim), t), -eta, eta)
+            for _ in range(AIM_ITERATIONS):  # where the flow's gradient is steep (the
+                # boundary layer) the midpoint's guess misses: correct by the plant's step
+                u = np.clip(u + (aim - _land(field, x, u, t0, dt, integrator)) / dt, -eta, eta)
             if dim == 2 and field.has_body:
-                _guard(field, x, u, t - 0.5 * dt, dt, eta, reach)
+                _guard(field, x, u, t0, dt, eta, reach, integrator)
         buf[:, 0] = u
         if record:
             applied[:, k] = buf[:, 0]
@@ -254,28 +259,42 @@ def _velocity(field, x, t) -> np.ndarray:
     return vel.astype(float)
 
 
-def _guard(field, x, u, t: float, dt: float, eta, reach: float):
-    """Keep 2D swimmers at x off the body (in place on their controls u): where one step
-    of v(x) + u would come within GUARD grid steps of the body's wall, the control among u
-    and the box's rim nearest u whose step stays off it (u kept where none does). reach: D, the
-    farthest a step goes (only swimmers that near the body's box are tested)."""
+def _land(field, x, u, t: float, dt: float, integrator: str) -> np.ndarray:
+    """Where the plant's step (kernels.integrate, `integrator`) from wake time t takes
+    swimmers at (n, dim) x holding controls u: the same stages, on the host."""
+    k1 = _velocity(field, x, t) + u
+    if integrator == "euler":
+        return x + dt * k1
+    k2 = _velocity(field, x + 0.5 * dt * k1, t + 0.5 * dt) + u
+    if integrator == "rk2":
+        return x + dt * k2
+    k3 = _velocity(field, x + 0.5 * dt * k2, t + 0.5 * dt) + u
+    k4 = _velocity(field, x + dt * k3, t + dt) + u
+    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _guard(field, x, u, t: float, dt: float, eta, reach: float, integrator: str):
+    """Keep 2D swimmers at x off the body (in place on their controls u): where the plant's
+    step would bring one within GUARD grid steps of the body's wall, the control among u
+    and the box's rim nearest u whose step stays off it (u kept where none does). reach:
+    D, the farthest a step goes (only swimmers that near the body's box are tested)."""
     box = np.asarray(field.body_box, float)
     near = np.flatnonzero((x[:, 0] > box[0, 0] - reach) & (x[:, 0] < box[0, 1] + reach)
                           & (x[:, 1] > box[1, 0] - reach) & (x[:, 1] < box[1, 1] + reach))
     if not len(near):
         return
-    v = _velocity(field, x[near], t)
     guard = GUARD * float(field.spacing[0])
-    bad = _wall(field, x[near] + dt * (v + u[near])) < guard
+    bad = _wall(field, _land(field, x[near], u[near], t, dt, integrator)) < guard
     if not bad.any():
         return
-    b, v = near[bad], v[bad]
+    b = near[bad]
     ang = np.linspace(0.0, 2 * np.pi, _RIM, endpoint=False)
     rim = np.clip(1.5 * np.stack([np.cos(ang), np.sin(ang)], 1), -1.0, 1.0) * eta
     cand = np.concatenate([u[b][:, None], np.broadcast_to(rim, (len(b),) + rim.shape)], 1)
-    lands = _wall(field, (x[b][:, None] + dt * (v[:, None] + cand)).reshape(-1, 2))
-    cost = (((cand - u[b][:, None]) ** 2).sum(2)
-            + 1e3 * (lands.reshape(cand.shape[:2]) < guard))
+    k = cand.shape[1]
+    lands = _wall(field, _land(field, np.repeat(x[b], k, 0), cand.reshape(-1, 2), t, dt,
+                               integrator))
+    cost = (((cand - u[b][:, None]) ** 2).sum(2) + 1e3 * (lands.reshape(-1, k) < guard))
     u[b] = cand[np.arange(len(b)), cost.argmin(1)]
 
 

@@ -42,9 +42,10 @@ class LimitSettings:
         always use the level set.
     wall_check : a front's error also covers how T* depends on the body's size: the same
         front (wall_companion) with its wall WALL_SHIFTS grid steps out and in, each T*'s
-        error widened to its differences from both (2D fronts with an error check). Off by
-        default: the front and the swimmers share one wall (taichinav.wake.wall), so this
-        is the map's sensitivity to a wall the wake did not resolve, not the solver's error
+        error widened to its differences from both (2D fronts with an error check). The
+        front and the swimmers share one wall (taichinav.wake.wall), but paths that crawl
+        along it ride a boundary layer thinner than the wake's grid step: what they reach
+        is not settled by the wake
     """
 
     scheme: str = "weno5"
@@ -60,7 +61,7 @@ class LimitSettings:
     tolerance: float = 0.25
     certify: bool = True
     forward: str = "level_set"
-    wall_check: bool = False
+    wall_check: bool = True
 
     def __post_init__(self):
         if self.scheme not in ("weno5", "upwind1"):
@@ -150,7 +151,7 @@ def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
 # aiming at the path's next point, guarded off the body (limit.certificates.fly). 7: the
 # front's layers just behind another sheet refined coarsely (limit.front_upkeep.COARSE).
 # 8: a front's error covers its wall (LimitSettings.wall_check). 9: the front and the
-# swimmers share one wall below the grid step (taichinav.wake.wall), the wall check off.
+# swimmers share one wall below the grid step (taichinav.wake.wall), the check moves it.
 SOLVER_REVISION = 9
 
 
