@@ -111,9 +111,9 @@ class FrontKernels(FrontBirths):
 
     @ti.func
     def onto_wall(self, x, fallback):
-        """x moved along the wall normal onto the wall (just outside it, by bisection within
-        two grid steps either side, where wall_normal sees the wall); x itself where no wall
-        lies that near."""
+        """x moved along the wall normal onto the wall (a thousandth of a grid step outside
+        it, by bisection within two grid steps either side, where wall_normal sees the
+        wall); x itself where no wall lies that near."""
         n = self.wall_normal(x)
         if n.dot(n) == 0.0:
             n = fallback
@@ -127,7 +127,9 @@ class FrontKernels(FrontBirths):
                     lo = mid
                 else:
                     hi = mid
-            out = x + hi * n
+            # a thousandth of a step outside: on the contour itself a GPU's rounding can
+            # test the point as inside (lavapipe did) and push it an eighth of a step off
+            out = x + (hi + 1e-3 * self.field.spacing[0]) * n
         return out
 
     @ti.func

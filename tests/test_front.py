@@ -104,6 +104,7 @@ def test_front_certificates_are_flown_paths_that_replay():
     np.testing.assert_array_equal(again[arrived], c.nav_time[arrived])
 
 
+@pytest.mark.vulkan  # the point once fell off the wall there (rounding on its contour)
 def test_a_point_sliding_on_a_wall_stays_on_it_at_the_bounds_speed():
     """Pushed counterclockwise along a cylinder in still water, a wall point slides on the
     wall at the box's speed along it (eta / max(|cos phi|, |sin phi|) with eta on both
