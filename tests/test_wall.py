@@ -87,3 +87,32 @@ def test_a_wall_distance_in_a_file_is_kept_and_checked(tmp_path):
         _still(box, box.solid, np.zeros((3, 3), np.float32)).validate()
     with pytest.raises(WakeFormatError, match="dataset 'wall_distance' needs"):
         _still(box, None, np.zeros(box.solid.shape, np.float32)).validate()
+
+
+def test_a_wall_distance_comes_in_with_a_users_flow(tmp_path):
+    """A user's DNS brings its wall below the grid step: from xarray or NetCDF by name (in
+    the data's length unit, scaled to D like the axes), from bare arrays in their own axis
+    order, and back from a taichinav wake's own Dataset without naming it."""
+    import xarray as xr
+
+    from taichinav.wake.dns_import import ImportMapping, import_wake
+
+    box = default_box(2)
+    ax_x, ax_y = box.x[:41], box.y[:21]  # 0.05 D steps
+    wall_d = np.add.outer(ax_x, ax_y).astype(np.float32)  # any smooth field will do
+    solid = (wall_d < -5.5).astype(np.uint8)
+    vel = np.ones((2, len(ax_x), len(ax_y), 2), np.float32)
+    ds = xr.Dataset({"u": (("t", "x", "y"), vel[..., 0]), "v": (("t", "x", "y"), vel[..., 1]),
+                     "body": (("x", "y"), solid), "sdf": (("y", "x"), wall_d.T / 2.0)},
+                    coords={"t": [0.0, 1.0], "x": ax_x / 2.0, "y": ax_y / 2.0})
+    w = Wake.from_xarray(ds, solid="body", wall_distance="sdf", length_scale=2.0)
+    np.testing.assert_allclose(w.wall_distance, wall_d, atol=1e-6)
+    back = Wake.from_xarray(w.to_xarray())
+    np.testing.assert_array_equal(back.wall_distance, w.wall_distance)
+    np.testing.assert_array_equal(back.solid, w.solid)
+    src = tmp_path / "dns.npz"
+    np.savez(src, x=ax_x, y=ax_y, t=np.array([0.0, 1.0]), u=vel[..., 0].transpose(0, 2, 1),
+             v=vel[..., 1].transpose(0, 2, 1), mask=solid.T, dist=wall_d.T)  # (t, y, x)
+    m = ImportMapping(solid="mask", wall_distance="dist", layout="tyx")
+    np.testing.assert_allclose(Wake.open(import_wake(src, tmp_path / "w.h5", m, 300.0))
+                               .wall_distance, wall_d, atol=1e-6)

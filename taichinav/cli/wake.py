@@ -79,14 +79,16 @@ def _cmd_wake_import(args) -> int:
         p = import_netcdf(args.source, args.out, reynolds=args.re, x=args.x, y=args.y,
                           z=args.z, t=args.t, u=args.u, v=args.v, w=args.w,
                           velocity=args.velocity, solid=args.solid,
-                          length_scale=args.length_scale, velocity_scale=args.velocity_scale,
+                          wall_distance=args.wall_distance, length_scale=args.length_scale,
+                          velocity_scale=args.velocity_scale,
                           time_periodic=args.period is not None, period=args.period,
                           span_periodic=args.span_periodic, dtype=args.dtype)
         print(f"wrote {p}")
         return 0
     m = ImportMapping(x=args.x or "x", y=args.y or "y", z=args.z, t=args.t or "t",
                       u=args.u or "u", v=args.v or "v", w=args.w,
-                      velocity=args.velocity, solid=args.solid, layout=args.layout or "",
+                      velocity=args.velocity, solid=args.solid,
+                      wall_distance=args.wall_distance, layout=args.layout or "",
                       length_scale=args.length_scale, velocity_scale=args.velocity_scale)
     if args.velocity:
         m.u = m.v = None
@@ -144,6 +146,11 @@ def add_wake_parser(sub) -> None:
     wm.add_argument("--velocity", default=None, metavar="NAME",
                     help="one array (..., dim) holding the velocity, instead of u, v, w")
     wm.add_argument("--solid", default=None, help="array holding the solid mask")
+    wm.add_argument("--wall-distance", default=None, metavar="NAME",
+                    help="array holding the signed distance to the body's surface (positive "
+                    "in the fluid, the source's length unit): the wall below the grid step, "
+                    "shared by the swimmers and the time-optimal limit; without it the wall "
+                    "is the solid mask's staircase")
     wm.add_argument("--layout", default=None,
                     help="axis order of the velocity arrays, e.g. txy, tzyx (default txy in "
                     "2D, txyz in 3D)")

@@ -29,6 +29,7 @@ class ImportMapping:
     w: str | None = None
     velocity: str | None = None
     solid: str | None = None
+    wall_distance: str | None = None  # signed distance to the body's surface (length unit)
     layout: str = ""
     length_scale: float = 1.0  # input length unit in D
     velocity_scale: float = 1.0  # input velocity unit in U
@@ -119,11 +120,16 @@ def import_wake(src: str | Path, out: str | Path, m: ImportMapping, reynolds: fl
             solid = s.get(m.solid)
             order = [c for c in layout if c != "t"]
             solid = np.transpose(solid, [order.index(c) for c in "xyz"[:dim]]).astype(np.uint8)
+        wall = None
+        if m.wall_distance:
+            order = [c for c in layout if c != "t"]
+            wall = (np.transpose(s.get(m.wall_distance), [order.index(c) for c in "xyz"[:dim]])
+                    * m.length_scale).astype(np.float32)
         wake = Wake(x=axes[0], y=axes[1], z=axes[2] if dim == 3 else None, t=t, velocity=vel,
                     reynolds=float(reynolds), time_periodic=time_periodic,
                     period=None if period is None
                     else float(period) * m.length_scale / m.velocity_scale,
-                    span_periodic=span_periodic, solid=solid,
+                    span_periodic=span_periodic, solid=solid, wall_distance=wall,
                     source=f"imported from {src.name} by taichinav {code_version()} "
                            f"(layout {layout}, length scale {m.length_scale}, velocity scale "
                            f"{m.velocity_scale})")

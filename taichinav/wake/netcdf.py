@@ -99,6 +99,9 @@ def wake_to_dataset(wake: Wake):
     data = {"velocity": (("t", *grid, "axis"), np.asarray(wake.velocity), {"units": "U"})}
     if wake.solid is not None:
         data["solid"] = (grid, np.asarray(wake.solid, np.uint8))
+    if wake.wall_distance is not None:
+        data["wall_distance"] = (grid, np.asarray(wake.wall_distance, np.float32),
+                                 {"units": "D"})
     attrs = {"format": FORMAT, "version": VERSION, "dim": wake.dim,
              "reynolds": float(wake.reynolds), "time_periodic": bool(wake.time_periodic),
              "span_periodic": bool(wake.span_periodic), "source": str(wake.source)}
@@ -169,7 +172,8 @@ def wake_from_dataset(ds, reynolds: float = float("nan"), *, x: str | None = Non
                       y: str | None = None, z: str | None = None, t: str | None = None,
                       u: str | None = None, v: str | None = None, w: str | None = None,
                       velocity: str | None = None, solid: str | None = None,
-                      length_scale: float = 1.0, velocity_scale: float = 1.0,
+                      wall_distance: str | None = None, length_scale: float = 1.0,
+                      velocity_scale: float = 1.0,
                       time_periodic: bool | None = None, period: float | None = None,
                       span_periodic: bool | None = None, dtype: str = "float32",
                       source: str | None = None, name: str = "<dataset>") -> Wake:
@@ -184,6 +188,10 @@ def wake_from_dataset(ds, reynolds: float = float("nan"), *, x: str | None = Non
     u, v, w, velocity : names of the component variables, or of one variable with a
         component dimension (default: found)
     solid : name of a variable (x, y[, z]) that is nonzero inside the body
+    wall_distance : name of a variable (x, y[, z]): the signed distance to the body's surface,
+        positive in the fluid, in the data's length unit (the wall below the grid step;
+        taichinav.wake.wall). A taichinav wake's own `solid` and `wall_distance` are read
+        without naming them
     length_scale, velocity_scale : the data's length unit in D and speed unit in U; times
         scale by length_scale / velocity_scale (a datetime axis counts seconds)
     time_periodic, period : the flow repeats with `period` (in the data's time unit)
@@ -289,18 +297,31 @@ def wake_from_dataset(ds, reynolds: float = float("nan"), *, x: str | None = Non
                               f"values (the first at {at}): a wake needs a finite velocity "
                               "everywhere (fill land or the body, and mark it with solid=)")
     vel = (vel * velocity_scale).astype(np.float16 if dtype == "float16" else np.float32)
-    mask = None
-    if solid is not None:
-        if solid not in ds.data_vars:
-            raise WakeFormatError(f"{where}: no variable '{solid}' for the solid mask")
-        sv = ds[solid]
+    if own:  # a taichinav wake's body comes back without being named
+        solid = solid or ("solid" if "solid" in ds.data_vars else None)
+        wall_distance = wall_distance or ("wall_distance" if "wall_distance" in ds.data_vars
+                                          else None)
+
+    def on_grid(var, what, method):
+        """A variable on the wake's grid (x, y[, z]): flipped and resampled as the axes."""
+        if var not in ds.data_vars:
+            raise WakeFormatError(f"{where}: no variable '{var}' for the {what}")
+        sv = ds[var]
         sv = sv.squeeze([d for d in sv.dims if d not in grid], drop=True).transpose(*grid)
         if flip:
             sv = sv.isel({d: slice(None, None, -1) for d in flip if d in sv.dims})
         if targets:
             sv = sv.assign_coords({d: coords[d] for d in grid if d not in targets}).interp(
-                {d: targets[d] for d in grid if d in targets}, method="nearest")
-        mask = (np.nan_to_num(np.asarray(sv.values, np.float64)) != 0).astype(np.uint8)
+                {d: targets[d] for d in grid if d in targets}, method=method)
+        return np.asarray(sv.values, np.float64)
+
+    mask = None
+    if solid is not None:
+        mask = (np.nan_to_num(on_grid(solid, "solid mask", "nearest")) != 0).astype(np.uint8)
+    wall = None
+    if wall_distance is not None:
+        wall = (on_grid(wall_distance, "wall distance", "linear")
+                * length_scale).astype(np.float32)
     attrs = dict(ds.attrs) if own else {}
     if time_periodic is None:
         time_periodic = bool(attrs.get("time_periodic", False))
@@ -323,7 +344,7 @@ def wake_from_dataset(ds, reynolds: float = float("nan"), *, x: str | None = Non
                 reynolds=float(reynolds), time_periodic=bool(time_periodic),
                 period=None if not time_periodic or period is None else float(period) * scale_t,
                 span_periodic=bool(span_periodic) and dim == 3, source=source, solid=mask,
-                attrs=extra)
+                wall_distance=wall, attrs=extra)
     wake.validate(where)
     check_finite(where, wake.velocity)  # float16 may overflow
     return wake
