@@ -74,7 +74,7 @@ def test_a_body_known_only_by_its_nodes_has_its_wall_halfway_between_them():
     assert wall.wall_distance(_still(w, solid, custom))[0, 0] == 7.0
 
 
-def test_a_wall_distance_in_a_file_is_kept_and_checked(tmp_path):
+def test_a_wall_distance_in_a_file_is_kept_and_checked(tmp_path, capsys):
     """A wake's wall_distance is written and read back; one of the wrong shape, or without
     a solid mask, is refused in one sentence naming the dataset."""
     box = default_box(2)
@@ -83,6 +83,10 @@ def test_a_wall_distance_in_a_file_is_kept_and_checked(tmp_path):
     back = Wake.open(path)
     np.testing.assert_array_equal(back.wall_distance, w.wall_distance)
     assert wall.wall_source(back) == "the file's wall_distance"
+    from taichinav.cli.main import main
+
+    assert main(["wake", "info", str(path)]) == 0
+    assert "body's wall: the file's wall_distance" in capsys.readouterr().out
     with pytest.raises(WakeFormatError, match="dataset 'wall_distance' has shape"):
         _still(box, box.solid, np.zeros((3, 3), np.float32)).validate()
     with pytest.raises(WakeFormatError, match="dataset 'wall_distance' needs"):
