@@ -177,7 +177,6 @@ def backtrack(am, field, targets, bounds, dt: float, t_star=None, end=None):
 
 GUARD = 0.02  # wake grid steps: how near the body's wall a flight's next step may come (the
 # guard steps as the plant does, in float64 against its float32)
-AIM_ITERATIONS = 2  # corrections of a flight's control by the plant's own step
 _RIM = 24  # controls on the rim of the box of bounds the wall guard chooses from
 
 
@@ -230,13 +229,9 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
             aim = np.where((k < n_steps)[:, None], path[rows, np.minimum(k + 1, last + 1)],
                            targets)
             t = release + (k + 0.5) * dt
-            t0 = t - 0.5 * dt
             u = np.clip((aim - x) / dt - _velocity(field, 0.5 * (x + aim), t), -eta, eta)
-            for _ in range(AIM_ITERATIONS):  # where the flow's gradient is steep (the
-                # boundary layer) the midpoint's guess misses: correct by the plant's step
-                u = np.clip(u + (aim - _land(field, x, u, t0, dt, integrator)) / dt, -eta, eta)
             if dim == 2 and field.has_body:
-                _guard(field, x, u, t0, dt, eta, reach, integrator)
+                _guard(field, x, u, t - 0.5 * dt, dt, eta, reach, integrator)
         buf[:, 0] = u
         if record:
             applied[:, k] = buf[:, 0]

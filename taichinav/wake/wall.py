@@ -17,13 +17,7 @@ CYLINDER_RADIUS = 0.5  # D: taichinav's wakes put a cylinder of diameter 1 at th
 
 def wall_source(wake) -> str:
     """Where wall_distance takes the body's wall from, in words (for ``wake info``)."""
-    if getattr(wake, "wall_distance", None) is not None:
-        return "the file's wall_distance"
-    if wake.solid is None or not np.any(wake.solid):
-        return "no body"
-    if np.array_equal(cylinder_distance(wake.axes) < 0.0, np.asarray(wake.solid) != 0):
-        return "the cylinder of diameter 1 D at the origin (exact below the grid step)"
-    return "the solid mask's staircase (half a grid step from its solid nodes)"
+    return _resolve(wake)[1]
 
 
 def wall_distance(wake) -> np.ndarray | None:
@@ -31,16 +25,21 @@ def wall_distance(wake) -> np.ndarray | None:
     positive in the fluid; None for a wake without a body. The wake's own ``wall_distance``
     where it has one; else the unit cylinder at the origin where its solid mask is exactly
     that cylinder's nodes; else the distance from the solid mask (staircase_distance)."""
+    return _resolve(wake)[0]
+
+
+def _resolve(wake):
+    """(wall distance or None, where it comes from in words)."""
     if getattr(wake, "wall_distance", None) is not None:
-        return np.asarray(wake.wall_distance, np.float32)
-    solid = wake.solid
-    if solid is None or not np.any(solid):
-        return None
-    solid = np.asarray(solid) != 0
+        return np.asarray(wake.wall_distance, np.float32), "the file's wall_distance"
+    if wake.solid is None or not np.any(wake.solid):
+        return None, "no body"
+    solid = np.asarray(wake.solid) != 0
     radial = cylinder_distance(wake.axes)
     if np.array_equal(radial < 0.0, solid):
-        return radial
-    return staircase_distance(solid, wake.spacing)
+        return radial, "the cylinder of diameter 1 D at the origin (exact below the grid step)"
+    return (staircase_distance(solid, wake.spacing),
+            "the solid mask's staircase (half a grid step from its solid nodes)")
 
 
 def cylinder_distance(axes, radius: float = CYLINDER_RADIUS) -> np.ndarray:
