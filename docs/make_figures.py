@@ -19,6 +19,13 @@ target, about 40 min in 2D and 2 h in 3D on a 2-core CPU; full settings):
     taichinav run experiments/crossing_time_to_go.toml --resume       (and _3d, crossing_3d)
     taichinav summary default.h5 --limit-from crossing_time_to_go.h5 --plot crossing_limit_2d.png
 
+and with --crawl (the crawl along the wall on the default and a 40 cells/D 2D wake; the LBM
+takes 15 min the first time):
+
+    taichinav wake generate --dim 2 --resolution 40 --out-spacing 0.025 \\
+        --out data/wakes/cylinder2d_re300_n40.h5 --resume
+    python experiments/crawl_resolution.py
+
 "quick" is the studies' --quick: 12 start/target pairs x 2 shedding phases instead of 60 x 5,
 5 horizons instead of 10, a 2 x 2 bound grid instead of 3 x 5, a 40 x 20 reach grid at one
 phase instead of 200 x 100 at three. The full settings take hours on a CPU (docs/studies.md
@@ -39,6 +46,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -159,6 +167,10 @@ def main(argv=None) -> int:
     p.add_argument("--limit", action="store_true",
                    help="also the wake crossing with the time to go and N_T against the limit "
                    "(crossing_limit_<dim>d.png; 40 min in 2D, 2 h more in 3D on 2 cores)")
+    p.add_argument("--crawl", action="store_true",
+                   help="also the crawl along the wall on the default and a 40 cells/D 2D wake "
+                   "(crawl_resolution.png; 15 min of LBM if that wake is not cached, then "
+                   "2 min)")
     args = p.parse_args(argv)
     dims = sorted({int(d) for d in args.dims.split(",")})
     os.chdir(ROOT)  # the commands name experiments/ and results/ relative to the checkout
@@ -231,6 +243,14 @@ def main(argv=None) -> int:
         "--phases", "1", "--out", str(out), "--quiet")
     take(out / "reach_start_level_set-1phases" / "limit_certificates_phase0.png",
          "limit_certificates_2d_level_set.png")
+    if args.crawl:
+        # the crawl along the wall on two 2D wakes (experiments/crawl_resolution.py)
+        fine = Path("data/wakes/cylinder2d_re300_n40.h5")
+        if not fine.exists():
+            cli("wake", "generate", "--dim", "2", "--resolution", "40", "--out-spacing",
+                "0.025", "--out", str(fine), "--resume")
+        subprocess.run([sys.executable, "experiments/crawl_resolution.py"], check=True)
+        take(Path("results/crawl_resolution/crawl_resolution.png"), "crawl_resolution.png")
     if args.limit:
         # the main job's scenarios against the limit a time-to-go run solved on them
         crossings = {2: ("experiments/crossing_time_to_go.toml", None)}
