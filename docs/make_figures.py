@@ -24,7 +24,7 @@ takes 15 min the first time):
 
     taichinav wake generate --dim 2 --resolution 40 --out-spacing 0.025 \\
         --out data/wakes/cylinder2d_re300_n40.h5 --resume
-    python experiments/crawl_resolution.py
+    python experiments/crawl_resolution.py             (and --no-slip)
 
 "quick" is the studies' --quick: 12 start/target pairs x 2 shedding phases instead of 60 x 5,
 5 horizons instead of 10, a 2 x 2 bound grid instead of 3 x 5, a 40 x 20 reach grid at one
@@ -169,8 +169,8 @@ def main(argv=None) -> int:
                    "(crossing_limit_<dim>d.png; 40 min in 2D, 2 h more in 3D on 2 cores)")
     p.add_argument("--crawl", action="store_true",
                    help="also the crawl along the wall on the default and a 40 cells/D 2D wake "
-                   "(crawl_resolution.png; 15 min of LBM if that wake is not cached, then "
-                   "2 min)")
+                   "(crawl_resolution.png, crawl_resolution_no_slip.png; 15 min of LBM if "
+                   "that wake is not cached, then 5 min)")
     args = p.parse_args(argv)
     dims = sorted({int(d) for d in args.dims.split(",")})
     os.chdir(ROOT)  # the commands name experiments/ and results/ relative to the checkout
@@ -249,8 +249,11 @@ def main(argv=None) -> int:
         if not fine.exists():
             cli("wake", "generate", "--dim", "2", "--resolution", "40", "--out-spacing",
                 "0.025", "--out", str(fine), "--resume")
-        subprocess.run([sys.executable, "experiments/crawl_resolution.py"], check=True)
-        take(Path("results/crawl_resolution/crawl_resolution.png"), "crawl_resolution.png")
+        for extra, tag in (([], ""), (["--no-slip"], "_no_slip")):
+            subprocess.run([sys.executable, "experiments/crawl_resolution.py", *extra],
+                           check=True)
+            take(Path(f"results/crawl_resolution{tag}/crawl_resolution.png"),
+                 f"crawl_resolution{tag}.png")
     if args.limit:
         # the main job's scenarios against the limit a time-to-go run solved on them
         crossings = {2: ("experiments/crossing_time_to_go.toml", None)}

@@ -18,11 +18,14 @@ same lengths on every wake), and measures for each wake:
 - against the first wake, at the targets both reach: the share within 0.25 D/U, over the
   first wake's crawl and over the rest.
 
-Prints the JSON and writes results/crawl_resolution/summary.json and crawl_resolution.png.
+Prints the JSON and writes results/crawl_resolution/summary.json and crawl_resolution.png
+(--no-slip: on the wakes with no-slip ghosts inside the wall, in
+results/crawl_resolution_no_slip/).
 
     taichinav wake generate --dim 2 --resolution 40 --out-spacing 0.025 \\
         --out data/wakes/cylinder2d_re300_n40.h5          # the finer wake: 12 min here
     python experiments/crawl_resolution.py                # both wakes: about 3 minutes
+    python experiments/crawl_resolution.py --no-slip      # the same with a no-slip wall
 """
 
 import argparse
@@ -105,15 +108,17 @@ def crawl_layer(field, release, period):
             "thinnest": min((v for v in layer if v is not None), default=None)}
 
 
-def solve_wake(path, offsets, max_time):
-    """The default map on one wake at each wall offset that fits within its grid step."""
+def solve_wake(path, offsets, max_time, no_slip=False):
+    """The default map on one wake at each wall offset that fits within its grid step (with
+    no_slip, on the wake with its no-slip ghosts: Wake.no_slip)."""
     from taichinav.limit.front import front_solver
     from taichinav.limit.settings import LimitSettings
     from taichinav.navigation.field import to_device
     from taichinav.navigation.run_loop import load_wake_cached
     from taichinav.navigation.scenarios import phase_origin, shedding_period
-
     wake = load_wake_cached(path)[0]
+    if no_slip:
+        wake = wake.no_slip()
     field = to_device(wake)
     release = phase_origin(wake)
     h = float(wake.spacing[0])
@@ -216,6 +221,10 @@ def main(argv=None):
                    help="D: how far the wall is moved out (0.00625 0.0125: a quarter step "
                         "of the finer and of the default wake)")
     p.add_argument("--max-time", type=float, default=40.0, help="D/U after release (40)")
+    p.add_argument("--no-slip", action="store_true",
+                   help="on the wakes with ghost velocities inside the wall that make the "
+                        "field vanish on it (taichinav.wake.wall.no_slip_ghosts); results in "
+                        "results/crawl_resolution_no_slip/")
     a = p.parse_args(argv)
     missing = [w for w in a.wakes if not Path(w).exists()]
     if missing:
@@ -223,11 +232,11 @@ def main(argv=None):
                          f"that makes it")
     init("cpu")
     offsets = [0.0] + sorted(set(a.offsets))
-    runs = [solve_wake(w, offsets, a.max_time) for w in a.wakes]
+    runs = [solve_wake(w, offsets, a.max_time, a.no_slip) for w in a.wakes]
     first = runs[0]
     out = {"what": "the default 2D map's crawl along the wall on wakes of two resolutions",
            "start": START, "bounds": BOUNDS, "max_time": a.max_time, "tolerance": TOLERANCE,
-           "cpu": cpu_model(), "wakes": []}
+           "no_slip_ghosts": a.no_slip, "cpu": cpu_model(), "wakes": []}
     for run in runs:
         t = run["t"]
         w = {"wake": run["wake"], "grid_step": run["grid_step"], "release": run["release"],
@@ -247,7 +256,7 @@ def main(argv=None):
                                   "settled_of_first": within(t[0.0], ref, settled),
                                   "all": within(t[0.0], ref, np.ones_like(c))}
         out["wakes"].append(w)
-    dest = Path("results") / "crawl_resolution"
+    dest = Path("results") / ("crawl_resolution" + ("_no_slip" if a.no_slip else ""))
     dest.mkdir(parents=True, exist_ok=True)
     figure(runs, offsets, dest / "crawl_resolution.png")
     (dest / "summary.json").write_text(json.dumps(out, indent=1))

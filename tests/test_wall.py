@@ -120,3 +120,41 @@ def test_a_wall_distance_comes_in_with_a_users_flow(tmp_path):
     m = ImportMapping(solid="mask", wall_distance="dist", layout="tyx")
     np.testing.assert_allclose(Wake.open(import_wake(src, tmp_path / "w.h5", m, 300.0))
                                .wall_distance, wall_d, atol=1e-6)
+
+
+def test_no_slip_ghosts_make_the_field_vanish_on_the_wall_and_leave_the_fluid_alone():
+    """A wake stores 0 at its solid nodes, so on the wall the interpolated velocity is a share
+    of the nearest fluid nodes' and slips. A shear layer round the cylinder on the default
+    grid, u = omega (r - 1/2) e_theta in the fluid, 0 at the solid nodes: the stored field
+    slips on r = 1/2 by a sizeable share of omega h; with no_slip_ghosts the wall's largest
+    speed falls tenfold, half a step out the speed is the profile's (to 5%), and every
+    fluid node and the field beyond a cell of the wall are untouched."""
+    box = default_box(2)
+    X, Y = np.meshgrid(box.x, box.y, indexing="ij")
+    r = np.hypot(X, Y)
+    omega, h = 10.0, float(box.spacing[0])
+    speed = np.where(r >= 0.5, omega * (r - 0.5), 0.0)
+    u = np.stack([-speed * Y / np.maximum(r, 1e-9), speed * X / np.maximum(r, 1e-9)], -1)
+    v = np.repeat(u[None].astype(np.float32), 2, 0)
+    w = Wake(x=box.x, y=box.y, t=np.array([0.0, 1.0]), velocity=v, solid=box.solid)
+    g = wall.no_slip_ghosts(w)
+    a = np.linspace(0.0, 2 * np.pi, 720, endpoint=False)
+
+    def speed_at(wake, radius):
+        pts = np.c_[radius * np.cos(a), radius * np.sin(a)]
+        comp = [wall.interpolate(np.asarray(wake.velocity[0][..., c]), wake.axes, pts)
+                for c in range(2)]
+        return np.hypot(*comp)
+
+    slip = speed_at(w, 0.5).max()
+    assert slip > 0.1 * omega * h
+    assert speed_at(g, 0.5).max() < 0.1 * slip
+    half = speed_at(g, 0.5 + h / 2)
+    assert np.abs(half - omega * h / 2).max() < 0.05 * omega * h / 2  # stored: 11% off
+    fluid = r >= 0.5
+    np.testing.assert_array_equal(g.velocity[:, fluid], w.velocity[:, fluid])
+    far = 0.5 + np.sqrt(2) * h + 1e-6
+    np.testing.assert_allclose(speed_at(g, far), speed_at(w, far), atol=1e-5)
+    np.testing.assert_array_equal(w.no_slip().velocity, g.velocity)  # the method's the same
+    nobody = Wake(x=box.x, y=box.y, t=w.t, velocity=v)
+    assert wall.no_slip_ghosts(nobody) is nobody and nobody.no_slip() is nobody

@@ -130,6 +130,19 @@ class Wake:
             raise WakeFormatError("the wake exists only in memory: save it first (Wake.save)")
         return file_diagnostics(self.path)
 
+    def no_slip(self) -> Wake:
+        """A copy whose solid nodes next to the wall hold ghost velocities that make the
+        interpolated field vanish on the wall (taichinav.wake.wall.no_slip_ghosts): as
+        stored, with 0 inside the body, the field slips on the wall, and the time-optimal
+        limit's crawl along it rides on that slip (docs/reachability.md). The wake itself
+        where it has no body; the copy has no path (save it to keep it)."""
+        import dataclasses
+
+        from .wall import no_slip_ghosts
+
+        out = no_slip_ghosts(self)
+        return out if out is self else dataclasses.replace(out, path=None)
+
     @classmethod
     def analytic(cls, name: str, **parameters) -> Wake:
         """A closed-form wake sampled on a uniform grid: "uniform", "rotation",

@@ -13,6 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 CYLINDER_RADIUS = 0.5  # D: taichinav's wakes put a cylinder of diameter 1 at the origin
+# grid steps outside the wall where a ghost node's image lies (no_slip_ghosts): beyond the
+# reach of every cell that touches a solid node, sqrt(3) steps in 3D
+NO_SLIP_REACH = 2.0
+NO_SLIP_WEIGHT = 0.01  # how strongly a ghost is held near that profile (no_slip_ghosts)
 
 
 def wall_source(wake) -> str:
@@ -70,8 +74,93 @@ def interpolate(distance: np.ndarray, axes, points: np.ndarray,
                 span_periodic: bool = False) -> np.ndarray:
     """The wall distance at (n, dim) points, interpolated bi/trilinearly as the plant does
     (kernels.field.GridField.wall_distance); points outside the grid take its edge."""
+    value = np.zeros(len(points))
+    for idx, w in _stencil(axes, points, distance.ndim, span_periodic):
+        value += w * distance[idx]
+    return value
+
+
+def no_slip_ghosts(wake, reach: float = NO_SLIP_REACH, weight: float = NO_SLIP_WEIGHT):
+    """A copy of the wake whose solid nodes next to the wall hold ghost velocities, so that
+    the velocity interpolated between them and the fluid vanishes on the wall (no slip), as
+    ghost-cell immersed-boundary methods do.
+
+    A wake stores 0 at its solid nodes, so the velocity interpolated on the wall is a share
+    of the nearest fluid nodes' (up to half): the field slips there, and a swimmer crawling
+    along the wall rides on that slip (docs/reachability.md). Here the solid nodes within a
+    cell of the wall (wall distance > -sqrt(dim) h), the ghosts, take the values that make
+    the interpolated velocity 0 on the wall, in least squares, at the foot of every ghost's
+    and every near fluid node's normal on it; each ghost is held, with `weight`, near the
+    linear profile through the wall from its image point `reach` grid steps outside (every
+    corner of that point's cell is fluid), which keeps the system well posed. The same
+    linear map serves every snapshot and component. The fluid nodes are not touched.
+    Returns the wake itself where it has no body."""
+    import dataclasses
+
+    dist = wall_distance(wake)
+    if dist is None:
+        return wake
+    axes = wake.axes
+    dim = dist.ndim
+    h = float(np.min(np.asarray(wake.spacing, float)[:dim]))
+    near = np.sqrt(dim) * h
+    ghost = (dist < 0) & (dist > -near)
+    grad = np.gradient(dist.astype(np.float64), *[np.asarray(a, float) for a in axes])
+    unit = np.stack(grad, -1)
+    unit /= np.maximum(np.linalg.norm(unit, axis=-1, keepdims=True), 1e-12)
+    gnodes = np.argwhere(ghost)
+    n_g = len(gnodes)
+    number = np.full(dist.shape, -1, np.int64)
+    number[tuple(gnodes.T)] = np.arange(n_g)
+    coords = [np.asarray(a, float) for a in axes]
+
+    def feet(nodes):
+        """The foot on the wall of each node's normal."""
+        x = np.stack([coords[d][nodes[:, d]] for d in range(dim)], 1)
+        return x - dist[tuple(nodes.T)][:, None] * unit[tuple(nodes.T)]
+
+    fluid = np.argwhere((dist >= 0) & (dist < near))
+    wall_pts = np.concatenate([feet(gnodes), feet(fluid)])
+    # rows: sum over corners w * v = 0 at each wall point; ghost corners are the unknowns,
+    # fluid corners known (their flat index), deep solid corners 0
+    a_ghost = np.zeros((len(wall_pts), n_g))
+    known_rows, known_idx, known_w = [], [], []
+    rows = np.arange(len(wall_pts))
+    for idx, w in _stencil(axes, wall_pts, dim, wake.span_periodic):
+        g = number[idx]
+        is_ghost = g >= 0
+        np.add.at(a_ghost, (rows[is_ghost], g[is_ghost]), w[is_ghost])
+        fl = dist[idx] >= 0
+        known_rows.append(rows[fl])
+        known_idx.append(np.ravel_multi_index(tuple(i[fl] for i in idx), dist.shape))
+        known_w.append(w[fl])
+    known_rows, known_idx, known_w = map(np.concatenate, (known_rows, known_idx, known_w))
+    # the image points' linear profile: v_lin = -(depth / out) v(image)
+    depth = -dist[ghost].astype(np.float64)
+    out = reach * h
+    image = feet(gnodes) + out * unit[ghost]
+    solve = np.linalg.solve(a_ghost.T @ a_ghost + weight * np.eye(n_g), np.eye(n_g))
+    velocity = np.array(wake.velocity)  # (nt, *grid, dim): a copy, the wake's own untouched
+    flat = velocity.reshape(velocity.shape[0], -1, velocity.shape[-1])
+    known = np.zeros((velocity.shape[0], len(wall_pts), velocity.shape[-1]))
+    np.add.at(known, (slice(None), known_rows), known_w[None, :, None]
+              * flat[:, known_idx].astype(np.float64))
+    at_image = np.zeros((velocity.shape[0], n_g, velocity.shape[-1]))
+    for idx, w in _stencil(axes, image, dim, wake.span_periodic):
+        at_image += w[None, :, None] * velocity[(slice(None),) + idx]
+    linear = -(depth / out)[None, :, None] * at_image
+    # per snapshot and component: (A^T A + weight I) v = -A^T known + weight v_lin
+    rhs = -np.matmul(a_ghost.T, known) + weight * linear
+    values = np.matmul(solve, rhs)
+    velocity[(slice(None),) + tuple(gnodes.T)] = values.astype(velocity.dtype)
+    return dataclasses.replace(wake, velocity=velocity)
+
+
+def _stencil(axes, points, dim: int, span_periodic: bool = False):
+    """The bi/trilinear stencil of (n, dim) points on the grid `axes`, as the plant's
+    (kernels.field.GridField): a list of (index tuple, (n,) weights), one per cell corner;
+    points outside the grid take its edge, a periodic span wraps."""
     pts = np.asarray(points, np.float32).astype(np.float64)
-    dim = distance.ndim
     base, frac = [], []
     for d in range(dim):
         ax = np.asarray(axes[d], float)
@@ -87,12 +176,12 @@ def interpolate(distance: np.ndarray, axes, points: np.ndarray,
             i = np.minimum(np.floor(s).astype(np.int64), n - 2)
             frac.append(s - i)
             base.append((i, i + 1))
-    value = np.zeros(len(pts))
+    out = []
     for corner in np.ndindex(*([2] * dim)):
         w = np.ones(len(pts))
         idx = []
         for d, c in enumerate(corner):
             w *= frac[d] if c else 1.0 - frac[d]
             idx.append(base[d][c])
-        value += w * distance[tuple(idx)]
-    return value
+        out.append((tuple(idx), w))
+    return out
