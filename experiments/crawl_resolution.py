@@ -11,6 +11,8 @@ same lengths on every wake), and measures for each wake:
 
 - the crawl: the targets reachable on the swimmers' wall that a wall moved out loses or
   delays by more than 0.25 D/U;
+- the certificates: the optimal paths flown through the swimmers' plant, and the share of
+  the crawl's targets and of the others they reach;
 - the crawl's layer: by angle round the body's lower half, how close to the wall a swimmer
   must keep to make way along it towards the upstream stagnation point, against the stream
   and without drifting off, at every time of a shedding period, and the speed it makes on
@@ -42,6 +44,7 @@ BOUNDS = (0.9, 0.2)
 RADIUS = 1 / 3
 WAKES = ("data/wakes/cylinder2d_re300.h5", "data/wakes/cylinder2d_re300_n40.h5")
 TOLERANCE = 0.25  # D/U
+CERTIFY_DT = 0.05  # D/U: the plant's step the certificates fly
 
 
 def targets_grid():
@@ -111,6 +114,7 @@ def crawl_layer(field, release, period):
 def solve_wake(path, offsets, max_time, no_slip=False):
     """The default map on one wake at each wall offset that fits within its grid step (with
     no_slip, on the wake with its no-slip ghosts: Wake.no_slip)."""
+    from taichinav.limit.certificates import certify_front
     from taichinav.limit.front import front_solver
     from taichinav.limit.settings import LimitSettings
     from taichinav.navigation.field import to_device
@@ -124,20 +128,25 @@ def solve_wake(path, offsets, max_time, no_slip=False):
     h = float(wake.spacing[0])
     _, _, targets = targets_grid()
     t, seconds = {}, {}
+    radii = (RADIUS, 0.7 * RADIUS, 0.4 * RADIUS)  # the certificates' disks, as a map's
     for off in offsets:
         if off > h + 1e-12:
             continue
         fs = front_solver(field, BOUNDS, LimitSettings(refine=3), RADIUS, off)
-        fs.from_start(np.asarray(START), release, 0.2, targets[:10], (RADIUS,))  # compile
-        fa = fs.from_start(np.asarray(START), release, max_time, targets, (RADIUS,),
-                           progress=True)
+        fs.from_start(np.asarray(START), release, 0.2, targets[:10], radii)  # compile
+        fa = fs.from_start(np.asarray(START), release, max_time, targets, radii,
+                           progress=True, keep_every=CERTIFY_DT if off == 0.0 else None)
         t[off] = np.where(fa.t_star[0] <= max_time, fa.t_star[0], np.inf)
         seconds[off] = fa.wall_seconds
+        if off == 0.0:  # the flights through the plant, on the swimmers' own wall
+            flown = certify_front(fs, fa, field, targets, BOUNDS, RADIUS, CERTIFY_DT,
+                                  t_star=t[off]).nav_time
         print(f"{Path(path).name}: wall {off:g} D out, {np.isfinite(t[off]).sum()} reachable, "
               f"{fa.wall_seconds:.1f} s", flush=True)
     period = shedding_period(wake)
     return {"wake": str(path), "grid_step": h, "release": release, "period": period,
-            "t": t, "seconds": seconds, "layer": crawl_layer(field, release, period)}
+            "t": t, "flown": flown, "seconds": seconds,
+            "layer": crawl_layer(field, release, period)}
 
 
 def crawl(t, off):
@@ -147,6 +156,18 @@ def crawl(t, off):
     lost = np.isfinite(own) & ~np.isfinite(moved)
     late = np.isfinite(own) & np.isfinite(moved) & (moved - own > TOLERANCE)
     return lost | late
+
+
+def certified(t_star, flown, crawl_mask):
+    """Of the reached targets, and of those in the crawl and out of it, the share a flight
+    through the plant reaches (within max_time), and how many flights beat T* by more than
+    the tolerance (a limit must have none)."""
+    reached = np.isfinite(t_star) & (t_star > 0)
+    arrived = np.isfinite(flown)
+    share = {name: float(arrived[reached & m].mean()) if (reached & m).any() else None
+             for name, m in (("reached", reached), ("crawl", crawl_mask),
+                             ("not_crawl", ~crawl_mask))}
+    return {"share": share, "beat_by_0.25": int((flown < t_star - TOLERANCE).sum())}
 
 
 def within(a, b, mask):
@@ -247,7 +268,9 @@ def main(argv=None):
                                               run["layer"]["layer"])),
              "crawl_speed_on_wall_by_angle": dict(zip(run["layer"]["psi_degrees"],
                                                       run["layer"]["speed_on_wall"])),
-             "crawl": {f"{o:g}": int(crawl(t, o).sum()) for o in offsets[1:] if o in t}}
+             "crawl": {f"{o:g}": int(crawl(t, o).sum()) for o in offsets[1:] if o in t},
+             "certified": certified(t[0.0], run["flown"],
+                                    crawl(t, max(o for o in offsets if o in t)))}
         if run is not first and all(o in t and o in first["t"] for o in offsets[1:2]):
             ref = first["t"][0.0]
             c = crawl(first["t"], max(o for o in offsets if o in first["t"]))
