@@ -94,7 +94,7 @@ def no_slip_ghosts(wake, reach: float = NO_SLIP_REACH, weight: float = NO_SLIP_W
     linear profile through the wall from its image point `reach` grid steps outside (every
     corner of that point's cell is fluid), which keeps the system well posed. The same
     linear map serves every snapshot and component. The fluid nodes are not touched.
-    Returns the wake itself where it has no body."""
+    Returns the wake itself where it has no body (or no solid node near its wall)."""
     import dataclasses
 
     dist = wall_distance(wake)
@@ -105,6 +105,8 @@ def no_slip_ghosts(wake, reach: float = NO_SLIP_REACH, weight: float = NO_SLIP_W
     h = float(np.min(np.asarray(wake.spacing, float)[:dim]))
     near = np.sqrt(dim) * h
     ghost = (dist < 0) & (dist > -near)
+    if not ghost.any():  # a body thinner than a cell: nothing to fill
+        return wake
     grad = np.gradient(dist.astype(np.float64), *[np.asarray(a, float) for a in axes])
     unit = np.stack(grad, -1)
     unit /= np.maximum(np.linalg.norm(unit, axis=-1, keepdims=True), 1e-12)
