@@ -31,6 +31,9 @@ class WakeConfig:
     path: str = ""
     analytic: str = "karman"
     dtype: str = "auto"  # device storage: auto (field.device_dtype), float32, float16
+    # ghost velocities inside the wall so that the field vanishes on it (Wake.no_slip); as
+    # stored, with 0 inside the body, it slips on the wall (docs/reachability.md)
+    no_slip: bool = False
 
     def validate(self):
         _choice("wake.source", self.source, ("default", "analytic", "file"))

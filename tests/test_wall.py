@@ -122,6 +122,18 @@ def test_a_wall_distance_comes_in_with_a_users_flow(tmp_path):
                                .wall_distance, wall_d, atol=1e-6)
 
 
+def _shear_layer(omega: float = 10.0) -> tuple[Wake, float]:
+    """u = omega (r - 1/2) e_theta round the cylinder on the default 2D grid, 0 at the solid
+    nodes (as a wake stores them), two snapshots."""
+    box = default_box(2)
+    X, Y = np.meshgrid(box.x, box.y, indexing="ij")
+    r = np.hypot(X, Y)
+    speed = np.where(r >= 0.5, omega * (r - 0.5), 0.0)
+    u = np.stack([-speed * Y / np.maximum(r, 1e-9), speed * X / np.maximum(r, 1e-9)], -1)
+    v = np.repeat(u[None].astype(np.float32), 2, 0)
+    return Wake(x=box.x, y=box.y, t=np.array([0.0, 1.0]), velocity=v, solid=box.solid), omega
+
+
 def test_no_slip_ghosts_make_the_field_vanish_on_the_wall_and_leave_the_fluid_alone():
     """A wake stores 0 at its solid nodes, so on the wall the interpolated velocity is a share
     of the nearest fluid nodes' and slips. A shear layer round the cylinder on the default
@@ -129,14 +141,9 @@ def test_no_slip_ghosts_make_the_field_vanish_on_the_wall_and_leave_the_fluid_al
     slips on r = 1/2 by a sizeable share of omega h; with no_slip_ghosts the wall's largest
     speed falls tenfold, half a step out the speed is the profile's (to 5%), and every
     fluid node and the field beyond a cell of the wall are untouched."""
-    box = default_box(2)
-    X, Y = np.meshgrid(box.x, box.y, indexing="ij")
-    r = np.hypot(X, Y)
-    omega, h = 10.0, float(box.spacing[0])
-    speed = np.where(r >= 0.5, omega * (r - 0.5), 0.0)
-    u = np.stack([-speed * Y / np.maximum(r, 1e-9), speed * X / np.maximum(r, 1e-9)], -1)
-    v = np.repeat(u[None].astype(np.float32), 2, 0)
-    w = Wake(x=box.x, y=box.y, t=np.array([0.0, 1.0]), velocity=v, solid=box.solid)
+    w, omega = _shear_layer()
+    box, v, h = default_box(2), w.velocity, float(w.spacing[0])
+    r = np.hypot(*np.meshgrid(w.x, w.y, indexing="ij"))
     g = wall.no_slip_ghosts(w)
     a = np.linspace(0.0, 2 * np.pi, 720, endpoint=False)
 
@@ -158,3 +165,26 @@ def test_no_slip_ghosts_make_the_field_vanish_on_the_wall_and_leave_the_fluid_al
     np.testing.assert_array_equal(w.no_slip().velocity, g.velocity)  # the method's the same
     nobody = Wake(x=box.x, y=box.y, t=w.t, velocity=v)
     assert wall.no_slip_ghosts(nobody) is nobody and nobody.no_slip() is nobody
+
+
+def test_a_config_asks_for_the_no_slip_wall_and_its_runs_and_limits_get_it(tmp_path):
+    """`[wake] no_slip = true` (a bool, nothing else): the run's wake is the file's with its
+    ghosts (cached apart, the file's sha256), and a stored limit of the stored field is not
+    reused for it."""
+    from taichinav.config import ConfigError, loads
+    from taichinav.limit.settings import LimitSettings
+    from taichinav.limit.solve_rows import identity
+    from taichinav.navigation.run_loop import wake_of
+
+    path = _shear_layer()[0].save(tmp_path / "shear.h5")
+    cfg = loads('[wake]\nsource = "file"\npath = "x.h5"\nno_slip = true\n')
+    assert cfg.wake.no_slip is True
+    with pytest.raises(ConfigError):
+        loads("[wake]\nno_slip = 1\n")
+    _, stored, sha = wake_of(path)
+    _, ghosts, sha_ghosts = wake_of(path, no_slip=True)
+    assert sha_ghosts == sha and wake_of(path, no_slip=True)[1] is ghosts  # cached
+    np.testing.assert_array_equal(ghosts.velocity, stored.no_slip().velocity)
+    assert not np.array_equal(ghosts.velocity, stored.velocity)
+    plain = cfg.replace(wake={"no_slip": False})
+    assert identity(cfg, sha, LimitSettings()) != identity(plain, sha, LimitSettings())

@@ -120,7 +120,8 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None 
     from ..wake.resolve import wake_file
 
     runtime.require_init()
-    wake, sha = load_wake_cached(wake_file(cfg.wake, progress=study.progress))
+    wake, sha = load_wake_cached(wake_file(cfg.wake, progress=study.progress),
+                                 no_slip=cfg.wake.no_slip)
     sc = build_scenarios(cfg.scenarios, wake)
     settings = cfg.limit.settings(dim, mode=cfg.scenarios.mode)
     name = name or f"limit_{dim}d"

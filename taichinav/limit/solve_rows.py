@@ -42,6 +42,7 @@ def identity(cfg, wake_sha: str, settings: LimitSettings) -> str:
         # stored one without them is solved again, a map from a start is not
         **({"certificates": "feedback"} if sc.mode == "to_target" and settings.certify
            else {}),
+        **({"no_slip": True} if cfg.wake.no_slip else {}),  # another field near the wall
     }, sort_keys=True)
 
 

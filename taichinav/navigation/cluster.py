@@ -61,13 +61,15 @@ class _Worker:
                 import ray
 
                 wake = ray.get(job["wake_ref"][0])
+                if job["config"].wake.no_slip:
+                    wake = wake.no_slip()
             else:
                 path = Path(job["wake_path"])
                 if not path.exists():
                     raise RunError(f"the Ray worker on {self.info()['host']} cannot read the "
                                    f"wake file {path}; put it where every node can read it "
                                    "or pass --ship-wake")
-                wake, sha = load_wake_cached(path)
+                wake, sha = load_wake_cached(path, no_slip=job["config"].wake.no_slip)
                 if sha != job["wake_sha"]:
                     raise RunError(f"the Ray worker on {self.info()['host']} reads another "
                                    f"wake at {path} than the driver; pass --ship-wake")

@@ -33,17 +33,22 @@ _WAKE_CACHE: dict = {}
 _WAKE_CACHE_SIZE = 2
 
 
-def load_wake_cached(path: Path, loaded: Wake | None = None) -> tuple[Wake, str]:
+def load_wake_cached(path: Path, loaded: Wake | None = None,
+                     no_slip: bool = False) -> tuple[Wake, str]:
     """(wake, sha256) of a wake file, cached per process while the file is unchanged.
 
     loaded : the Wake already read from `path` (the library's), kept instead of reading the
     file again when the cache has none (while it has one, the cached wake of the same file
-    is returned: one copy on the device)."""
+    is returned: one copy on the device).
+    no_slip : the wake with its no-slip ghosts inside the wall (Wake.no_slip; `[wake]
+    no_slip`), cached apart from the file's own; the sha256 is the file's."""
     st = Path(path).stat()
-    key = str(Path(path).resolve())
+    key = str(Path(path).resolve()) + ("#no_slip" if no_slip else "")
     hit = _WAKE_CACHE.get(key)
     if hit is None or hit["stamp"] != (st.st_mtime_ns, st.st_size):
         wake = loaded if loaded is not None and loaded.velocity.size else read_wake(path)
+        if no_slip:
+            wake = wake.no_slip()
         hit = {"stamp": (st.st_mtime_ns, st.st_size), "wake": wake,
                "sha": file_sha256(path), "fields": {}}
         _WAKE_CACHE.pop(key, None)

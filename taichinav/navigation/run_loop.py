@@ -34,10 +34,11 @@ class RunError(RuntimeError):
     """A run cannot proceed (one sentence: what and why)."""
 
 
-def wake_of(wake) -> tuple[Path, Wake, str]:
+def wake_of(wake, no_slip: bool = False) -> tuple[Path, Wake, str]:
     """(path, wake, sha256) of the resolved wake a run is given: a wake file's path, or a
     Wake read from (or saved to) one; a Wake only in memory is refused (results record the
-    file's path and hash: save it first)."""
+    file's path and hash: save it first). no_slip: with its no-slip ghosts (`[wake]
+    no_slip`)."""
     if isinstance(wake, Wake):
         if wake.path is None:
             raise RunError("the wake exists only in memory: save it to a wake file first "
@@ -45,12 +46,12 @@ def wake_of(wake) -> tuple[Path, Wake, str]:
         path = Path(wake.path)
         if not path.exists():
             raise RunError(f"wake file {path} does not exist")
-        loaded, sha = load_wake_cached(path, loaded=wake)
+        loaded, sha = load_wake_cached(path, loaded=wake, no_slip=no_slip)
         return path, loaded, sha
     path = Path(wake)
     if not path.exists():
         raise RunError(f"wake file {path} does not exist")
-    loaded, sha = load_wake_cached(path)
+    loaded, sha = load_wake_cached(path, no_slip=no_slip)
     return path, loaded, sha
 
 
@@ -129,7 +130,7 @@ def run_experiment(cfg: ExperimentConfig, output: str | Path | None = None,
     if out.exists() and not resume:
         raise RunError(f"{out} already exists; pass --resume to finish it or choose --out")
     arch_used = runtime.init(arch or "auto", threads=threads) if pool is None else pool.arch
-    wake_path, wake, wake_sha = wake_of(wake)
+    wake_path, wake, wake_sha = wake_of(wake, cfg.wake.no_slip)
     if wake.dim != cfg.wake.dim:
         if cfg.wake.source == "file" and "{dim}" not in cfg.wake.path:
             # one named file fixes the dimension: record the true one in the results
