@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from taichinav.analysis.wall_crawl import speed_along_wall
 from taichinav.backend.runtime import init
 from taichinav.provenance import cpu_model
 
@@ -53,37 +54,12 @@ def targets_grid():
     return X, Y, np.c_[X.ravel(), Y.ravel()]
 
 
-def best_along(v, t, n):
-    """(m,) the largest speed along the wall's tangent t that a swimmer in a stream v can
-    make without drifting off the wall (its velocity's component along the outward normal n
-    not positive): max (v + u).t subject to (v + u).n <= 0 and u in the box bounds, a linear
-    programme in the plane solved at its vertices (the box's corners and where the line
-    (v + u).n = 0 crosses the box's sides); -inf where no control keeps the swimmer on."""
-    m = len(v)
-    b = -(v * n).sum(1)  # u.n <= b
-    ex, ey = BOUNDS
-    cands = [np.tile([sx * ex, sy * ey], (m, 1)) for sx in (-1, 1) for sy in (-1, 1)]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for sx in (-1, 1):
-            ux = np.full(m, sx * ex)
-            cands.append(np.c_[ux, (b - n[:, 0] * ux) / n[:, 1]])
-        for sy in (-1, 1):
-            uy = np.full(m, sy * ey)
-            cands.append(np.c_[(b - n[:, 1] * uy) / n[:, 0], uy])
-    best = np.full(m, -np.inf)
-    for u in cands:
-        ok = ((np.abs(u[:, 0]) <= ex + 1e-6) & (np.abs(u[:, 1]) <= ey + 1e-6)
-              & ((u * n).sum(1) <= b + 1e-6))
-        best = np.where(ok & (((v + u) * t).sum(1) > best), ((v + u) * t).sum(1), best)
-    return best
-
-
 def crawl_layer(field, release, period):
     """How close to the wall a swimmer must keep to crawl round the body's lower half towards
     the upstream stagnation point, by angle psi from it (psi = 0 at (-0.5, 0), 90 degrees at
     (0, -0.5)): the largest distance from the wall within which, at every distance and at
     every time of one shedding period from the release, it can make way along the wall
-    without drifting off it (best_along > 0), and the speed it makes on the wall itself
+    without drifting off it (speed_along_wall > 0), and the speed it makes on the wall itself
     (the least over the period). A layer of 0 means even the wall is impassable at some
     time; None, that the whole 0.05 D sampled is passable."""
     psi = np.radians(np.arange(2.5, 117.5, 2.5))
@@ -100,7 +76,7 @@ def crawl_layer(field, release, period):
         v = np.zeros((len(pts), 2), np.float32)
         flags = np.zeros(len(pts), np.int32)
         field.probe(pts, np.full(len(pts), t, np.float32), v, flags)
-        worst = np.minimum(worst, best_along(v.astype(float), tangent, normal))
+        worst = np.minimum(worst, speed_along_wall(v, tangent, normal, BOUNDS))
     worst = worst.reshape(P.shape)
     layer = []
     for k in range(len(psi)):
@@ -120,6 +96,7 @@ def solve_wake(path, offsets, max_time, no_slip=False):
     from taichinav.navigation.field import to_device
     from taichinav.navigation.run_loop import load_wake_cached
     from taichinav.navigation.scenarios import phase_origin, shedding_period
+
     wake = load_wake_cached(path)[0]
     if no_slip:
         wake = wake.no_slip()

@@ -188,3 +188,24 @@ def test_a_config_asks_for_the_no_slip_wall_and_its_runs_and_limits_get_it(tmp_p
     assert not np.array_equal(ghosts.velocity, stored.velocity)
     plain = cfg.replace(wake={"no_slip": False})
     assert identity(cfg, sha, LimitSettings()) != identity(plain, sha, LimitSettings())
+
+
+def test_the_speed_along_a_wall_is_the_boxs_extent_less_the_stream_against_it():
+    """speed_along_wall, the crawl's linear programme: on still water a swimmer holding a wall
+    whose tangent is t makes the box's extent along t where the box's far corner points off
+    the wall (0.2 / cos 45deg = 0.283 U on the cylinder's upstream face, not the corner's
+    0.78); a stream against it along the wall takes its speed off one for one; a stream off
+    the wall faster than the box can answer leaves no control (-inf); a stream onto the wall
+    never slows it."""
+    from taichinav.analysis.wall_crawl import speed_along_wall
+
+    psi = np.radians([20.0, 45.0, 60.0])
+    t = np.c_[-np.sin(psi), np.cos(psi)]  # towards the upstream stagnation point
+    n = np.c_[-np.cos(psi), -np.sin(psi)]  # out of the body, its lower half
+    extent = np.minimum(0.9 / np.sin(psi), 0.2 / np.cos(psi))
+    still = speed_along_wall(np.zeros((3, 2)), t, n)
+    np.testing.assert_allclose(still, extent, rtol=1e-9)
+    assert still[1] < 0.5 * (0.9 + 0.2) * np.sqrt(0.5)  # not the corner's projection
+    np.testing.assert_allclose(speed_along_wall(-0.1 * t, t, n), extent - 0.1, rtol=1e-9)
+    assert np.all(np.isneginf(speed_along_wall(2.0 * n, t, n)))
+    assert np.all(speed_along_wall(-0.3 * n, t, n) >= still - 1e-12)
