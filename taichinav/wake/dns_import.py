@@ -115,15 +115,14 @@ def import_wake(src: str | Path, out: str | Path, m: ImportMapping, reynolds: fl
                 comps.append(np.transpose(a, perm_))
             vel = np.stack(comps, axis=-1)
         vel = (vel * m.velocity_scale).astype(np.float16 if dtype == "float16" else np.float32)
+        order = [c for c in layout if c != "t"]
+        on_grid = [order.index(c) for c in "xyz"[:dim]]  # a (grid) array's axes as x, y[, z]
         solid = None
         if m.solid:
-            solid = s.get(m.solid)
-            order = [c for c in layout if c != "t"]
-            solid = np.transpose(solid, [order.index(c) for c in "xyz"[:dim]]).astype(np.uint8)
+            solid = np.transpose(s.get(m.solid), on_grid).astype(np.uint8)
         wall = None
         if m.wall_distance:
-            order = [c for c in layout if c != "t"]
-            wall = (np.transpose(s.get(m.wall_distance), [order.index(c) for c in "xyz"[:dim]])
+            wall = (np.transpose(s.get(m.wall_distance), on_grid)
                     * m.length_scale).astype(np.float32)
         wake = Wake(x=axes[0], y=axes[1], z=axes[2] if dim == 3 else None, t=t, velocity=vel,
                     reynolds=float(reynolds), time_periodic=time_periodic,

@@ -136,12 +136,9 @@ class Wake:
         stored, with 0 inside the body, the field slips on the wall, and the time-optimal
         limit's crawl along it rides on that slip (docs/reachability.md). The wake itself
         where it has no body; the copy has no path (save it to keep it)."""
-        import dataclasses
-
         from .wall import no_slip_ghosts
 
-        out = no_slip_ghosts(self)
-        return out if out is self else dataclasses.replace(out, path=None)
+        return no_slip_ghosts(self)
 
     @classmethod
     def analytic(cls, name: str, **parameters) -> Wake:

@@ -93,8 +93,9 @@ def no_slip_ghosts(wake, reach: float = NO_SLIP_REACH, weight: float = NO_SLIP_W
     and every near fluid node's normal on it; each ghost is held, with `weight`, near the
     linear profile through the wall from its image point `reach` grid steps outside (every
     corner of that point's cell is fluid), which keeps the system well posed. The same
-    linear map serves every snapshot and component. The fluid nodes are not touched.
-    Returns the wake itself where it has no body (or no solid node near its wall)."""
+    linear map serves every snapshot and component. The fluid nodes are not touched; the
+    copy has no path (it is not the file's wake). Returns the wake itself where it has no
+    body (or no solid node near its wall)."""
     import dataclasses
 
     dist = wall_distance(wake)
@@ -141,7 +142,6 @@ def no_slip_ghosts(wake, reach: float = NO_SLIP_REACH, weight: float = NO_SLIP_W
     depth = -dist[ghost].astype(np.float64)
     out = reach * h
     image = feet(gnodes) + out * unit[ghost]
-    solve = np.linalg.solve(a_ghost.T @ a_ghost + weight * np.eye(n_g), np.eye(n_g))
     velocity = np.array(wake.velocity)  # (nt, *grid, dim): a copy, the wake's own untouched
     flat = velocity.reshape(velocity.shape[0], -1, velocity.shape[-1])
     known = np.zeros((velocity.shape[0], len(wall_pts), velocity.shape[-1]))
@@ -151,11 +151,15 @@ def no_slip_ghosts(wake, reach: float = NO_SLIP_REACH, weight: float = NO_SLIP_W
     for idx, w in _stencil(axes, image, dim, wake.span_periodic):
         at_image += w[None, :, None] * velocity[(slice(None),) + idx]
     linear = -(depth / out)[None, :, None] * at_image
-    # per snapshot and component: (A^T A + weight I) v = -A^T known + weight v_lin
-    rhs = -np.matmul(a_ghost.T, known) + weight * linear
-    values = np.matmul(solve, rhs)
-    velocity[(slice(None),) + tuple(gnodes.T)] = values.astype(velocity.dtype)
-    return dataclasses.replace(wake, velocity=velocity)
+    # per snapshot and component: (A^T A + weight I) v = -A^T known + weight v_lin, one
+    # solve for all of them
+    rhs = -np.matmul(a_ghost.T, known) + weight * linear  # (nt, n_g, dim)
+    nt, nc = rhs.shape[0], rhs.shape[2]
+    values = np.linalg.solve(a_ghost.T @ a_ghost + weight * np.eye(n_g),
+                             rhs.transpose(1, 0, 2).reshape(n_g, nt * nc))
+    velocity[(slice(None),) + tuple(gnodes.T)] = (
+        values.reshape(n_g, nt, nc).transpose(1, 0, 2).astype(velocity.dtype))
+    return dataclasses.replace(wake, velocity=velocity, path=None)
 
 
 def _stencil(axes, points, dim: int, span_periodic: bool = False):
