@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from taichinav.limit import certificates as cert
+from taichinav.limit import flights
 from taichinav.limit.front import front_solver
 from taichinav.limit.settings import LimitSettings, t_star_error
 from taichinav.navigation.field import to_device
@@ -100,7 +101,7 @@ def test_front_certificates_are_flown_paths_that_replay():
     assert np.all(c.nav_time[arrived] >= t_star[arrived] - DT)
     assert np.median(c.nav_time[arrived] / t_star[arrived]) < 1.05
     assert np.all(np.abs(c.controls) <= np.array(bounds) + 1e-6)
-    again = cert.fly(field, start, targets, release, c.controls, c.n_steps, bounds, RADIUS, DT)
+    again = flights.fly(field, start, targets, release, c.controls, c.n_steps, bounds, RADIUS, DT)
     np.testing.assert_array_equal(again[arrived], c.nav_time[arrived])
 
 
@@ -177,7 +178,8 @@ def test_a_certificate_along_the_wall_is_flown_without_touching_it(guarded, monk
                 velocity=np.zeros((2, len(ax), len(ax), 2), np.float32), solid=solid)
     field = to_device(wake, "float32")
     if not guarded:
-        monkeypatch.setattr(cert, "GUARD", -1e6)  # no wall distance is that low: no guard
+        monkeypatch.setattr(flights, "GUARD", -1e6)  # no wall distance is that low: no guard
+        monkeypatch.setattr(flights, "SLIDE_BAND", -1e6)  # and no slide
     # a quarter turn from below the body to its right, at 0.4 D/U, from a start a node off
     # it, a hair inside the wall (a 40th of a grid step: a path interpolated between a
     # front's stored wall points cuts inside a curved wall)
@@ -187,13 +189,54 @@ def test_a_certificate_along_the_wall_is_flown_without_touching_it(guarded, monk
     path = (wall * np.c_[np.cos(phi), np.sin(phi)])[None]
     start, target = np.array([0.0, -wall - h]), np.array([[0.95, 0.3]])
     controls = np.zeros((1, n, 2), np.float32)
-    nav = cert.fly(field, start, target, 0.0, controls, np.array([n]), eta, 0.2, DT,
-                   path=path)
-    status = cert._swarm(field, 1, DT, "rk4").status.to_numpy()[0]
+    nav = flights.fly(field, start, target, 0.0, controls, np.array([n]), eta, 0.2, DT,
+                      path=path)
+    status = flights._swarm(field, 1, DT, "rk4").status.to_numpy()[0]
     if guarded:
         assert status == ksw.REACHED and nav[0] < n * DT + 2.0, (status, nav)
     else:
         assert status == ksw.HIT_BODY, status
+
+
+@pytest.mark.parametrize("sliding", [True, False])
+def test_a_flight_slides_along_the_wall_against_a_boundary_layer(sliding, monkeypatch):
+    """The crawl: a path along a cylinder's wall against a no-slip stream that grows off the
+    wall as omega d (v = omega (r - R) e_theta, as fast as the swimmer 0.0125 D out), at a
+    speed the bounds make only within 0.0025 D of it. A flight
+    starting a little behind the path and a hair out slides along the wall (flights._slide)
+    and arrives within a few steps of the path's time; tracking the path's next point with
+    only the guard, it is turned off the wall into the stream and never arrives."""
+    from taichinav.kernels import swarm as ksw
+
+    from taichinav.wake.file import Wake
+
+    h, radius, eta, omega = 0.02, 0.5, (0.5, 0.5), 40.0
+    ax = np.arange(-1.5, 1.5 + h / 2, h)
+    X, Y = np.meshgrid(ax, ax, indexing="ij")
+    R = np.hypot(X, Y)
+    solid = (R < radius).astype(np.uint8)
+    # the profile continued linearly inside the wall, so that the interpolant vanishes on it
+    speed = omega * (R - radius)
+    vel = np.stack([-speed * Y / R, speed * X / R], -1).astype(np.float32)
+    wake = Wake(x=ax, y=ax, t=np.array([0.0, 40.0]), velocity=np.stack([vel, vel]),
+                solid=solid)
+    field = to_device(wake, "float32")
+    if not sliding:
+        monkeypatch.setattr(flights, "SLIDE_BAND", -1e6)
+    # clockwise from the bottom to the far left, against the stream, at 0.4 D/U
+    wall = radius + 0.001 * h
+    n = int(np.ceil(0.5 * np.pi * wall / (0.4 * DT)))
+    phi = np.linspace(-0.5 * np.pi, -np.pi, n + 1)
+    path = (wall * np.c_[np.cos(phi), np.sin(phi)])[None]
+    start = (radius + 0.5 * h) * np.array([np.cos(-0.45 * np.pi), np.sin(-0.45 * np.pi)])
+    target = np.array([[-radius - 0.2, -0.25]])
+    nav = flights.fly(field, start, target, 0.0, np.zeros((1, n, 2), np.float32),
+                      np.array([n]), eta, 0.2, DT, path=path)
+    status = flights._swarm(field, 1, DT, "rk4").status.to_numpy()[0]
+    if sliding:
+        assert status == ksw.REACHED and nav[0] < (n + 20) * DT, (status, nav, n * DT)
+    else:
+        assert status != ksw.REACHED, (status, nav, n * DT)
 
 
 def test_the_inner_layers_of_a_fold_are_found_at_any_separation():

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from taichinav.limit import certificates as cert
+from taichinav.limit import flights
 from taichinav.limit.hj import Limit
 from taichinav.limit.settings import LimitSettings, companion, t_star_error
 from taichinav.navigation.field import to_device
@@ -60,7 +61,7 @@ def test_certificates_are_flown_admissible_paths_that_replay(karman):
     assert np.all(c.nav_time[arrived] >= t_star[arrived] - err[arrived] - DT)
     assert np.median(c.nav_time[arrived] / t_star[arrived]) < 1.2
     assert np.all(np.abs(c.controls) <= np.array([0.9, 0.2]) + 1e-6)
-    again = cert.fly(field, start, targets, release, c.controls, c.n_steps, (0.9, 0.2),
+    again = flights.fly(field, start, targets, release, c.controls, c.n_steps, (0.9, 0.2),
                      RADIUS, DT)
     np.testing.assert_array_equal(again[arrived], c.nav_time[arrived])
 
@@ -103,7 +104,7 @@ def test_a_map_to_a_target_is_certified_by_the_flown_feedback(karman):
                   max_time=t_max, radius=RADIUS, settings=front)
         assert c.nav_time[i] >= m.at(target[None])[0] - 0.02, i
     assert np.all(np.abs(c.controls) <= np.array([0.9, 0.2]) + 1e-6)
-    again = cert.fly(field, starts, np.broadcast_to(target, starts.shape), rel, c.controls,
+    again = flights.fly(field, starts, np.broadcast_to(target, starts.shape), rel, c.controls,
                      c.n_steps, (0.9, 0.2), RADIUS, DT, extra_steps=0)
     np.testing.assert_allclose(again[arrived], c.nav_time[arrived], atol=1e-6)
     with pytest.raises(ValueError, match="kept to"):

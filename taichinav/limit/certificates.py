@@ -9,11 +9,12 @@ al., Ocean Dynamics 2014):
 
 integrated from (x(T*), T*) back to the release. Its controls, held over each plant step,
 are then flown forward from the start through the swimmers' own plant (their integrator and
-field: :class:`taichinav.kernels.swarm.Swarm` with an external control sequence). Every
-control lies inside the bounds, so the arrival time a flight achieves, N_cert, is a true
-upper bound on T*: a certificate that arrives before T* minus its error shows a solve that is
-wrong there. A flight that misses its target certifies nothing (the backtracked path is an
-open-loop guess; small deviations grow in the wake's strain).
+field: :class:`taichinav.kernels.swarm.Swarm` with an external control sequence), tracking
+the path step by step and sliding along the wall where it does (taichinav.limit.flights).
+Every control lies inside the bounds, so the arrival time a flight achieves, N_cert, is a
+true upper bound on T*: a certificate that arrives before T* minus its error shows a solve
+that is wrong there. A flight that misses its target certifies nothing (a bang-bang path
+leaves no control to spare: small deviations grow in the wake's strain).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .flights import fly
 from .maps import disk_argmin, disk_min
 
 
@@ -175,140 +177,6 @@ def backtrack(am, field, targets, bounds, dt: float, t_star=None, end=None):
     return controls, n_steps, gap, path
 
 
-GUARD = 0.02  # wake grid steps: how near the body's wall a flight's next step may come (the
-# guard steps as the plant does, in float64 against its float32)
-_RIM = 24  # controls on the rim of the box of bounds the wall guard chooses from
-
-
-def fly(field, start, targets, release: float, controls, n_steps, bounds, radius: float,
-        dt: float, integrator: str = "rk4", extra_steps: int = 40, path=None,
-        record: bool = False):
-    """Fly each control sequence from `start` ((dim,) or per row (n, dim)) released at wake
-    time `release` (a scalar; per row (n,) without a path) through the swimmers' plant
-    (each control clipped to the bounds, as every controller's is); after its last step the
-    last control is held for up to extra_steps more. Returns (n,) arrival times (D/U, inf
-    where the swimmer did not come within `radius`).
-
-    path : (n, n_steps + 1, dim) D, the backtracked positions: the flight then follows them,
-        each step aiming at the path's next point (the control that carries the swimmer
-        there in one step in the flow at the middle, clipped: deviations the wake's strain
-        grows are taken back at once where the bounds allow), and after the path's end at
-        the target itself; a step that would bring the swimmer against the body (within
-        GUARD grid steps of its wall) takes the admissible control nearest the wanted one
-        that keeps it off (a path that slides along the wall cannot be followed exactly,
-        and touching the body ends a swimmer). record=True also returns the controls
-        actually applied (n, total steps, dim), which replay open loop."""
-    from ..kernels import swarm as ksw
-
-    targets = np.asarray(targets, float)
-    n, dim = len(targets), targets.shape[1]
-    total = int(controls.shape[1]) + int(extra_steps)
-    sw = _swarm(field, n, dt, integrator)
-    bounds = [float(b) for b in np.asarray(bounds, float)[:dim]]
-    sw.set_params([1.0] * dim, [0.0] * dim, bounds, [0.0] * dim, 1.0, radius, 0.0)
-    starts = np.broadcast_to(np.asarray(start, np.float32)[..., :dim], (n, dim)).copy()
-    sw.reset(starts, targets.astype(np.float32),
-             np.broadcast_to(np.asarray(release, np.float32), (n,)).copy(),
-             np.arange(n, dtype=np.int32), n)
-    sw.check_start()
-    n_steps = np.asarray(n_steps)
-    last = np.maximum(n_steps - 1, 0)
-    eta = np.asarray(bounds, float)[:dim]
-    buf = np.zeros((n, 1, dim), np.float32)
-    applied = np.zeros((n, total, dim), np.float32) if record else None
-    rows = np.arange(n)
-    if path is not None and dim == 2 and field.has_body:
-        # how far a step can carry a swimmer: who is near enough to need the guard
-        reach = dt * (float(np.sqrt((np.asarray(field.max_speed(), float) ** 2).sum()))
-                      + float(np.sqrt((eta ** 2).sum())))
-    for k in range(total):
-        if path is None:
-            u = controls[rows, np.minimum(k, last)].astype(float)
-        else:
-            x = sw.position.to_numpy().astype(float)
-            aim = np.where((k < n_steps)[:, None], path[rows, np.minimum(k + 1, last + 1)],
-                           targets)
-            t = release + (k + 0.5) * dt
-            u = np.clip((aim - x) / dt - _velocity(field, 0.5 * (x + aim), t), -eta, eta)
-            if dim == 2 and field.has_body:
-                _guard(field, x, u, t - 0.5 * dt, dt, eta, reach, integrator)
-        buf[:, 0] = u
-        if record:
-            applied[:, k] = buf[:, 0]
-        sw.nominal.from_numpy(buf)
-        sw.control_step(k, total, 0)
-        if k % 50 == 49 and sw.count_active() == 0:
-            break
-    status = sw.status.to_numpy()
-    nav = sw.nav_time.to_numpy().astype(float)
-    nav = np.where(status == ksw.REACHED, nav, np.inf)
-    return (nav, applied) if record else nav
-
-
-def _velocity(field, x, t) -> np.ndarray:
-    """The flow at (n, dim) points at wake time t (the plant's own sampling)."""
-    vel = np.zeros(x.shape, np.float32)
-    flags = np.zeros(len(x), np.int32)
-    field.probe(np.ascontiguousarray(x, np.float32), np.full(len(x), t, np.float32), vel,
-                flags)
-    return vel.astype(float)
-
-
-def _land(field, x, u, t: float, dt: float, integrator: str) -> np.ndarray:
-    """Where the plant's step (kernels.integrate, `integrator`) from wake time t takes
-    swimmers at (n, dim) x holding controls u: the same stages, on the host."""
-    k1 = _velocity(field, x, t) + u
-    if integrator == "euler":
-        return x + dt * k1
-    k2 = _velocity(field, x + 0.5 * dt * k1, t + 0.5 * dt) + u
-    if integrator == "rk2":
-        return x + dt * k2
-    k3 = _velocity(field, x + 0.5 * dt * k2, t + 0.5 * dt) + u
-    k4 = _velocity(field, x + dt * k3, t + dt) + u
-    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-def _guard(field, x, u, t: float, dt: float, eta, reach: float, integrator: str):
-    """Keep 2D swimmers at x off the body (in place on their controls u): where the plant's
-    step would bring one within GUARD grid steps of the body's wall, the control among u
-    and the box's rim nearest u whose step stays off it (u kept where none does). reach:
-    D, the farthest a step goes (only swimmers that near the body's box are tested)."""
-    box = np.asarray(field.body_box, float)
-    near = np.flatnonzero((x[:, 0] > box[0, 0] - reach) & (x[:, 0] < box[0, 1] + reach)
-                          & (x[:, 1] > box[1, 0] - reach) & (x[:, 1] < box[1, 1] + reach))
-    if not len(near):
-        return
-    guard = GUARD * float(field.spacing[0])
-    bad = _wall(field, _land(field, x[near], u[near], t, dt, integrator)) < guard
-    if not bad.any():
-        return
-    b = near[bad]
-    ang = np.linspace(0.0, 2 * np.pi, _RIM, endpoint=False)
-    rim = np.clip(1.5 * np.stack([np.cos(ang), np.sin(ang)], 1), -1.0, 1.0) * eta
-    cand = np.concatenate([u[b][:, None], np.broadcast_to(rim, (len(b),) + rim.shape)], 1)
-    k = cand.shape[1]
-    lands = _wall(field, _land(field, np.repeat(x[b], k, 0), cand.reshape(-1, 2), t, dt,
-                               integrator))
-    cost = (((cand - u[b][:, None]) ** 2).sum(2) + 1e3 * (lands.reshape(-1, k) < guard))
-    u[b] = cand[np.arange(len(b)), cost.argmin(1)]
-
-
-_SWARMS: dict = {}
-
-
-def _swarm(field, n, dt, integrator):
-    """One replay swarm per (field, size, step, integrator): kernels compile once."""
-    from ..kernels import swarm as ksw
-
-    key = (id(field), n, float(dt), integrator)
-    if key not in _SWARMS:
-        _SWARMS[key] = ksw.Swarm(field, n, horizon=1, samples=1, dt=dt, integrator=integrator,
-                                 rollout_integrator=integrator,
-                                 controller=ksw.CONTROLLER_EXTERNAL, save_every=1 << 20,
-                                 n_saved=2)
-    return _SWARMS[key]
-
-
 def certify(am, field, targets, bounds, radius: float, dt: float = 0.05,
             integrator: str = "rk4", t_star=None, insets=(0.0, 0.3, 0.6)) -> Certificates:
     """Backtrack the optimal path to every target of a forward solve and fly it, tracking
@@ -383,10 +251,3 @@ def certify_front(solver, fa, field, targets, bounds, radius: float, dt: float =
                            radius, dt, integrator, path=path, record=True)
         best.add(np.where(n_steps > 0, nav, np.inf), applied, gap)
     return best.certificates()
-
-
-def _wall(field, x) -> np.ndarray:
-    """The plant's wall distance at (n, 2) points, D (kernels.field.probe_wall)."""
-    out = np.zeros(len(x), np.float32)
-    field.probe_wall(np.ascontiguousarray(x, np.float32), out)
-    return out.astype(float)

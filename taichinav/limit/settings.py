@@ -148,11 +148,12 @@ def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
 # it; the forward level set reinitialised. 4: the front's wall points held on the wall, its
 # insertions in one pass. 5: the front stepped SUBSTEPS steps between refinements, its wall's
 # departures emitted inside them, the ends of a pruned run joined. 6: certificates flown
-# aiming at the path's next point, guarded off the body (limit.certificates.fly). 7: the
+# aiming at the path's next point, guarded off the body (limit.flights.fly). 7: the
 # front's layers just behind another sheet refined coarsely (limit.front_upkeep.COARSE).
 # 8: a front's error covers its wall (LimitSettings.wall_check). 9: the front and the
 # swimmers share one wall below the grid step (taichinav.wake.wall), the check moves it.
-SOLVER_REVISION = 9
+# 10: a certificate's flight slides along the wall where its path does (limit.flights).
+SOLVER_REVISION = 10
 
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:
