@@ -5,14 +5,17 @@
     python bench/hj.py --front        # the front-tracking map at refine 1 to 4 against 8
     python bench/hj.py --converge-backward   # the 2D time to go at refine 0.5, 1 against 2
     python bench/hj.py --backward-front 300  # the 2D time to go (and its flights) against fronts
-    python bench/hj.py --wall         # the default front with its wall h/4 out, on it, h/4 in
+    python bench/hj.py --wall --stored   # the front with its wall h/4 out, on it, h/4 in, on
+                                         # the stored field (which slips on the wall)
 
 Cases: the 2D forward map on the default 2D wake's grid (281 x 161, 0.05 D) from the case
 start (4.34, -2.65) to 40 D/U; the 2D backward time to go to the case target (3.36, 0.29)
 over one shedding period of departures; a 3D forward map on a 141 x 81 x 40 grid (0.1 D):
 the default 3D wake when it is cached, else the analytic karman3d street on that grid (the
-JSON says which). The 2D forward map is solved --repeat times and the fastest reported (all
-are in wall_seconds_each): on a shared 2-core machine one solve's time varies by 20%.
+JSON says which). The default wakes carry the no-slip ghosts the swimmers fly in by default
+([wake] no_slip); --stored takes them as stored. The 2D forward map is solved --repeat
+times and the fastest reported (all are in wall_seconds_each): on a shared 2-core machine
+one solve's time varies by 20%.
 A node-update is one node advanced by one TVD-RK3 step (three stages).
 The 2D case also reports how far the forward and backward solves disagree on five pairs;
 a 3D backward solve to a target beside the body follows the 3D map. Both backward cases
@@ -35,6 +38,9 @@ CASE_TARGET = (3.36, 0.29, 1.0)
 PAIRS = ((3.36, 0.29), (8.0, 2.0), (1.0, -1.0), (10.0, -3.0), (6.0, 0.5))
 
 
+STORED = False  # --stored: the wake as stored, not with its no-slip ghosts (the plant's)
+
+
 def _wake(dim: int, allow_generate: bool):
     from taichinav.navigation.run_loop import load_wake_cached
     from taichinav.paths import data_dir
@@ -44,7 +50,9 @@ def _wake(dim: int, allow_generate: bool):
     cached = data_dir() / "wakes" / f"cylinder{dim}d_re300.h5"
     if cached.exists() or (dim == 2 and allow_generate):
         path = default_wake(dim, 300.0, progress=True)
-        return load_wake_cached(path)[0], f"default LBM {dim}D wake ({path.name})"
+        wake = load_wake_cached(path, no_slip=not STORED)[0]
+        how = "as stored" if STORED else "with its no-slip ghosts"
+        return wake, f"default LBM {dim}D wake ({path.name}, {how})"
     return analytic.karman3d(), "analytic karman3d street (no default 3D wake cached)"
 
 
@@ -533,9 +541,14 @@ def main(argv=None):
                    "starts (minutes)")
     p.add_argument("--wall", action="store_true",
                    help="the default front with the body's wall h/4 out, on it, h/4 in")
+    p.add_argument("--stored", action="store_true",
+                   help="the default wakes as stored (their field slips on the wall), not with "
+                   "the no-slip ghosts the swimmers fly in by default ([wake] no_slip)")
     p.add_argument("--seed", type=int, default=0, help="--backward-front's sample (default 0)")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "hj.json")
     a = p.parse_args(argv)
+    global STORED
+    STORED = a.stored
     from taichinav.backend import runtime
 
     arch = runtime.init(a.arch, threads=a.threads)

@@ -251,7 +251,7 @@ _FIELDS: dict = {}
 def solve_limit(wake: Wake, start=None, target=None, release=0.0, bounds=(0.9, 0.2, 0.5),
                 max_time: float = 40.0, radius: float = 1.0 / 3.0,
                 settings: LimitSettings | None = None, dtype: str = "auto",
-                progress: bool = False) -> LimitMap:
+                no_slip: bool = True, progress: bool = False) -> LimitMap:
     """The time-optimal limit T* of the swimmer x' = v(x, t) + u, |u_i| <= eta_i, in `wake`
     (a Hamilton-Jacobi solve on the field the swimmers sample, a level set or, in 2D from a
     start, the reached set's front: no controller beats it, up to its measured error).
@@ -272,6 +272,8 @@ def solve_limit(wake: Wake, start=None, target=None, release=0.0, bounds=(0.9, 0
         by default those of a config's [limit] section (config.LimitConfig): a 2D map from a
         start by front tracking at refine 3, the level set otherwise (refine 2 in 2D, 1 in 3D)
     dtype : the wake's storage on the device: "auto", "float32", "float16"
+    no_slip : solve on the wake with its no-slip ghosts (Wake.no_slip), the field `run`
+        flies its swimmers in by default ([wake] no_slip); False: the field as stored
 
     Returns a LimitMap: t_star (nx, ny[, nz]) D/U, or (n_release, nx, ny[, nz]) for a window
     to a target; error (measured, D/U); converged(); certify(targets); x, y[, z];
@@ -283,14 +285,14 @@ def solve_limit(wake: Wake, start=None, target=None, release=0.0, bounds=(0.9, 0
 
     if runtime.current_arch() is None:
         runtime.init()
-    key = (id(wake), dtype)
+    key = (id(wake), dtype, bool(no_slip))
     if key not in _FIELDS:
         while len(_FIELDS) >= 2:
             _FIELDS.pop(next(iter(_FIELDS)))
-        _FIELDS[key] = (wake, to_device(wake, dtype))
+        _FIELDS[key] = (wake, to_device(wake.no_slip() if no_slip else wake, dtype))
     if settings is None:
         mode = "from_start" if start is not None else "to_target"
-        settings = ExperimentConfig().limit.settings(wake.dim, mode=mode)
+        settings = ExperimentConfig().limit.settings(wake.dim, mode=mode, no_slip=no_slip)
     return solve(_FIELDS[key][1], start=start, target=target, release=release, bounds=bounds,
                  max_time=max_time, radius=radius, settings=settings, progress=progress)
 

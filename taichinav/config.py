@@ -31,9 +31,10 @@ class WakeConfig:
     path: str = ""
     analytic: str = "karman"
     dtype: str = "auto"  # device storage: auto (field.device_dtype), float32, float16
-    # ghost velocities inside the wall so that the field vanishes on it (Wake.no_slip); as
-    # stored, with 0 inside the body, it slips on the wall (docs/reachability.md)
-    no_slip: bool = False
+    # ghost velocities inside the wall so that the field vanishes on it, as the flow does
+    # (Wake.no_slip); false: the field as stored, 0 inside the body, which slips on the wall
+    # by up to half the nearest fluid node's velocity (docs/reachability.md)
+    no_slip: bool = True
 
     def validate(self):
         _choice("wake.source", self.source, ("default", "analytic", "file"))
@@ -269,11 +270,13 @@ class LimitConfig:
     "front" (the reached set's boundary tracked as a curve of extremals: no grid to lose
     filaments; 2D only, a 3D map is a level set whatever this says; docs/reachability.md).
     Maps to a target and the controllers' time to go are always level sets.
-    wall_check: a 2D front's error also covers how T* depends on the body's size: the front
-    solved twice more with the body's wall a quarter grid step out and in; about twice a
-    front map's solve. The front and the swimmers share one wall, known below the grid step
-    (taichinav.wake.wall), but a path that crawls along it rides a boundary layer thinner
-    than the wake's grid step, and what it reaches is stated as not converged.
+    wall_check: on a field that slips on the wall ([wake] no_slip = false), a 2D front's
+    error also covers how T* depends on the body's size: the front solved twice more with
+    the body's wall a quarter grid step out and in; about twice a front map's solve. A path
+    that crawls along the wall rides the stored field's slip there, and what it reaches is
+    stated as not converged. On a no-slip field (the default) there is nothing to check:
+    the field vanishes on the wall the swimmers and the front share, and a wall moved in
+    that fixed field would stand in moving fluid (docs/reachability.md).
     """
 
     refine: int = 0
@@ -295,9 +298,11 @@ class LimitConfig:
         if int(self.reinit_every) < 0:
             raise ConfigError("limit.reinit_every must be 0 (never) or a positive integer")
 
-    def settings(self, dim: int = 2, maps: bool = True, mode: str = "from_start"):
+    def settings(self, dim: int = 2, maps: bool = True, mode: str = "from_start",
+                 no_slip: bool = False):
         """The solver's settings (taichinav.limit.settings.LimitSettings) for the maps of a wake of
-        `dim` in `mode` ("from_start" or "to_target"; maps=False: the controllers' time to go).
+        `dim` in `mode` ("from_start" or "to_target"; maps=False: the controllers' time to go)
+        on a field with its no-slip ghosts or not (no wall check on one that has them).
         What a solve does not use is left at its default, so that a stored limit is found
         again whatever the keys it ignores say (limit.identity)."""
         from .limit.settings import LimitSettings
@@ -310,7 +315,7 @@ class LimitConfig:
                              tolerance=float(self.tolerance), error_check=bool(self.error_check),
                              certify=bool(self.certify), reinit_every=int(self.reinit_every),
                              forward="front" if front else "level_set",
-                             wall_check=bool(self.wall_check) or not front)
+                             wall_check=(bool(self.wall_check) and not no_slip) or not front)
 
 
 @dataclass(frozen=True)

@@ -45,7 +45,7 @@ def run(tmp_path, wake, name, **controller):
 
 def test_time_optimal_feedback_attains_the_limit(tmp_path, wake_file):
     res = run(tmp_path, wake_file, "to", kind="time_optimal")
-    wake, _ = load_wake_cached(wake_file)
+    wake, _ = load_wake_cached(wake_file, no_slip=True)  # the field runs fly ([wake] no_slip)
     lim = Limit(to_device(wake, "float32"), (0.9, 0.2))
     rel = res.release_time
     t_star = lim.to_target(np.array(TARGET[:2]), rel.min(), rel.max(), 14.0,
@@ -82,7 +82,7 @@ def test_the_controllers_time_to_go_on_a_finer_grid(tmp_path):
     })
     run_experiment(cfg, tmp_path / "to2.h5", progress=False, wake=wake_path)
     res = read_results(tmp_path / "to2.h5")
-    wake, _ = load_wake_cached(wake_path)
+    wake, _ = load_wake_cached(wake_path, no_slip=True)
     lim = Limit(to_device(wake, "float32"), (0.9, 0.2), LimitSettings(refine=2))
     assert lim.shape == (141, 91)  # twice the wake's 71 x 46 nodes a side
     rel = res.release_time

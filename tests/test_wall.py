@@ -168,10 +168,11 @@ def test_no_slip_ghosts_make_the_field_vanish_on_the_wall_and_leave_the_fluid_al
 
 
 def test_a_config_asks_for_the_no_slip_wall_and_its_runs_and_limits_get_it(tmp_path):
-    """`[wake] no_slip = true` (a bool, nothing else): the run's wake is the file's with its
-    ghosts (cached apart, the file's sha256), and a stored limit of the stored field is not
-    reused for it."""
-    from taichinav.config import ConfigError, loads
+    """`[wake] no_slip` (a bool, nothing else; true by default): the run's wake is the file's
+    with its ghosts (cached apart, the file's sha256), a stored limit of the stored field is
+    not reused for it, and a front on it has no wall check (the field vanishes on the wall)
+    while one on the stored field has."""
+    from taichinav.config import ConfigError, ExperimentConfig, loads
     from taichinav.limit.settings import LimitSettings
     from taichinav.limit.solve_rows import identity
     from taichinav.navigation.run_loop import wake_of
@@ -188,6 +189,32 @@ def test_a_config_asks_for_the_no_slip_wall_and_its_runs_and_limits_get_it(tmp_p
     assert not np.array_equal(ghosts.velocity, stored.velocity)
     plain = cfg.replace(wake={"no_slip": False})
     assert identity(cfg, sha, LimitSettings()) != identity(plain, sha, LimitSettings())
+    assert ExperimentConfig().wake.no_slip is True
+    limit = ExperimentConfig().limit
+    assert limit.settings(2, no_slip=False).wall_check is True
+    assert limit.settings(2, no_slip=True).wall_check is False
+
+
+def test_solve_limit_flies_the_field_with_its_ghosts_unless_asked_not_to():
+    """tn.solve_limit solves on the field `run` flies its swimmers in: the wake with its
+    no-slip ghosts, whose speed on the wall is a small share of the stored field's."""
+    from taichinav import api
+
+    w, omega = _shear_layer()
+    h = float(w.spacing[0])
+    on_wall = 0.5 * np.c_[np.cos(np.linspace(0, 2 * np.pi, 90)),
+                          np.sin(np.linspace(0, 2 * np.pi, 90))]
+    speeds = {}
+    for no_slip in (True, False):
+        api.solve_limit(w, start=(1.0, 0.0), bounds=(0.9, 0.2), max_time=0.2,
+                        no_slip=no_slip)
+        field = api._FIELDS[(id(w), "auto", no_slip)][1]
+        vel = np.zeros((len(on_wall), 2), np.float32)
+        field.probe(on_wall.astype(np.float32), np.zeros(len(on_wall), np.float32), vel,
+                    np.zeros(len(on_wall), np.int32))
+        speeds[no_slip] = np.hypot(*vel.T).max()
+    assert speeds[False] > 0.15 * omega * h  # stored: it slips
+    assert speeds[True] < 0.1 * speeds[False]
 
 
 def test_the_speed_along_a_wall_is_the_boxs_extent_less_the_stream_against_it():

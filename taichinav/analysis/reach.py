@@ -123,7 +123,7 @@ def time_optimal_limit(study, dim: int, cfg: ExperimentConfig, name: str | None 
     wake, sha = load_wake_cached(wake_file(cfg.wake, progress=study.progress),
                                  no_slip=cfg.wake.no_slip)
     sc = build_scenarios(cfg.scenarios, wake)
-    settings = cfg.limit.settings(dim, mode=cfg.scenarios.mode)
+    settings = cfg.limit.settings(dim, mode=cfg.scenarios.mode, no_slip=cfg.wake.no_slip)
     name = name or f"limit_{dim}d"
     path = study.out / f"{name}.h5"
     ident = solve_rows.identity(cfg, sha, settings)

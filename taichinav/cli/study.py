@@ -153,9 +153,10 @@ def add_study_parsers(sub) -> None:
         "2D), tolerance (0.25 D/U: a T* with a larger error is reported as not converged), "
         "certify (true: a certificate per reached row is flown through the swimmers' plant, "
         "from a start the optimal path, to a target the time-optimal feedback; T* is never "
-        "later than a flight), wall_check (true: a 2D front is solved again with the body's "
-        "wall a quarter grid step out and in, and each T*'s error covers what that moves, "
-        "about twice its solve), reinit_every (0: "
+        "later than a flight), wall_check (true: on a field that slips on the wall, [wake] "
+        "no_slip = false, a 2D front is solved again with the body's wall a quarter grid "
+        "step out and in, and each T*'s error covers what that moves, about twice its "
+        "solve; a no-slip field, the default, needs none), reinit_every (0: "
         "never reinitialise the level set). docs/reachability.md gives the "
         "measurements.")
     rc.add_argument("config", help="reachability config, a TOML file whose scenarios are "
