@@ -137,14 +137,19 @@ def crawl(t, off):
 
 def certified(t_star, flown, crawl_mask):
     """Of the reached targets, and of those in the crawl and out of it, the share a flight
-    through the plant reaches (within max_time), and how many flights beat T* by more than
-    the tolerance (a limit must have none)."""
+    through the plant reaches (within max_time), how many flights beat T* by more than
+    the tolerance (a limit must have none), and how much later than T* the crawl's arrive
+    (median, 90th percentile, D/U)."""
     reached = np.isfinite(t_star) & (t_star > 0)
     arrived = np.isfinite(flown)
     share = {name: float(arrived[reached & m].mean()) if (reached & m).any() else None
              for name, m in (("reached", reached), ("crawl", crawl_mask),
                              ("not_crawl", ~crawl_mask))}
-    return {"share": share, "beat_by_0.25": int((flown < t_star - TOLERANCE).sum())}
+    late = (flown - t_star)[reached & arrived & crawl_mask]  # how much later than T*
+    lag = ({"median": float(np.median(late)), "p90": float(np.percentile(late, 90))}
+           if len(late) else None)
+    return {"share": share, "beat_by_0.25": int((flown < t_star - TOLERANCE).sum()),
+            "crawl_late_by": lag}
 
 
 def within(a, b, mask):

@@ -146,10 +146,12 @@ def _slide(field, x, u, aim, t: float, dt: float, eta, reach: float, integrator:
     tangent *= np.where(way == 0.0, 1.0, way)[:, None]
     goal = (GUARD + SLIDE_GOAL) * h
     c = (goal - _wall(field, xs)) / dt - (normal * _velocity(field, xs, t + 0.5 * dt)).sum(1)
-    for _ in range(3):
+    q = _chord_end(eta, normal, c, tangent)
+    landed = _wall(field, _land(field, xs, np.nan_to_num(q), t, dt, integrator))
+    for _ in range(2):
+        c = c + (goal - landed) / dt
         q = _chord_end(eta, normal, c, tangent)
         landed = _wall(field, _land(field, xs, np.nan_to_num(q), t, dt, integrator))
-        c = c + (goal - landed) / dt
     ok = np.isfinite(q[:, 0]) & (landed >= GUARD * h)
     u[near[ok]] = q[ok]
     keep = np.ones(len(x), bool)

@@ -47,6 +47,7 @@ class _Worker:
 
         self.arch = runtime.init(arch, threads=threads)
         self.navigators: dict = {}
+        self.shipped: dict = {}  # (sha256, no_slip): a shipped wake, its ghosts made once
 
     def info(self) -> dict:
         return {"pid": os.getpid(), "host": socket.gethostname(), "arch": self.arch}
@@ -60,9 +61,13 @@ class _Worker:
             if job["wake_ref"] is not None:  # shipped through the object store
                 import ray
 
-                wake = ray.get(job["wake_ref"][0])
-                if job["config"].wake.no_slip:
-                    wake = wake.no_slip()
+                ship = (job["wake_sha"], job["config"].wake.no_slip)
+                if ship not in self.shipped:
+                    while len(self.shipped) >= 2:  # bounded memory: the last two wakes
+                        self.shipped.pop(next(iter(self.shipped)))
+                    wake = ray.get(job["wake_ref"][0])
+                    self.shipped[ship] = wake.no_slip() if ship[1] else wake
+                wake = self.shipped[ship]
             else:
                 path = Path(job["wake_path"])
                 if not path.exists():
