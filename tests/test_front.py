@@ -204,8 +204,9 @@ def test_a_flight_slides_along_the_wall_against_a_boundary_layer(sliding, monkey
     wall as omega d (v = omega (r - R) e_theta, as fast as the swimmer 0.0125 D out), at a
     speed the bounds make only within 0.0025 D of it. A flight
     starting a little behind the path and a hair out slides along the wall (flights._slide)
-    and arrives within a few steps of the path's time; tracking the path's next point with
-    only the guard, it is turned off the wall into the stream and never arrives."""
+    and arrives within a few steps of the path's time; tracking the path's points with only
+    the guard, it is turned off the wall into the stream and arrives 0.7 D/U later (never,
+    aiming at the timetable's next point: flights.CLOCK_LAG)."""
     from taichinav.kernels import swarm as ksw
 
     from taichinav.wake.file import Wake
@@ -234,9 +235,43 @@ def test_a_flight_slides_along_the_wall_against_a_boundary_layer(sliding, monkey
                       np.array([n]), eta, 0.2, DT, path=path)
     status = flights._swarm(field, 1, DT, "rk4").status.to_numpy()[0]
     if sliding:
-        assert status == ksw.REACHED and nav[0] < (n + 20) * DT, (status, nav, n * DT)
+        assert status == ksw.REACHED and nav[0] < (n + 4) * DT, (status, nav, n * DT)
     else:
-        assert status != ksw.REACHED, (status, nav, n * DT)
+        assert nav[0] > (n + 10) * DT, (status, nav, n * DT)
+
+
+@pytest.mark.parametrize("clock", [True, False])
+def test_a_flight_that_lags_its_path_follows_its_way_round_a_corner(clock, monkeypatch):
+    """In still water, a path east at twice what the bounds allow, then north round a
+    corner: the flight falls 10 steps behind. Following the path's way (aiming at the point
+    after its nearest, flights._path_clock), it passes the corner within a step's reach,
+    10 steps late; aiming at the timetable's next point it cuts the corner (harmless in
+    still water, fatal where the path crawls round a body against its boundary layer)."""
+    from taichinav.wake.file import Wake
+
+    ax = np.arange(-1.0, 3.0 + 0.05, 0.1)
+    X, _ = np.meshgrid(ax, ax, indexing="ij")
+    vel = np.zeros(X.shape + (2,), np.float32)
+    field = to_device(Wake(x=ax, y=ax, t=np.array([0.0, 40.0]),
+                           velocity=np.stack([vel, vel])), "float32")
+    if not clock:
+        monkeypatch.setattr(flights, "CLOCK_LAG", 10**6)
+    eta = np.array([0.5, 0.5])
+    east = np.c_[np.arange(0, 21) * 2 * eta[0] * DT, np.zeros(21)]  # 1 D in 20 steps
+    north = np.c_[np.ones(30), np.arange(1, 31) * eta[1] * DT]  # 0.75 D in 30 steps
+    path = np.concatenate([east, north])[None]
+    n = path.shape[1] - 1
+    target = path[:, -1]
+    nav, applied = flights.fly(field, path[0, 0], target, 0.0, np.zeros((1, n, 2), np.float32),
+                               np.array([n]), eta, 0.01, DT, path=path, record=True)
+    x = path[0, 0] + np.cumsum(applied[0].astype(float) * DT, 0)  # still water: x' = u
+    corner = np.sqrt(((x - east[-1]) ** 2).sum(1)).min()
+    assert np.isfinite(nav[0])
+    if clock:
+        assert corner < 0.75 * eta[0] * DT, corner
+        assert nav[0] > (n + 9) * DT  # it lagged: the path is twice too fast for 20 steps
+    else:
+        assert corner > 2 * eta[0] * DT, corner
 
 
 def test_the_inner_layers_of_a_fold_are_found_at_any_separation():

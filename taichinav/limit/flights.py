@@ -1,7 +1,10 @@
 """Flights through the swimmers' own plant: a control sequence, or a backtracked optimal
 path tracked step by step, flown from the start (taichinav.limit.certificates).
 
-A path is tracked by aiming each plant step at its next point. Near the body two rules keep
+A path is tracked by aiming each plant step at its next point; a flight that lags it by
+CLOCK_LAG steps or more (every control of a time-optimal path is on its bounds: a lag is
+never made up) aims at the point after the one it is nearest, following the path's way
+rather than its timetable into a corner it has not reached. Near the body two rules keep
 the flight alive where a bang-bang path leaves no control to spare: where the path slides
 along the wall and the flight is near it, the flight slides too (the control that goes
 furthest along the wall towards the path while landing a hair off it, as the front's wall
@@ -24,6 +27,16 @@ _RIM = 24  # controls on the rim of the box of bounds the wall guard chooses fro
 SLIDE_BAND = 0.1
 SLIDE_NEAR = 1.0
 SLIDE_GOAL = 0.005
+# How far along its path (plant steps) a flight's nearest point is looked for, from the last
+# one: a lag of up to 2 D/U at dt = 0.05, and never a jump to a later pass of a path that
+# loops back past itself.
+CLOCK_WINDOW = 40
+# From how many steps behind its nearest point a flight aims at the point after it rather
+# than the timetable's. On the default map's crawl round the body (one flight each): 2
+# steps certify 90% of the paths, 4 steps 77%, always (the point after the nearest, which
+# a flight a fraction of a step behind reaches short of a full step: it slows) 88% but half
+# of the other targets 0.1 D/U later, never (the timetable) 47% (scratch runs).
+CLOCK_LAG = 2
 
 
 def fly(field, start, targets, release: float, controls, n_steps, bounds, radius: float,
@@ -38,11 +51,12 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
     path : (n, n_steps + 1, dim) D, the backtracked positions: the flight then follows them,
         each step aiming at the path's next point (the control that carries the swimmer
         there in one step in the flow at the middle, clipped: deviations the wake's strain
-        grows are taken back at once where the bounds allow), and after the path's end at
-        the target itself; a step that would bring the swimmer against the body (within
-        GUARD grid steps of its wall) takes the admissible control nearest the wanted one
-        that keeps it off (touching the body ends a swimmer), and where the path slides
-        along the wall the flight near it slides too (_slide). record=True also returns the
+        grows are taken back at once where the bounds allow), the point after the one it
+        is nearest where it lags (_path_clock), and after the path's end at the target; a
+        step that would bring the swimmer against the body (within GUARD grid steps of its
+        wall) takes the admissible control nearest the wanted one that keeps it off
+        (touching the body ends a swimmer), and where the path slides along the wall the
+        flight near it slides too (_slide). record=True also returns the
         controls actually applied (n, total steps, dim), which replay open loop."""
     from ..kernels import swarm as ksw
 
@@ -63,6 +77,7 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
     buf = np.zeros((n, 1, dim), np.float32)
     applied = np.zeros((n, total, dim), np.float32) if record else None
     rows = np.arange(n)
+    clock = np.zeros(n, int)  # each flight's nearest point of its path
     if path is not None and dim == 2 and field.has_body:
         # how far a step can carry a swimmer: who is near enough to need the guard
         reach = dt * (float(np.sqrt((np.asarray(field.max_speed(), float) ** 2).sum()))
@@ -72,7 +87,9 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
             u = controls[rows, np.minimum(k, last)].astype(float)
         else:
             x = sw.position.to_numpy().astype(float)
-            aim = np.where((k < n_steps)[:, None], path[rows, np.minimum(k + 1, last + 1)],
+            clock = _path_clock(path, x, clock, n_steps)
+            nxt = np.where(k - clock >= CLOCK_LAG, clock + 1, k + 1)
+            aim = np.where((nxt <= n_steps)[:, None], path[rows, np.minimum(nxt, last + 1)],
                            targets)
             t = release + (k + 0.5) * dt
             u = np.clip((aim - x) / dt - _velocity(field, 0.5 * (x + aim), t), -eta, eta)
@@ -90,6 +107,18 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
     nav = sw.nav_time.to_numpy().astype(float)
     nav = np.where(status == ksw.REACHED, nav, np.inf)
     return (nav, applied) if record else nav
+
+
+def _path_clock(path, x, clock, n_steps) -> np.ndarray:
+    """(n,) the point of each path (n, steps + 1, dim) nearest the flights at x, looked for
+    among the CLOCK_WINDOW points from the last one (`clock`) on: a flight lagging its
+    sliding path otherwise aims round the wall's curve or already off it, leaves the wall
+    early and is carried away by the boundary layer's stream."""
+    rows = np.arange(len(x))
+    idx = np.minimum(clock[:, None] + np.arange(CLOCK_WINDOW)[None],
+                     np.asarray(n_steps)[:, None])
+    gap = ((path[rows[:, None], idx] - x[:, None]) ** 2).sum(2)
+    return idx[rows, gap.argmin(1)]
 
 
 def _velocity(field, x, t) -> np.ndarray:

@@ -153,7 +153,8 @@ def t_star_error(fine, coarse, max_time: float) -> np.ndarray:
 # 8: a front's error covers its wall (LimitSettings.wall_check). 9: the front and the
 # swimmers share one wall below the grid step (taichinav.wake.wall), the check moves it.
 # 10: a certificate's flight slides along the wall where its path does (limit.flights).
-SOLVER_REVISION = 10
+# 11: a flight that lags its path aims at the point after its nearest (limit.flights).
+SOLVER_REVISION = 11
 
 
 def error_margin(spacing, bounds, t: float = 0.0) -> float:
