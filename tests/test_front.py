@@ -244,7 +244,7 @@ def test_a_flight_slides_along_the_wall_against_a_boundary_layer(sliding, monkey
 def test_a_flight_that_lags_its_path_follows_its_way_round_a_corner(clock, monkeypatch):
     """In still water, a path east at twice what the bounds allow, then north round a
     corner: the flight falls 10 steps behind. Following the path's way (aiming at the point
-    after its nearest, flights._path_clock), it passes the corner within a step's reach,
+    after its nearest, flights._PathClock), it passes the corner within a step's reach,
     10 steps late; aiming at the timetable's next point it cuts the corner (harmless in
     still water, fatal where the path crawls round a body against its boundary layer)."""
     from taichinav.wake.file import Wake

@@ -52,7 +52,7 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
         each step aiming at the path's next point (the control that carries the swimmer
         there in one step in the flow at the middle, clipped: deviations the wake's strain
         grows are taken back at once where the bounds allow), the point after the one it
-        is nearest where it lags (_path_clock), and after the path's end at the target; a
+        is nearest where it lags (_PathClock), and after the path's end at the target; a
         step that would bring the swimmer against the body (within GUARD grid steps of its
         wall) takes the admissible control nearest the wanted one that keeps it off
         (touching the body ends a swimmer), and where the path slides along the wall the
@@ -77,7 +77,8 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
     buf = np.zeros((n, 1, dim), np.float32)
     applied = np.zeros((n, total, dim), np.float32) if record else None
     rows = np.arange(n)
-    clock = np.zeros(n, int)  # each flight's nearest point of its path
+    if path is not None:
+        clock = _PathClock(path, n_steps)
     if path is not None and dim == 2 and field.has_body:
         # how far a step can carry a swimmer: who is near enough to need the guard
         reach = dt * (float(np.sqrt((np.asarray(field.max_speed(), float) ** 2).sum()))
@@ -87,8 +88,8 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
             u = controls[rows, np.minimum(k, last)].astype(float)
         else:
             x = sw.position.to_numpy().astype(float)
-            clock = _path_clock(path, x, clock, n_steps)
-            nxt = np.where(k - clock >= CLOCK_LAG, clock + 1, k + 1)
+            now = clock.update(x, np.flatnonzero(sw.status.to_numpy() == ksw.ACTIVE))
+            nxt = np.where(k - now >= CLOCK_LAG, now + 1, k + 1)
             aim = np.where((nxt <= n_steps)[:, None], path[rows, np.minimum(nxt, last + 1)],
                            targets)
             t = release + (k + 0.5) * dt
@@ -109,16 +110,31 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
     return (nav, applied) if record else nav
 
 
-def _path_clock(path, x, clock, n_steps) -> np.ndarray:
-    """(n,) the point of each path (n, steps + 1, dim) nearest the flights at x, looked for
-    among the CLOCK_WINDOW points from the last one (`clock`) on: a flight lagging its
-    sliding path otherwise aims round the wall's curve or already off it, leaves the wall
-    early and is carried away by the boundary layer's stream."""
-    rows = np.arange(len(x))
-    idx = np.minimum(clock[:, None] + np.arange(CLOCK_WINDOW)[None],
-                     np.asarray(n_steps)[:, None])
-    gap = ((path[rows[:, None], idx] - x[:, None]) ** 2).sum(2)
-    return idx[rows, gap.argmin(1)]
+class _PathClock:
+    """Where along its path (n, steps + 1, dim) each flight is: the path's point nearest it,
+    looked for among the CLOCK_WINDOW points from the last one on (each coordinate held flat
+    in float32 once, so that a step's search is one gather). A flight lagging its sliding
+    path that aims at the timetable's point instead aims round the wall's curve or already
+    off it, leaves the wall early and is carried away by the boundary layer's stream."""
+
+    def __init__(self, path, n_steps):
+        n, self.points = path.shape[0], path.shape[1]
+        self.axes = [np.ascontiguousarray(path[..., i], np.float32).ravel()
+                     for i in range(path.shape[2])]
+        self.n_steps = np.asarray(n_steps)
+        self.base = np.arange(n) * self.points
+        self.now = np.zeros(n, np.int64)
+        self.window = np.arange(CLOCK_WINDOW)
+
+    def update(self, x, rows) -> np.ndarray:
+        """Advance the rows' clocks to their flights at x (n, dim); returns all clocks."""
+        idx = np.minimum(self.now[rows, None] + self.window[None], self.n_steps[rows, None])
+        flat = self.base[rows, None] + idx
+        gap = np.zeros(idx.shape, np.float32)
+        for i, ax in enumerate(self.axes):
+            gap += (np.take(ax, flat) - x[rows, i, None].astype(np.float32)) ** 2
+        self.now[rows] = idx[np.arange(len(rows)), gap.argmin(1)]
+        return self.now
 
 
 def _velocity(field, x, t) -> np.ndarray:
