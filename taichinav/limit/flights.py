@@ -56,8 +56,8 @@ def fly(field, start, targets, release: float, controls, n_steps, bounds, radius
         step that would bring the swimmer against the body (within GUARD grid steps of its
         wall) takes the admissible control nearest the wanted one that keeps it off
         (touching the body ends a swimmer), and where the path slides along the wall the
-        flight near it slides too (_slide). record=True also returns the
-        controls actually applied (n, total steps, dim), which replay open loop."""
+        flight near it slides too (_slide). record=True also returns the controls
+        actually applied (n, total steps, dim), which replay open loop."""
     from ..kernels import swarm as ksw
 
     targets = np.asarray(targets, float)
