@@ -53,6 +53,12 @@ def test_compare_reach_on_constructed_maps():
     assert c["both"] == pytest.approx(3 / 8)
     # where both reach, N_T(3D) - N_T(2D) is -2, +1, -4: 3D faster at 2 of 3, median -2
     assert c["faster_3d"] == pytest.approx(2 / 3) and c["median_nt_3d_minus_2d"] == -2.0
+    # with errors: -2 is beyond 0.5 + 0.5, +1 is not, -4 is undecided (the 2D error unknown)
+    e2 = np.array([[0.5, 0.5], [0.0, 1.0], [0.0, 0.0], [np.nan, 0.0]])
+    e3 = np.array([[0.5, 0.5], [0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
+    c = analysis.compare_reach(m2, m3, e2, e3)
+    assert c["faster_3d_beyond_errors"] == pytest.approx(1 / 3)
+    assert c["faster_2d_beyond_errors"] == 0.0
 
 
 @pytest.fixture(scope="module")

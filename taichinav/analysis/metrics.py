@@ -317,11 +317,15 @@ def phase_robustness(maps_by_phase: dict[int, np.ndarray]) -> dict:
             "per_phase": {int(g): float(stack[i].mean()) for i, g in enumerate(groups)}}
 
 
-def compare_reach(map_2d: np.ndarray, map_3d: np.ndarray) -> dict:
+def compare_reach(map_2d: np.ndarray, map_3d: np.ndarray, error_2d=None,
+                  error_3d=None) -> dict:
     """The 3D-minus-2D comparison of two reachability maps of one grid and phase.
 
     Returns fractions of grid nodes reachable only in 3D / only in 2D / in both, and where both
-    reach: the fraction at which 3D is faster and the median of N_T(3D) - N_T(2D) (D/U).
+    reach: the fraction at which 3D is faster and the median of N_T(3D) - N_T(2D) (D/U). With
+    the maps' measured errors (maps of T*: D/U per node, inf where unknown) also the fractions
+    of those nodes at which 3D, or 2D, is faster beyond both errors (the intervals T* +- error
+    do not overlap; the rest are undecided).
 
     The sign is the issue's "3D-minus-2D difference" map (negative: 3D faster), the opposite of
     the crossing study's delta N_T = N_T(2D) - N_T(3D); the key names it to keep them apart."""
@@ -332,6 +336,12 @@ def compare_reach(map_2d: np.ndarray, map_3d: np.ndarray) -> dict:
     if both.any():
         d = map_3d[both] - map_2d[both]
         out.update(faster_3d=float((d < 0).mean()), median_nt_3d_minus_2d=float(np.median(d)))
+        if error_2d is not None and error_3d is not None:
+            e2, e3 = (np.nan_to_num(np.asarray(e, float)[both], nan=np.inf)
+                      for e in (error_2d, error_3d))
+            t2, t3 = map_2d[both], map_3d[both]
+            out.update(faster_3d_beyond_errors=float((t3 + e3 < t2 - e2).mean()),
+                       faster_2d_beyond_errors=float((t2 + e2 < t3 - e3).mean()))
     return out
 
 

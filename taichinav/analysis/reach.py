@@ -74,6 +74,13 @@ def reach_study(study) -> None:
             tolerance=study.cfg.limit.tolerance, mode=sc.mode))
     _map_summaries(study, maps_by_phase, gx, gy, "reach", "", "N_T")
     _map_summaries(study, limit_only, gx, gy, "limit_only", "limit_", "T*")
+    for g, maps in cert_maps.items():  # the limit's 3D-against-2D with its measured errors
+        if 2 in maps and 3 in maps and g in study.summary.get("limit_compare_2d_3d", {}):
+            tmax = study.cfg.swimmer.max_time
+            m2, m3 = (np.where(maps[k]["t_star"] <= tmax, maps[k]["t_star"], np.inf)
+                      for k in (2, 3))
+            study.summary["limit_compare_2d_3d"][g] = analysis.compare_reach(
+                m2, m3, maps[2]["error"], maps[3]["error"])
     for g, maps in limit_maps.items():
         study.figures.append(plots_limit.limit_maps(
             gx, gy, maps, sc.anchor, study.out / f"limit_phase{g}.png", sc.mode, phase=g,
