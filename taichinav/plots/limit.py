@@ -158,7 +158,7 @@ def certificate_maps(gx, gy, maps: dict, anchor, path, phase: int | None = None,
         flown_what = ("flown optimal paths" if mode == "from_start"
                       else "time-optimal feedback flights")
         later = f"; blue: {late.sum()} later beyond its error" if late.any() else ""
-        ax.set_title(f"{dim}D: {flown_what} arrive for {share:.0f}% of the reachable\n"
+        ax.set_title(f"{dim}D: {flown_what} arrive for {share:.1f}% of the reachable\n"
                      f"(red: {beat.sum()} beat the solved T*{later};\ngrey: none arrived)",
                      fontsize=9)
         for ax in row:
