@@ -14,6 +14,11 @@ results/limit_3d_check_<max time>[_ref<reference>]/summary.json.
     python experiments/limit_3d_check.py                   # 8 D/U, about 5 minutes here
     python experiments/limit_3d_check.py --reference 4     # against refine 4: about an hour
     python experiments/limit_3d_check.py --max-time 20 --window -2 12 -4 4   # whole field
+    python experiments/limit_3d_check.py --front    # the 3D front (limit.front3d) beside
+
+With --front the 3D front solves the same window at refine 0.5 and 1 (its gaps 0.2 and 0.1
+D), measured against the level set's reference and the front at refine 1 against its own
+refine 0.5 (the error check a map would make).
 """
 
 import argparse
@@ -67,6 +72,8 @@ def main(argv=None):
     p.add_argument("--reference", type=int, default=2, choices=(2, 4),
                    help="the refinement the others are measured against (2; 4 costs about 16 "
                         "times as much)")
+    p.add_argument("--front", action="store_true",
+                   help="also solve by 3D front tracking (taichinav.limit.front3d)")
     a = p.parse_args(argv)
     init("cpu")
     from taichinav.limit.hj import Limit
@@ -104,9 +111,22 @@ def main(argv=None):
         wall[name] = time.perf_counter() - c
         t[name] = am.at(targets)
         print(f"{name}: {wall[name]:.1f} s", flush=True)
+    if a.front:
+        from taichinav.limit.front3d import front3d_solver
+
+        field = to_device(sub)
+        for refine in (0.5, 1):
+            name = f"window, front refine {refine:g}"
+            fs = front3d_solver(field, bounds, LimitSettings(refine=refine), 1 / 3)
+            fs.from_start(start, release, 0.3, targets[:1], 1 / 3)  # compile
+            fa = fs.from_start(start, release, a.max_time, targets, 1 / 3, progress=True)
+            wall[name], t[name] = fa.wall_seconds, fa.t_star
+            print(f"{name}: {wall[name]:.1f} s, {fa.vertices_max} vertices"
+                  + (" (saturated)" if fa.saturated else ""), flush=True)
     ref_name = f"window, refine {a.reference}"
     ref = t[ref_name]
-    out = {"what": f"3D forward limit (level set): coarser solves against refine "
+    out = {"what": f"3D forward limit (level set; with --front the 3D front beside): coarser "
+                   f"solves against the level set at refine "
                    f"{a.reference} on a window",
            "wake": str(wake.path), "start": START, "release": release, "window": box,
            "margin": a.margin, "max_time": a.max_time, "targets": len(targets),
@@ -114,10 +134,15 @@ def main(argv=None):
            f"against_refine_{a.reference}": {k: against(v, ref, a.max_time)
                                              for k, v in t.items() if k != ref_name},
            }
+    if a.front:
+        out["front_refine_1_against_its_refine_0.5"] = against(
+            t["window, front refine 1"], t["window, front refine 0.5"], a.max_time)
+        out["front_refine_1_against_level_set_refine_1"] = against(
+            t["window, front refine 1"], t["window, refine 1"], a.max_time)
     if not whole:
         out["window_against_whole_field_at_refine_1"] = against(
             t["window, refine 1"], t["whole field, refine 1"], a.max_time)
-    tag = "" if a.reference == 2 else f"_ref{a.reference}"
+    tag = ("" if a.reference == 2 else f"_ref{a.reference}") + ("_front" if a.front else "")
     dest = Path("results") / f"limit_3d_check_{a.max_time:g}{tag}"
     dest.mkdir(parents=True, exist_ok=True)
     (dest / "summary.json").write_text(json.dumps(out, indent=1))

@@ -287,6 +287,48 @@ class GridField:
         return v, gx, gy, flag
 
     @ti.func
+    def sample_gradient3(self, p, t: ti.f32):
+        """3D: (v, dv/dx, dv/dy, dv/dz, flag) at position p and time t: the velocity as
+        sample() gives it and the exact derivatives of the same trilinear interpolant, from
+        its eight nodes at the two snapshots in one loop (one load per chunk per call)."""
+        base, frac, fs = self.cell(p)
+        i0, i1, w, ft = self.time_weights(t)
+        v = ti.Vector([0.0, 0.0, 0.0], ti.f32)
+        gx = ti.Vector([0.0, 0.0, 0.0], ti.f32)
+        gy = ti.Vector([0.0, 0.0, 0.0], ti.f32)
+        gz = ti.Vector([0.0, 0.0, 0.0], ti.f32)
+        n_time = 2 if ti.static(self.nt > 1) else 1
+        for c in range(n_time * 8):
+            it = i0
+            wt = 1.0 - w
+            if c >= 8:
+                it = i1
+                wt = w
+            bx, by, bz = c & 1, (c >> 1) & 1, (c >> 2) & 1
+            idx = base
+            idx[0] = base[0] + bx
+            idx[1] = base[1] + by
+            idx[2] = base[2] + bz
+            if ti.static(self.span_periodic):
+                if idx[2] >= self.grid_shape[2]:
+                    idx[2] = 0
+            ux = ti.select(bx == 1, frac[0], 1.0 - frac[0])
+            uy = ti.select(by == 1, frac[1], 1.0 - frac[1])
+            uz = ti.select(bz == 1, frac[2], 1.0 - frac[2])
+            sx = ti.select(bx == 1, 1.0, -1.0) * self.inv_spacing[0]
+            sy = ti.select(by == 1, 1.0, -1.0) * self.inv_spacing[1]
+            sz = ti.select(bz == 1, 1.0, -1.0) * self.inv_spacing[2]
+            vn = self.store.get(it, idx)
+            v += (wt * ux * uy * uz) * vn
+            gx += (wt * sx * uy * uz) * vn
+            gy += (wt * ux * sy * uz) * vn
+            gz += (wt * ux * uy * sz) * vn
+        flag = fs
+        if flag == OUT_NONE:
+            flag = ft
+        return v, gx, gy, gz, flag
+
+    @ti.func
     def wall_distance(self, p) -> ti.f32:
         """The signed distance to the body's wall at p (D, negative inside), interpolated as
         the velocity is: the wall is its zero contour."""

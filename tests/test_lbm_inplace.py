@@ -125,17 +125,21 @@ def test_aa_steps_as_the_two_buffer_pull(case):
 
 
 @pytest.mark.vulkan
-def test_aa_conserves_mass_and_decays_a_shear_wave_d3q19():
+def test_aa_conserves_mass_and_decays_a_shear_wave_d3q19(taichi_arch):
     """Periodic box: mass to float32 rounding; a shear wave u_x(y) decays as exp(-nu k^2 t).
-    The lanes step (4 cells along z per thread, two blocks on the period) does every cell,
-    and gives the one-cell step's populations to float32 rounding, a wave along the span
-    included (a slip of the lanes' z shift would move it)."""
+    On a CPU the lanes step (4 cells along z per thread, two blocks on the period) does
+    every cell, and gives the one-cell step's populations to float32 rounding, a wave along
+    the span included (a slip of the lanes' z shift would move it). GPUs keep one cell per
+    thread (auto_lanes): on Vulkan the one-cell step alone is checked (lavapipe compiles each
+    3D stepper for about 50 s)."""
     shape = (4, 24, 8)
     tau = 0.6
     cfg = SolverConfig(shape=shape, lattice="D3Q19", x_boundary="periodic",
                        y_boundary="periodic", force_batch=100, streaming="aa")
-    s, one = make_solver(cfg, lanes=4), make_solver(cfg, lanes=1)
-    assert (s.lanes, one.lanes) == (4, 1)
+    cpu = taichi_arch == "cpu"
+    s = make_solver(cfg, lanes=4 if cpu else 1)
+    one = make_solver(cfg, lanes=1) if cpu else s
+    assert (s.lanes, one.lanes) == ((4, 1) if cpu else (1, 1))
     y = np.arange(shape[1])
     u = np.zeros((*shape, 3), np.float32)
     u[..., 0] = 0.05 * np.sin(2 * np.pi * y / shape[1])[None, :, None]
@@ -156,7 +160,8 @@ def test_aa_conserves_mass_and_decays_a_shear_wave_d3q19():
         solver.initialize(u)
     for steps in (1, 6):
         s.advance(steps)
-        one.advance(steps)
+        if one is not s:
+            one.advance(steps)
         np.testing.assert_allclose(s.populations(), one.populations(), rtol=0, atol=16 * EPS)
     assert np.abs(s.velocity()[..., 1] - u[..., 1]).max() > 1e-4  # the wave moved on
 
