@@ -52,8 +52,12 @@ def against(t, ref, max_time):
     t = np.where(t <= max_time, t, np.inf)
     ref = np.where(ref <= max_time, ref, np.inf)
     both = np.isfinite(t) & np.isfinite(ref)
-    d = np.abs(t - ref)[both]
+    signed = (t - ref)[both]
+    d = np.abs(signed)
     return {"targets_both_reach": int(both.sum()),
+            "median_diff": float(np.median(signed)) if both.any() else None,
+            "earlier_by_0.25": float((signed < -0.25).mean()) if both.any() else None,
+            "later_by_0.25": float((signed > 0.25).mean()) if both.any() else None,
             "within_0.25": float((d <= 0.25).mean()) if both.any() else None,
             "off_by_1": float((d > 1.0).mean()) if both.any() else None,
             "p99_abs_diff": float(np.percentile(d, 99)) if both.any() else None,
@@ -146,6 +150,8 @@ def main(argv=None):
     dest = Path("results") / f"limit_3d_check_{a.max_time:g}{tag}"
     dest.mkdir(parents=True, exist_ok=True)
     (dest / "summary.json").write_text(json.dumps(out, indent=1))
+    np.savez_compressed(dest / "t_star.npz", targets=targets,
+                        **{k.replace(", ", "_").replace(" ", "_"): v for k, v in t.items()})
     print(json.dumps(out, indent=1))
 
 
