@@ -115,6 +115,7 @@ def main(argv=None):
         wall[name] = time.perf_counter() - c
         t[name] = am.at(targets)
         print(f"{name}: {wall[name]:.1f} s", flush=True)
+    front_cost = {}
     if a.front:
         from taichinav.limit.front3d import front3d_solver
 
@@ -125,6 +126,8 @@ def main(argv=None):
             fs.from_start(start, release, 0.3, targets[:1], 1 / 3)  # compile
             fa = fs.from_start(start, release, a.max_time, targets, 1 / 3, progress=True)
             wall[name], t[name] = fa.wall_seconds, fa.t_star
+            front_cost[name] = {"vertices_max": fa.vertices_max, "saturated": fa.saturated,
+                                "vertex_steps_per_s": fa.vertex_steps / fa.wall_seconds}
             print(f"{name}: {wall[name]:.1f} s, {fa.vertices_max} vertices"
                   + (" (saturated)" if fa.saturated else ""), flush=True)
     ref_name = f"window, refine {a.reference}"
@@ -139,6 +142,7 @@ def main(argv=None):
                                              for k, v in t.items() if k != ref_name},
            }
     if a.front:
+        out["front_cost"] = front_cost
         out["front_refine_1_against_its_refine_0.5"] = against(
             t["window, front refine 1"], t["window, front refine 0.5"], a.max_time)
         out["front_refine_1_against_level_set_refine_1"] = against(

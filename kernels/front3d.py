@@ -6,11 +6,11 @@ the costate p and obeys x' = v(x, t) + eta * sgn(p), p' = -(dv/dx)^T p (RK4, sgn
 over a share delta of |p|): every control lies inside the bounds, so every point is a place
 a swimmer can be. A step that would end in the body is taken again sliding on the wall: the
 control that goes furthest along p while holding the swimmer on the wall (n . (v + u) = 0),
-the best vertex of the polygon the wall's plane cuts from the box of controls. The surface
-is a cloud of vertices at most `spacing` apart (the host splits longer edges): a target's
-ball (the success radius) meets the surface first within a vertex's reach of the contact,
-so each vertex's step is swept past the targets, the time of the first entry interpolated
-inside the step. The targets sit in cubic bins (CSR lists): a step visits only its own.
+the best vertex of the polygon the wall's plane cuts from the box of controls. The host
+keeps the surface a triangle mesh with edges at most `spacing` long; `sweep` visits each
+step's triangles against the targets in their cubic bins (CSR lists): a target is reached
+when a triangle first comes within the success radius of it, the time interpolated in the
+step from the distances at its two ends.
 """
 
 import taichi as ti
@@ -96,7 +96,7 @@ class Front3DKernels:
         self.capacity = max(int(capacity), 1)
         self.target = ti.Vector.field(3, ti.f32, self.capacity)
         self.arrival = ti.field(ti.f32, self.capacity)  # D/U after release; INF: not yet
-        self.hit = ti.field(ti.i32, self.capacity)  # the vertex that reached it first
+        self.hit = ti.field(ti.i32, self.capacity)  # the triangle that reached it first
         self.counted = ti.field(ti.i32, self.capacity)  # 1 once its arrival is in n_new
         self.n_new = ti.field(ti.i32, ())
         self.bin_origin = ti.Vector.field(3, ti.f32, ())

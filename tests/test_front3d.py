@@ -5,7 +5,7 @@ a wake that does not vary along the span."""
 import numpy as np
 import pytest
 
-from taichinav.limit import front3d
+from taichinav.limit import front3d, front3d_mesh
 from taichinav.limit.front import front_solver
 from taichinav.limit.settings import LimitSettings
 from taichinav.navigation.field import to_device
@@ -17,13 +17,13 @@ from .test_hj import RADIUS, box_time
 def test_icosphere_and_box_costates():
     """The icosphere is a closed surface (every edge shared by two triangles: V - E + F = 2)
     and the initial costates steer every vertex onto the box of controls' surface."""
-    v, f = front3d.icosphere(2)
-    edges, _ = front3d._edges(f, len(v))
+    v, f = front3d_mesh.icosphere(2)
+    edges, _ = front3d_mesh._edges(f, len(v))
     assert len(v) - len(edges) + len(f) == 2
     assert np.allclose(np.linalg.norm(v, axis=1), 1.0)
-    p = front3d.box_costates(v)
+    p = front3d_mesh.box_costates(v)
     eta = np.array([0.9, 0.2, 0.5])
-    u = eta * np.clip(p / (front3d.DELTA * np.linalg.norm(p, axis=1, keepdims=True)), -1, 1)
+    u = eta * np.clip(p / (front3d_mesh.DELTA * np.linalg.norm(p, axis=1, keepdims=True)), -1, 1)
     on_face = np.isclose(np.abs(u) / eta, 1.0, atol=1e-3).any(1)
     assert on_face.all()  # a face of the box, none inside it
 

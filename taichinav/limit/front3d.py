@@ -3,23 +3,26 @@ without a grid to lose the reached set's filaments (the 3D level set's weakness 
 grid, docs/reachability.md).
 
 The front is a closed surface of Pontryagin extremals from the start (kernels.front3d), a
-triangle mesh whose vertices start at the start with their costates on a sphere of
-directions (an icosphere). Every SUBSTEPS steps the host splits each edge longer than
-`spacing` (or whose normals turn by more than ANGLE) at its middle, state and costate
-interpolated, until none is: every point of the surface is then within spacing / sqrt(3) of
-a vertex, and a target's ball of radius R is met by a vertex at most
-R - sqrt(R^2 - spacing^2 / 3) later than by the surface (0.005 D at the default 0.1 D and
-R = D/3). Vertices that leave the field or end in the body die; their triangles are
-dropped. The mesh is never pruned of its folds: a vertex behind the front is still a place
-a swimmer can be, so it can only arrive later than the front, never earlier; it costs
-time. Each vertex is an admissible path from the start but for the interpolation of the
-vertices inserted along the way, which the error check (the same solve at half the
-resolution) measures.
+triangle mesh whose vertices start at the start with their costates spread over the box of
+controls (box_costates on an icosphere). After every step the host
+- drops the vertices behind the front (_behind: their outward side lies in a voxel the
+  surface encloses), and the triangles of dead ones (those that left the field or ended in
+  the body);
+- collapses edges shorter than COLLAPSE gaps (_collapse: the strain squeezes the surface
+  along one direction while it stretches it along another);
+- splits each edge longer than `spacing` (or whose normals turn by more than ANGLE) at its
+  middle, state and costate interpolated, until none is.
+Every point of the surface is then within spacing / sqrt(3) of a vertex, and the kernels
+sweep each step's triangles past the targets: a target is reached when a triangle first
+comes within the success radius of it. Each vertex is an admissible path from the start but
+for the interpolation of the vertices inserted along the way, which the error check (the
+same solve at half the resolution) measures.
 
 Against the 2D front (taichinav.limit.front) this one does not yet emit the extremals that
 leave the body's wall (it slides a vertex that meets the wall along it, and a vertex
 leaving the wall is wherever the slide took it), keeps no history for certificates, and
-stops refining at MAX_VERTICES (reported: `saturated`).
+stops refining at MAX_VERTICES (reported: `saturated`). It is a check beside the 3D maps
+(experiments/limit_3d_check.py --front), not yet their solver.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .front3d_mesh import _edges, _split, box_costates, icosphere
 from .front_result import DELTA
 from .front_upkeep import ANGLE, COS_ANGLE
 
@@ -50,87 +54,14 @@ COARSEN_AFTER = 2.0  # gaps of the slowest axis: the box of the first moments ke
 @dataclass
 class Front3DArrivals:
     """What a 3D front solve gives: T* per target (D/U after release; inf: not within the
-    solve's time), the solve's wall time (s), the largest mesh it held and whether it hit
-    MAX_VERTICES (then it stopped refining and its T* may be late)."""
+    solve's time), the solve's wall time (s), the largest mesh it held, the vertex-steps it
+    took (its throughput: vertex_steps / wall_seconds) and whether it hit MAX_VERTICES (then
+    it stopped refining and its T* may be late)."""
     t_star: np.ndarray
     wall_seconds: float
     vertices_max: int
     saturated: bool
-
-
-def icosphere(level: int):
-    """(vertices (n, 3) on the unit sphere, triangles (m, 3)): an icosahedron's faces split
-    `level` times."""
-    g = (1.0 + math.sqrt(5.0)) / 2.0
-    v = np.array([[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0], [0, -1, g], [0, 1, g],
-                  [0, -1, -g], [0, 1, -g], [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]],
-                 float)
-    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
-                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
-                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
-                  [8, 6, 7], [9, 8, 1]])
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    for _ in range(level):
-        v, f = _split(v, f, np.ones(0, bool), all_edges=True)
-        v /= np.linalg.norm(v, axis=1, keepdims=True)
-    return v, f
-
-
-def box_costates(dirs):
-    """Initial costates that spread the vertices evenly over the box of controls: each
-    direction projected onto the cube's surface (c, max |c_i| = 1) becomes the costate whose
-    smoothed sign is c, p_i = sgn(c_i) on the saturated axis and c_i * DELTA on the others.
-    Unit directions as costates would put almost every vertex at the box's 8 corners (a
-    whole octant of costates holds the same corner control) and its faces would be filled by
-    interpolation alone."""
-    c = dirs / np.abs(dirs).max(1, keepdims=True)
-    p = np.where(np.abs(c) >= 1.0 - 1e-9, np.sign(c), c * DELTA)
-    return p / np.linalg.norm(p, axis=1, keepdims=True)
-
-
-def _edges(tris, n):
-    """The mesh's unique edges (e, 2) and each triangle's three edges' indices (m, 3), edge
-    j of a triangle joining its vertices j and j + 1."""
-    a = tris
-    b = np.roll(tris, -1, axis=1)
-    lo, hi = np.minimum(a, b).astype(np.int64), np.maximum(a, b).astype(np.int64)
-    key = lo * n + hi
-    uniq, inv = np.unique(key.ravel(), return_inverse=True)
-    return np.stack([uniq // n, uniq % n], 1), inv.reshape(tris.shape)
-
-
-def _split(x, tris, split_edge, all_edges=False, mids=None):
-    """Split the marked edges of triangles `tris` over vertices x at their middles (mids:
-    the new vertices' rows, else the midpoints of x), each triangle into 2, 3 or 4 by how
-    many of its edges split. Returns (vertices, triangles); with all_edges every edge
-    splits (the icosphere's subdivision)."""
-    n = len(x)
-    edges, tri_edge = _edges(tris, n)
-    if all_edges:
-        split_edge = np.ones(len(edges), bool)
-    if mids is None:
-        mids = 0.5 * (x[edges[split_edge, 0]] + x[edges[split_edge, 1]])
-    new_index = np.full(len(edges), -1, np.int64)
-    new_index[split_edge] = n + np.arange(int(split_edge.sum()))
-    m = new_index[tri_edge]  # (t, 3): the middle of each edge, -1 unsplit
-    s = m >= 0
-    out = [tris[~s.any(1)]]
-    for r in range(3):  # rotate so that the case's edges come first
-        v = np.roll(tris, -r, axis=1)
-        mm = np.roll(m, -r, axis=1)
-        ss = np.roll(s, -r, axis=1)
-        one = ss[:, 0] & ~ss[:, 1] & ~ss[:, 2]
-        two = ss[:, 0] & ss[:, 1] & ~ss[:, 2]
-        out += [np.stack([v[one, 0], mm[one, 0], v[one, 2]], 1),
-                np.stack([mm[one, 0], v[one, 1], v[one, 2]], 1),
-                np.stack([mm[two, 0], v[two, 1], mm[two, 1]], 1),
-                np.stack([v[two, 0], mm[two, 0], mm[two, 1]], 1),
-                np.stack([v[two, 0], mm[two, 1], v[two, 2]], 1)]
-    three = s.all(1)
-    v, mm = tris[three], m[three]
-    out += [np.stack([v[:, 0], mm[:, 0], mm[:, 2]], 1), np.stack([mm[:, 0], v[:, 1], mm[:, 1]], 1),
-            np.stack([mm[:, 2], mm[:, 1], v[:, 2]], 1), np.stack([mm[:, 0], mm[:, 1], mm[:, 2]], 1)]
-    return np.concatenate([x, mids]), np.concatenate(out).astype(tris.dtype)
+    vertex_steps: int = 0
 
 
 class Front3DSolver:
@@ -180,7 +111,7 @@ class Front3DSolver:
         alive = np.ones(len(x), np.int32)
         tris = tris.astype(np.int64)
         steps = int(math.ceil(max_time / self.dt - 1e-9))
-        k, peak, saturated = 0, len(x), False
+        k, peak, saturated, work = 0, len(x), False, 0
         bar = tqdm(total=steps, desc="3D front", unit="step", disable=not progress,
                    leave=False)
         while k < steps and alive.any():
@@ -192,6 +123,7 @@ class Front3DSolver:
             tri32 = np.ascontiguousarray(tris, np.int32)
             kern.sweep(hist, tri32, alive, len(tri32), m, float(k * self.dt), self.dt,
                        float(radius))
+            work += int((alive != 0).sum()) * m
             x = np.ascontiguousarray(hist[:, m])
             alive = (alive == m + 1).astype(np.int32)
             k += m
@@ -209,7 +141,7 @@ class Front3DSolver:
         t_star = np.where(t_star <= max_time, t_star, np.inf)
         # a start inside a target's ball is there at once
         t_star[_within(targets, start, float(radius), self.span)] = 0.0
-        return Front3DArrivals(t_star, time.perf_counter() - t0, int(peak), saturated)
+        return Front3DArrivals(t_star, time.perf_counter() - t0, int(peak), saturated, work)
 
     def _behind(self, x, p, alive, tris) -> np.ndarray:
         """The live vertices behind the front: those whose outward side (PROBE voxels along
