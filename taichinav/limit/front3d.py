@@ -133,8 +133,9 @@ class Front3DSolver:
             else:
                 saturated = True
             peak = max(peak, len(x))
-            bar.set_postfix(vertices=len(x), reached=int(kern.n_new[None]))
-            if int(kern.n_new[None]) >= len(targets):
+            reached = int(kern.n_new[None])
+            bar.set_postfix(vertices=len(x), reached=reached)
+            if reached >= len(targets):
                 break
         bar.close()
         t_star = kern.arrival.to_numpy()[: len(targets)].astype(float)
@@ -181,7 +182,7 @@ class Front3DSolver:
             a, b = labels[..., 0].ravel(), labels[..., -1].ravel()
             pair = (a > 0) & (b > 0) & (a != b)
             parent = np.arange(n + 1)
-            for u, v in zip(a[pair], b[pair]):
+            for u, v in np.unique(np.stack([a[pair], b[pair]], 1), axis=0):
                 ru, rv = u, v
                 while parent[ru] != ru:
                     ru = parent[ru]
@@ -208,6 +209,14 @@ class Front3DSolver:
             out[idx] = enclosed[c[:, 0], c[:, 1], c[:, 2]]
         return out
 
+    def _edge_gaps(self, x, tris):
+        """The mesh's edges (a, b), each one's separation x[b] - x[a] (the nearest image
+        across the span) and its length."""
+        edges, _ = _edges(tris, len(x))
+        a, b = edges[:, 0], edges[:, 1]
+        sep = _separation(x[b].astype(float) - x[a], self.span)
+        return a, b, sep, np.sqrt((sep * sep).sum(1))
+
     def _collapse(self, x, p, tris):
         """Merge the ends of edges shorter than COLLAPSE gaps whose normals turn by less
         than ANGLE, one edge per vertex a pass (each vertex's shortest, where it is the
@@ -217,12 +226,7 @@ class Front3DSolver:
         alone would crowd the squeezed direction with ever more vertices."""
         if not len(tris):
             return tris
-        edges, _ = _edges(tris, len(x))
-        a, b = edges[:, 0], edges[:, 1]
-        sep = x[b].astype(float) - x[a]
-        if self.span:
-            sep[:, 2] -= np.round(sep[:, 2] / self.span) * self.span
-        gap = np.sqrt((sep * sep).sum(1))
+        a, b, _, gap = self._edge_gaps(x, tris)
         short = (gap < COLLAPSE * self.spacing) & ((p[a] * p[b]).sum(1) > COS_ANGLE)
         if not short.any():
             return tris
@@ -260,12 +264,7 @@ class Front3DSolver:
         for _ in range(MAX_PASSES):
             if not len(tris) or len(x) >= MAX_VERTICES:
                 break
-            edges, _ = _edges(tris, len(x))
-            a, b = edges[:, 0], edges[:, 1]
-            sep = x[b].astype(float) - x[a]
-            if self.span:
-                sep[:, 2] -= np.round(sep[:, 2] / self.span) * self.span
-            gap = np.sqrt((sep * sep).sum(1))
+            a, b, sep, gap = self._edge_gaps(x, tris)
             dot = (p[a] * p[b]).sum(1)
             long = (gap > self.spacing) | ((dot < COS_ANGLE) & (gap > self.spacing / 8)
                                            & (np.arccos(np.clip(dot, -1, 1)) > ANGLE))
@@ -301,10 +300,16 @@ def front3d_solver(field, bounds, settings, radius: float) -> Front3DSolver:
     return _SOLVERS[key]
 
 
-def _within(targets, start, radius, span):
-    sep = targets.astype(float) - start
+def _separation(sep, span):
+    """Separations (n, 3) with z taken to its nearest image across a periodic span (0: none),
+    in place."""
     if span:
         sep[:, 2] -= np.round(sep[:, 2] / span) * span
+    return sep
+
+
+def _within(targets, start, radius, span):
+    sep = _separation(targets.astype(float) - start, span)
     return (sep * sep).sum(1) <= radius * radius
 
 
